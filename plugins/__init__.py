@@ -1,0 +1,1 @@
+"""The builtin plugins of swarmbus, registered through the same entry-point group as third-party ones."""

@@ -1,0 +1,51 @@
+"""The ``mcap`` recorder: every data topic of the rig into one MCAP file."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from swarmbus.hookspecs import hookimpl
+from swarmbus.plugin import Plugin, param
+from swarmbus.recording import COMPRESSIONS, McapRecorder
+from swarmbus.registry import registry
+
+
+@dataclass
+class McapParams:
+    path: str = param("run.mcap", "File to write; its folder is created.")
+    chunk_size: int = param(256 * 1024, "Bytes per MCAP chunk; a recorder killed outright loses at most one.",
+                            ge=1024)
+    compression: str = param("zstd", "Chunk compression.", choices=tuple(COMPRESSIONS))
+    metadata: dict[str, Any] = param({}, "MCAP metadata records {name: {key: value}}; the host fills it.")
+
+
+class McapRecorderPlugin(Plugin):
+    """Records every data topic of the rig to MCAP with each topic's JSON Schema and the run's metadata.
+
+    publish_time is the message's ``stamp_ns`` (sim or wall), log_time the wall time of receipt.
+    """
+
+    name = "mcap"
+    kind = "recorder"
+    Params = McapParams
+    wants_raw = True
+
+    def start(self) -> None:
+        metadata = {name: {k: v if isinstance(v, str) else json.dumps(v) for k, v in table.items()}
+                    for name, table in self.params.metadata.items()}
+        self.recorder = McapRecorder(self.params.path, metadata, self.params.chunk_size, self.params.compression,
+                                     topic_types=registry().topics)
+
+    def on_raw(self, topic: str, payload: bytes, receipt_ns: int) -> None:
+        self.recorder.write(topic, payload, receipt_ns or time.time_ns())
+
+    def close(self) -> None:
+        self.recorder.finish()
+
+
+@hookimpl
+def register_plugins(register):  # type: ignore[no-untyped-def]
+    register(McapRecorderPlugin)

@@ -1,0 +1,201 @@
+"""The ``simulator`` actuator node: a thin wrapper over :mod:`.physics` and :mod:`.render`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from swarmbus_plugins.simulator.physics import (
+    FIELD_OFF,
+    Drive,
+    Setup,
+    Simulation,
+    SwarmModel,
+    SwarmState,
+    TargetState,
+)
+from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
+
+from swarmbus.messages import Command, Frame, Swarm, Target, Truth
+from swarmbus.plugin import Plugin, param
+
+
+@dataclass
+class SimulatorParams:
+    """Parameters of the simulator; lengths in um, times in s, angles in rad."""
+
+    # swarm
+    swarm_length_um: float = param(200.0, "length l_s of the ribbon swarm (um)", ge=1.0)
+    swarm_width_um: float = param(60.0, "width of the ribbon as rendered (um)", ge=1.0)
+    v_max_um_s: float = param(45.0, "speed at the largest stable pitch gamma_m (um/s)", ge=0.0)
+    gamma_m_rad: float = param(1.0, "largest pitch at which the swarm stays stable (rad); speed is "
+                               "v_max * gamma / gamma_m below it", ge=1e-6, le=math.pi / 2)
+    gamma_decay_rad: float = param(0.2, "past gamma_m the speed falls as exp(-(gamma - gamma_m) / this) and "
+                                   "the noise grows as 1 + (gamma - gamma_m) / this (rad)", ge=1e-6)
+    tau_heading_s: float = param(0.3, "time constant of the heading's first-order lag toward alpha_d (s)", ge=1e-6)
+    tau_speed_s: float = param(0.5, "time constant of the speed's first-order lag (s)", ge=1e-6)
+    noise_um_sqrt_s: float = param(2.0, "position noise while the field is on, as diffusion (um/sqrt(s))", ge=0.0)
+    heading_noise_rad_sqrt_s: float = param(0.05, "heading noise while the field is on (rad/sqrt(s))", ge=0.0)
+    drift_um_s: list[float] = param([0.0, 0.0], "uniform fluid drift [vx, vy] (um/s), also with the field off")
+    swirl_um_s: float = param(0.0, "amplitude of a cellular vortex flow added to the drift (um/s)", ge=0.0)
+    swirl_cell_um: float = param(1000.0, "cell size of the vortex flow (um)", ge=1.0)
+    contact_radius_um: float = param(0.0, "the swarm centre keeps this distance from walls (um); 0 = half the "
+                                     "swarm length", ge=0.0)
+    start_um: list[float] = param([], "swarm start [x, y] (um); empty = the world's start_um, else the centre")
+    start_heading_rad: float = param(0.0, "initial heading of the swarm (rad)")
+    # targets
+    n_targets: int = param(3, "number of mobile targets", ge=0)
+    target_diameter_um: float = param(208.0, "diameter of every target (um)", ge=1.0)
+    target_speed_um_s: float = param(16.0, "speed of every target until tracked (um/s)", ge=0.0)
+    min_start_distance_um: float = param(600.0, "random target starts keep this distance from the swarm (um)",
+                                         ge=0.0)
+    # integration
+    substep_s: float = param(0.01, "physics substep (s)", ge=1e-4, le=1.0)
+    physics_um_per_px: float = param(2.0, "resolution of the clearance raster the physics uses (um/px)",
+                                     ge=0.1, le=50.0)
+    watchdog_s: float = param(1.0, "switch the field off when no command arrived for this long (s); 0 = never",
+                              ge=0.0)
+    stop_when_done: bool = param(True, "ask the host to stop the run once every target is tracked")
+    # camera
+    camera_fps: float = param(10.0, "frame rate of the simulated camera (frames/s); 0 = no frames", ge=0.0)
+    um_per_px: float = param(5.0, "camera scale (um/px); the frame images the whole arena", ge=0.1, le=100.0)
+    blur_px: float = param(1.0, "optical blur, Gaussian sigma (px)", ge=0.0)
+    noise_std: float = param(2.0, "sensor noise, Gaussian std (grey levels)", ge=0.0)
+    illumination: float = param(0.2, "illumination falls by this fraction from top-left to bottom-right",
+                                ge=0.0, le=0.9)
+    frame_format: str = param("jpeg", "frame encoding", choices=("jpeg", "png"))
+    jpeg_quality: int = param(90, "JPEG quality", ge=1, le=100)
+
+
+class Simulator(Plugin):
+    """The virtual rig: a ribbon-like swarm and bouncing targets in the world's micromaze, seen by a camera.
+
+    Swarm: a ribbon of length ``swarm_length_um`` (rendered ``swarm_width_um`` wide) whose centre moves along
+    its heading; it starts at ``start_um`` (else the world's start_um, else the arena centre) with heading
+    ``start_heading_rad``. With the field on (a ``command`` with ``enabled``) the heading turns toward
+    ``alpha_d_rad`` and the speed toward v(gamma) = ``v_max_um_s`` * |gamma_v| / ``gamma_m_rad`` (signed: a
+    negative pitch drives backwards), each with a first-order lag (``tau_heading_s``, ``tau_speed_s``). Past
+    gamma_m the swarm degrades: v = v_max * exp(-(|gamma_v| - gamma_m) / ``gamma_decay_rad``) and the noise
+    is scaled by 1 + (|gamma_v| - gamma_m) / gamma_decay. Gaussian noise enters as diffusion of the position
+    (``noise_um_sqrt_s``) and of the heading (``heading_noise_rad_sqrt_s``) while the field is on. The fluid
+    flow, ``drift_um_s`` plus a cellular vortex flow of amplitude ``swirl_um_s`` and cell size
+    ``swirl_cell_um``, moves the swarm at all times. With the field off (no command yet, ``enabled = false``,
+    or no command for ``watchdog_s``) the speed decays with its lag and the swarm stays where it is, up to
+    the drift.
+
+    Walls: the swarm centre never comes within ``contact_radius_um`` (default half the swarm length, the
+    ribbon's reach) of a wall or the arena border, up to one pixel of the clearance raster the physics
+    samples (``physics_um_per_px``). A move that would violate this slides along the wall (its component
+    into the wall removed) or, if still blocked, does not happen; each new contact counts one collision (a
+    contact ends once the centre is 5 um clear of the contact distance again).
+
+    Targets: ``n_targets`` circles of ``target_diameter_um`` at ``target_speed_um_s``, started from seeded
+    random free places (the world's targets_um first) at least ``min_start_distance_um`` from the swarm and
+    apart from each other, in random directions. They bounce specularly off walls and the border (their
+    speed is kept) and pass through each other. A target is tracked when the swarm centre is within its
+    radius; it then turns inactive and stops. With ``stop_when_done`` the node asks the host to stop once
+    every target is tracked.
+
+    Time: each ``on_tick`` integrates from the previous tick to now in substeps of ``substep_s`` (a
+    remainder carries to the next tick) and publishes ``truth`` (swarm, targets, collisions so far); at
+    ``camera_fps`` it renders and publishes a ``frame``: the whole arena at ``um_per_px``, brightfield look
+    (see :mod:`swarmbus_plugins.simulator.render`) with ``blur_px``, ``noise_std`` and ``illumination``,
+    encoded as ``frame_format`` (JPEG at ``jpeg_quality``, or PNG). A command received at time t drives the
+    integration after t. Everything random is drawn from the node's seed.
+    """
+
+    name: ClassVar[str] = "simulator"
+    kind: ClassVar[str] = "actuator"
+    Params: ClassVar[type] = SimulatorParams
+    inputs: ClassVar[tuple[str, ...]] = ("command",)
+    outputs: ClassVar[tuple[str, ...]] = ("frame", "truth")
+    default_rate_hz: ClassVar[float] = 10.0
+
+    def start(self) -> None:
+        p: SimulatorParams = self.params
+        world = self.node.world
+        if world is None:
+            raise ValueError("the simulator needs a world: set [world] in the profile")
+        if p.start_um and len(p.start_um) != 2:
+            raise ValueError(f"simulator.params.start_um must be [x, y], not {p.start_um}")
+        if len(p.drift_um_s) != 2:
+            raise ValueError(f"simulator.params.drift_um_s must be [vx, vy], not {p.drift_um_s}")
+        model = SwarmModel(
+            length_um=p.swarm_length_um, v_max_um_s=p.v_max_um_s, gamma_m_rad=p.gamma_m_rad,
+            gamma_decay_rad=p.gamma_decay_rad, tau_heading_s=p.tau_heading_s, tau_speed_s=p.tau_speed_s,
+            noise_um_sqrt_s=p.noise_um_sqrt_s, heading_noise_rad_sqrt_s=p.heading_noise_rad_sqrt_s,
+            drift_um_s=(p.drift_um_s[0], p.drift_um_s[1]), swirl_um_s=p.swirl_um_s, swirl_cell_um=p.swirl_cell_um,
+            contact_radius_um=p.contact_radius_um or p.swarm_length_um / 2.0)
+        setup = Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
+                      start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
+                      target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
+                      min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
+                      physics_um_per_px=p.physics_um_per_px)
+        self.sim = Simulation(world, model, setup, seed=self.node.seed)
+        self.camera = (Camera(world, RenderOptions(p.um_per_px, p.blur_px, p.noise_std, p.illumination,
+                                                   p.swarm_width_um), seed=self.node.seed + 1)
+                       if p.camera_fps > 0 else None)
+        self._frame_period_ns = int(round(1e9 / p.camera_fps)) if p.camera_fps > 0 else 0
+        self._next_frame_ns: int | None = None
+        self._started = False
+        self._command: Command | None = None
+        self._command_ns = 0
+        self._stop_requested = False
+
+    def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "command":
+            self._command = msg
+            self._command_ns = self.node.now_ns()
+
+    def _drive(self, now_ns: int) -> Drive:
+        cmd = self._command
+        if cmd is None or not cmd.enabled:
+            return FIELD_OFF
+        if self.params.watchdog_s > 0 and now_ns - self._command_ns > self.params.watchdog_s * 1e9:
+            return FIELD_OFF
+        return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True)
+
+    def on_tick(self, now_ns: int) -> None:
+        sim = self.sim
+        if not self._started:
+            sim.time_ns = now_ns
+            self._started = True
+        else:
+            # The watchdog is judged at the start of the interval: a command heard by then drives all of it.
+            sim.set_drive(self._drive(sim.time_ns))
+            sim.advance(now_ns)
+        parents = [self._command] if self._command is not None else []
+        self.node.publish("truth", truth_message(now_ns, sim.swarm, sim.targets, sim.model.length_um), parents)
+        if self.camera is not None and (self._next_frame_ns is None or now_ns >= self._next_frame_ns):
+            self._publish_frame(now_ns, parents)
+            base = now_ns if self._next_frame_ns is None else self._next_frame_ns
+            self._next_frame_ns = base + self._frame_period_ns
+            if self._next_frame_ns <= now_ns:  # ticks slower than the camera: no burst of late frames
+                self._next_frame_ns = now_ns + self._frame_period_ns
+        if self.params.stop_when_done and sim.done and not self._stop_requested:
+            self._stop_requested = True
+            self.node.request_stop("all targets tracked")
+
+    def _publish_frame(self, now_ns: int, parents: list[Any]) -> None:
+        sim = self.sim
+        s = sim.swarm
+        pose = Swarm(stamp_ns=now_ns, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad,
+                     length_um=sim.model.length_um)
+        image = self.camera.render(pose, [target_message(t) for t in sim.targets])
+        data = encode_frame(image, self.params.frame_format, self.params.jpeg_quality)
+        self.node.publish("frame", Frame.from_bytes(now_ns, data, self.params.frame_format), parents)
+
+
+def target_message(t: TargetState) -> Target:
+    """A physics target as a :class:`swarmbus.messages.Target`."""
+    return Target(id=t.id, x_um=t.x_um, y_um=t.y_um, radius_um=t.radius_um, active=t.active,
+                  vx_um_s=t.vx_um_s, vy_um_s=t.vy_um_s)
+
+
+def truth_message(now_ns: int, swarm: SwarmState, targets: list[TargetState], length_um: float) -> Truth:
+    """The ground truth at ``now_ns``."""
+    pose = Swarm(stamp_ns=now_ns, x_um=swarm.x_um, y_um=swarm.y_um, heading_rad=swarm.heading_rad,
+                 length_um=length_um, confidence=1.0)
+    return Truth(stamp_ns=now_ns, swarm=pose, targets=[target_message(t) for t in targets],
+                 collisions=swarm.collisions)

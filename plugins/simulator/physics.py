@@ -1,0 +1,323 @@
+"""The physics of the virtual rig: a ribbon-like swarm and bouncing circular targets in a walled arena.
+
+Pure code over plain state (no bus, no clock): :class:`Simulation` holds the state, ``advance`` integrates
+it in fixed substeps, and the step functions below do one substep each. Walls are seen through the world's
+clearance field (:class:`Walls`), sampled at the nearest pixel of a fine raster.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from swarmbus.world import World
+
+
+@dataclass(frozen=True)
+class SwarmModel:
+    """The swarm's response to the field; lengths in um, times in s, angles in rad."""
+
+    length_um: float = 200.0
+    #: Speed at the largest stable pitch gamma_m; speed grows linearly with pitch from 0 up to it.
+    v_max_um_s: float = 45.0
+    gamma_m_rad: float = 1.0
+    #: Past gamma_m the speed decays as exp(-(gamma - gamma_m) / gamma_decay) and the noise grows as
+    #: 1 + (gamma - gamma_m) / gamma_decay: the ribbon loses its shape.
+    gamma_decay_rad: float = 0.2
+    tau_heading_s: float = 0.3
+    tau_speed_s: float = 0.5
+    #: Isotropic position noise while the field is on, as a diffusion: std sqrt(dt) * this per substep.
+    noise_um_sqrt_s: float = 2.0
+    heading_noise_rad_sqrt_s: float = 0.05
+    #: Uniform fluid drift (um/s) and a cellular (vortex) flow of amplitude swirl_um_s and cell size swirl_cell_um.
+    drift_um_s: tuple[float, float] = (0.0, 0.0)
+    swirl_um_s: float = 0.0
+    swirl_cell_um: float = 1000.0
+    #: The swarm centre keeps at least this distance from every wall and the border (contact model).
+    contact_radius_um: float = 100.0
+    #: Contact ends (and a new contact can be counted) once the clearance exceeds the contact radius by this.
+    release_um: float = 5.0
+
+    def commanded_speed(self, gamma_v_rad: float) -> tuple[float, float]:
+        """Speed (signed: a negative pitch drives backwards) and noise factor for a pitch angle."""
+        g = abs(gamma_v_rad)
+        if g <= self.gamma_m_rad:
+            speed, factor = self.v_max_um_s * g / self.gamma_m_rad if self.gamma_m_rad > 0 else 0.0, 1.0
+        else:
+            excess = (g - self.gamma_m_rad) / self.gamma_decay_rad
+            speed, factor = self.v_max_um_s * math.exp(-excess), 1.0 + excess
+        return math.copysign(speed, gamma_v_rad), factor
+
+    def drift(self, x_um: float, y_um: float) -> tuple[float, float]:
+        """The fluid flow's velocity (um/s) at a point."""
+        vx, vy = self.drift_um_s
+        if self.swirl_um_s:
+            k = math.pi / self.swirl_cell_um
+            vx += self.swirl_um_s * math.sin(k * x_um) * math.cos(k * y_um)
+            vy -= self.swirl_um_s * math.cos(k * x_um) * math.sin(k * y_um)
+        return vx, vy
+
+
+@dataclass
+class SwarmState:
+    """Where the swarm is and how it moves; ``collisions`` counts wall contacts so far."""
+
+    x_um: float
+    y_um: float
+    heading_rad: float = 0.0
+    speed_um_s: float = 0.0
+    in_contact: bool = False
+    collisions: int = 0
+
+
+@dataclass
+class TargetState:
+    """One circular target; it stops and turns inactive once tracked."""
+
+    id: int
+    x_um: float
+    y_um: float
+    vx_um_s: float
+    vy_um_s: float
+    radius_um: float
+    active: bool = True
+    tracked_ns: int | None = None
+
+
+@dataclass(frozen=True)
+class Drive:
+    """The field as the swarm feels it: direction and pitch, or off."""
+
+    alpha_d_rad: float = 0.0
+    gamma_v_rad: float = 0.0
+    enabled: bool = False
+
+
+FIELD_OFF = Drive()
+
+
+class Walls:
+    """Fast clearance lookups (nearest pixel) and wall normals from a world's raster."""
+
+    def __init__(self, world: World, um_per_px: float) -> None:
+        raster = world.raster(um_per_px)
+        self.s = raster.um_per_px
+        self.height_um = world.height_um
+        self.clearance_um = raster.clearance_um
+        self.rows, self.cols = raster.clearance_um.shape
+
+    def _index(self, x_um: float, y_um: float) -> tuple[int, int]:
+        col = min(max(int(x_um / self.s), 0), self.cols - 1)
+        row = min(max(int((self.height_um - y_um) / self.s), 0), self.rows - 1)
+        return row, col
+
+    def clearance(self, x_um: float, y_um: float) -> float:
+        """Distance to the nearest wall or border (um); 0 in a wall and outside the arena."""
+        if not (0.0 <= x_um <= self.cols * self.s and 0.0 <= y_um <= self.height_um):
+            return 0.0
+        return self.clearance_um.item(*self._index(x_um, y_um))
+
+    def normal(self, x_um: float, y_um: float) -> tuple[float, float]:
+        """Unit vector away from the nearest wall (the clearance gradient), or (0, 0) where it is flat."""
+        r, c = self._index(x_um, y_um)
+        cl = self.clearance_um
+        gx = cl.item(r, min(c + 1, self.cols - 1)) - cl.item(r, max(c - 1, 0))
+        gy = cl.item(max(r - 1, 0), c) - cl.item(min(r + 1, self.rows - 1), c)
+        norm = math.hypot(gx, gy)
+        return (gx / norm, gy / norm) if norm > 0 else (0.0, 0.0)
+
+    def free_points(self, min_clearance_um: float) -> np.ndarray:
+        """Pixel centres (um, shape (N, 2)) whose clearance is at least ``min_clearance_um``."""
+        rows, cols = np.nonzero(self.clearance_um >= min_clearance_um)
+        return np.stack([(cols + 0.5) * self.s, self.height_um - (rows + 0.5) * self.s], axis=1)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls, dt: float,
+               noise: tuple[float, float, float]) -> None:
+    """Advance the swarm by ``dt`` in place; ``noise`` holds three standard normal draws (x, y, heading).
+
+    The heading turns toward alpha_d and the speed toward the pitch's speed with first-order lags; with the
+    field off the commanded speed is 0, there is no motion noise, and only the drift moves a stopped swarm.
+    A move that would bring the centre within the contact radius of a wall slides along the wall (its
+    component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
+    """
+    if drive.enabled:
+        v_cmd, factor = model.commanded_speed(drive.gamma_v_rad)
+        swarm.heading_rad = _wrap(swarm.heading_rad + _wrap(drive.alpha_d_rad - swarm.heading_rad)
+                                  * (1.0 - math.exp(-dt / model.tau_heading_s))
+                                  + factor * model.heading_noise_rad_sqrt_s * math.sqrt(dt) * noise[2])
+        sigma = factor * model.noise_um_sqrt_s * math.sqrt(dt)
+    else:
+        v_cmd, sigma = 0.0, 0.0
+    swarm.speed_um_s += (v_cmd - swarm.speed_um_s) * (1.0 - math.exp(-dt / model.tau_speed_s))
+    fx, fy = model.drift(swarm.x_um, swarm.y_um)
+    dx = (swarm.speed_um_s * math.cos(swarm.heading_rad) + fx) * dt + sigma * noise[0]
+    dy = (swarm.speed_um_s * math.sin(swarm.heading_rad) + fy) * dt + sigma * noise[1]
+    _move_swarm(swarm, dx, dy, model, walls)
+
+
+def _move_swarm(swarm: SwarmState, dx: float, dy: float, model: SwarmModel, walls: Walls) -> None:
+    r = model.contact_radius_um
+    # Split long moves (large noise or drift) so no move skips over a thin wall.
+    n = max(1, math.ceil(math.hypot(dx, dy) / (0.5 * walls.s)))
+    blocked = False
+    for _ in range(n):
+        x, y = swarm.x_um + dx / n, swarm.y_um + dy / n
+        if walls.clearance(x, y) < r:
+            blocked = True
+            nx, ny = walls.normal(x, y)
+            into = (dx * nx + dy * ny) / n
+            x, y = swarm.x_um + dx / n - min(into, 0.0) * nx, swarm.y_um + dy / n - min(into, 0.0) * ny
+            if walls.clearance(x, y) < r:
+                break
+        swarm.x_um, swarm.y_um = x, y
+    if blocked and not swarm.in_contact:
+        swarm.collisions += 1
+        swarm.in_contact = True
+    elif not blocked and swarm.in_contact and walls.clearance(swarm.x_um, swarm.y_um) > r + model.release_um:
+        swarm.in_contact = False
+
+
+def step_target(target: TargetState, walls: Walls, dt: float) -> None:
+    """Advance an active target by ``dt`` in place, reflecting its velocity specularly off walls.
+
+    The reflection is about the wall normal, so the speed is kept exactly; where the reflected move is
+    blocked too (a corner), the target reverses, which is always free since it came from there.
+    """
+    if not target.active:
+        return
+    r = target.radius_um
+    x, y = target.x_um + target.vx_um_s * dt, target.y_um + target.vy_um_s * dt
+    if walls.clearance(x, y) >= r:
+        target.x_um, target.y_um = x, y
+        return
+    nx, ny = walls.normal(x, y)
+    vn = target.vx_um_s * nx + target.vy_um_s * ny
+    if vn < 0.0:
+        target.vx_um_s -= 2.0 * vn * nx
+        target.vy_um_s -= 2.0 * vn * ny
+    x, y = target.x_um + target.vx_um_s * dt, target.y_um + target.vy_um_s * dt
+    if walls.clearance(x, y) >= r:
+        target.x_um, target.y_um = x, y
+    else:
+        target.vx_um_s, target.vy_um_s = -target.vx_um_s, -target.vy_um_s
+
+
+def track(swarm: SwarmState, targets: list[TargetState], now_ns: int) -> list[TargetState]:
+    """Deactivate and stop every active target whose circle holds the swarm centre; returns those."""
+    hit = []
+    for t in targets:
+        if t.active and math.hypot(swarm.x_um - t.x_um, swarm.y_um - t.y_um) <= t.radius_um:
+            t.active, t.vx_um_s, t.vy_um_s, t.tracked_ns = False, 0.0, 0.0, now_ns
+            hit.append(t)
+    return hit
+
+
+@dataclass(frozen=True)
+class Setup:
+    """How a simulation starts: swarm pose, number and motion of the targets, and the integration grid."""
+
+    start_um: tuple[float, float] | None = None
+    start_heading_rad: float = 0.0
+    n_targets: int = 3
+    target_radius_um: float = 104.0
+    target_speed_um_s: float = 16.0
+    #: Random target starts keep at least this distance from the swarm start and their radius from walls.
+    min_start_distance_um: float = 600.0
+    substep_s: float = 0.01
+    physics_um_per_px: float = 2.0
+
+
+@dataclass
+class Simulation:
+    """The whole simulated state, integrated in fixed substeps; the same seed gives the same trajectory."""
+
+    world: World
+    model: SwarmModel = field(default_factory=SwarmModel)
+    setup: Setup = field(default_factory=Setup)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.walls = Walls(self.world, self.setup.physics_um_per_px)
+        init_seq, motion_seq = np.random.SeedSequence(self.seed).spawn(2)
+        init_rng = np.random.default_rng(init_seq)
+        self.motion_rng = np.random.default_rng(motion_seq)
+        self.substep_ns = int(round(self.setup.substep_s * 1e9))
+        self.time_ns = 0
+        self.drive = FIELD_OFF
+        x, y = self._valid_start()
+        self.swarm = SwarmState(x, y, heading_rad=self.setup.start_heading_rad)
+        self.targets = self._initial_targets(init_rng)
+
+    def _valid_start(self) -> tuple[float, float]:
+        w = self.world
+        x, y = self.setup.start_um or w.start_um or (w.width_um / 2, w.height_um / 2)
+        need = self.model.contact_radius_um
+        if self.walls.clearance(x, y) >= need:
+            return float(x), float(y)
+        free = self.walls.free_points(need)
+        if not len(free):
+            raise ValueError(f"world {w.name!r} has no place with {need} um clearance for the swarm")
+        i = int(np.argmin(np.hypot(free[:, 0] - x, free[:, 1] - y)))
+        return float(free[i, 0]), float(free[i, 1])
+
+    def _initial_targets(self, rng: np.random.Generator) -> list[TargetState]:
+        st = self.setup
+        r = st.target_radius_um
+        free = self.walls.free_points(r + self.walls.s)
+        sx, sy = self.swarm.x_um, self.swarm.y_um
+        free = free[np.hypot(free[:, 0] - sx, free[:, 1] - sy) >= max(st.min_start_distance_um, r)]
+        given = [p for p in self.world.targets_um if self.walls.clearance(*p) >= r]
+        targets: list[TargetState] = []
+        for i in range(st.n_targets):
+            if i < len(given):
+                x, y = given[i]
+            else:
+                ok = np.ones(len(free), bool)
+                for t in targets:  # no overlapping targets
+                    ok &= np.hypot(free[:, 0] - t.x_um, free[:, 1] - t.y_um) >= 2 * r
+                pool = free[ok] if ok.any() else free
+                if not len(pool):
+                    raise ValueError(f"world {self.world.name!r} has no free place for a target of radius {r} um")
+                x, y = pool[rng.integers(len(pool))]
+            angle = rng.uniform(-math.pi, math.pi)
+            targets.append(TargetState(i, float(x), float(y), st.target_speed_um_s * math.cos(angle),
+                                       st.target_speed_um_s * math.sin(angle), r))
+        return targets
+
+    def set_drive(self, drive: Drive) -> None:
+        """The field from now on (applied from the next substep)."""
+        self.drive = drive
+
+    def step(self) -> list[TargetState]:
+        """One substep of swarm and targets, then tracking; returns the targets tracked in it."""
+        dt = self.substep_ns / 1e9
+        noise = tuple(self.motion_rng.standard_normal(3).tolist()) if self.drive.enabled else (0.0, 0.0, 0.0)
+        step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise)
+        for t in self.targets:
+            step_target(t, self.walls, dt)
+        self.time_ns += self.substep_ns
+        return track(self.swarm, self.targets, self.time_ns)
+
+    def advance(self, to_ns: int) -> list[TargetState]:
+        """Integrate in whole substeps up to ``to_ns`` (a remainder waits for the next call)."""
+        hit: list[TargetState] = []
+        while self.time_ns + self.substep_ns <= to_ns:
+            hit += self.step()
+        return hit
+
+    @property
+    def done(self) -> bool:
+        """True once every target is tracked (and there is at least one)."""
+        return bool(self.targets) and not any(t.active for t in self.targets)
+
+
+def with_contact_radius(model: SwarmModel, contact_radius_um: float) -> SwarmModel:
+    """``model`` with the contact radius set, ``0`` meaning half the swarm length."""
+    return replace(model, contact_radius_um=contact_radius_um or model.length_um / 2.0)

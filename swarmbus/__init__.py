@@ -1,0 +1,8 @@
+"""swarmbus: automatic navigation of magnetic microrobot swarms over Eclipse Zenoh, recorded to MCAP."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("swarmbus")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0"

@@ -1,0 +1,46 @@
+"""``swarmbus record recover`` rescues what a killed recorder wrote; ``record info`` summarises a file."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from swarmbus.recording import read_recording, recover
+
+record_app = typer.Typer(help="Work with MCAP recordings.", no_args_is_help=True)
+
+
+@record_app.command("recover")
+def recover_cmd(src: Path = typer.Argument(..., help="A recording that may be truncated."),
+                out: Path = typer.Option(None, "-o", "--out", help="Where to write (default SRC.recovered.mcap).")) -> None:
+    """Copy every readable message of a truncated recording into a valid MCAP file."""
+    dst = out or src.with_suffix(".recovered.mcap")
+    count, truncated = recover(src, dst)
+    state = "was truncated" if truncated else "was complete"
+    Console(stderr=True).print(f"{src} {state}; {count} messages written to {dst}.")
+
+
+@record_app.command("info")
+def info_cmd(path: Path = typer.Argument(..., help="A recording.")) -> None:
+    """Topics, message counts, time span and metadata of a recording."""
+    rec = read_recording(path, decode=False)
+    counts = Counter(m.topic for m in rec.messages)
+    console = Console()
+    table = Table(title=f"{path}{' (truncated)' if rec.truncated else ''}")
+    for col in ("topic", "schema", "messages", "first s", "last s"):
+        table.add_column(col)
+    for topic in sorted(counts):
+        msgs = rec.topic(topic)
+        table.add_row(topic, rec.schemas.get(topic, "?"), str(counts[topic]), f"{msgs[0].stamp_ns / 1e9:.2f}",
+                      f"{msgs[-1].stamp_ns / 1e9:.2f}")
+    console.print(table)
+    for name, data in rec.metadata.items():
+        console.print(f"[bold]{name}[/bold]: " + ", ".join(f"{k}={v[:80]}" for k, v in data.items()))
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(record_app, name="record")

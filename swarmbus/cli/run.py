@@ -1,0 +1,62 @@
+"""``swarmbus up`` runs a profile; ``swarmbus check`` validates one without running it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from swarmbus.host import Host, RunResult
+from swarmbus.profile import load_profile
+
+console = Console(stderr=True)
+
+
+def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
+       host: str = typer.Option(None, "--host", help="Run only this host's nodes ([hosts.NAME])."),
+       duration: float = typer.Option(None, "--duration", help="Stop after S seconds of the profile's clock."),
+       record: Path = typer.Option(None, "--record", help="Write the MCAP recording here."),
+       port: int = typer.Option(None, "--port", help="Loopback port of this host's hub (default 7447)."),
+       debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
+    """Run the nodes of a profile, each in its own process, until the duration is over or Ctrl-C."""
+    from swarmbus.cli import state
+
+    prof = load_profile(profile)
+    result = Host(prof, host=host, duration_s=duration, record=record, debug=debug or state["debug"],
+                  console=console, port=port).run()
+    print_summary(result)
+    raise typer.Exit(result.exit_code)
+
+
+def print_summary(result: RunResult) -> None:
+    """What happened and where the recording went."""
+    colour = "green" if result.exit_code == 0 else "red"
+    sim = f", {result.sim_time_s:.1f} s simulated" if result.sim_time_s is not None else ""
+    console.print(f"[{colour}]run ended[/{colour}]: {escape(result.reason)} ({result.wall_time_s:.1f} s wall{sim}).")
+    if result.topic_counts:
+        table = Table(show_header=True, header_style="bold", box=None)
+        table.add_column("topic")
+        table.add_column("messages", justify="right")
+        for topic, n in sorted(result.topic_counts.items()):
+            table.add_row(topic, str(n))
+        console.print(table)
+    if result.record_path is not None and result.record_path.exists():
+        console.print(f"recording: {result.record_path} ({result.record_path.stat().st_size / 1e6:.1f} MB); "
+                      f"node logs: {result.log_dir}")
+
+
+def check(profile: Path = typer.Argument(..., help="The profile TOML to validate.")) -> None:
+    """Validate a profile (files, keys, plugins, parameters, world) without running anything."""
+    prof = load_profile(profile)
+    world = prof.world()
+    nodes = ", ".join(f"{n.name} ({n.plugin})" for n in prof.nodes.values())
+    where = f"; world {world.name} {world.width_um:g} x {world.height_um:g} um" if world is not None else ""
+    console.print(f"[green]ok[/green]: {profile} — rig {prof.rig}, clock {prof.clock['mode']}, nodes {nodes}{where}.")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(up)
+    app.command()(check)

@@ -1,0 +1,114 @@
+"""``swarmbus world list`` and ``swarmbus world show W``: the registered worlds, and a world drawn to PNG."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import cv2
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from swarmbus.errors import SwarmbusError
+from swarmbus.world import World, load_world_image, load_world_toml
+
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
+
+
+def open_world(spec: str, image_um_per_px: float | None = None, walls: str = "dark") -> World:
+    """A world from a registered name, a TOML file or a maze image (which needs its scale)."""
+    from swarmbus.registry import registry, unknown_name_message
+
+    path = Path(spec)
+    if path.suffix.lower() == ".toml":
+        return load_world_toml(path)
+    if path.suffix.lower() in IMAGE_SUFFIXES:
+        if image_um_per_px is None:
+            raise SwarmbusError(f"{path}: an image world needs its scale; pass --image-um-per-px "
+                                f"(micrometres per pixel of the image).")
+        return load_world_image(path, image_um_per_px, walls)
+    worlds = registry().worlds
+    if spec not in worlds:
+        raise SwarmbusError(unknown_name_message("world", spec, sorted(worlds))
+                            + " A file ends in .toml or an image suffix (.png, .jpg, ...).")
+    return worlds[spec]()
+
+
+def draw_world(world: World, um_per_px: float = 5.0, clearance: bool = False, buffer_um: float = 0.0,
+               scale_bar_um: float = 500.0) -> np.ndarray:
+    """A BGR picture of the world: free space white (or shaded by clearance), walls dark, the start green.
+
+    ``buffer_um`` > 0 tints the free space closer than that to a wall (a planner's collision buffer).
+    """
+    r = world.raster(um_per_px)
+    occ = r.occupancy == 1
+    img = np.full((*occ.shape, 3), 255, np.uint8)
+    if clearance:
+        top = float(r.clearance_um.max()) or 1.0
+        shade = cv2.applyColorMap((255 * r.clearance_um / top).astype(np.uint8), cv2.COLORMAP_BONE)
+        img = cv2.addWeighted(img, 0.35, shade, 0.65, 0)
+    if buffer_um > 0:
+        near = (~occ) & (r.clearance_um < buffer_um)
+        img[near] = (0.6 * img[near] + 0.4 * np.array([230, 160, 60])).astype(np.uint8)  # blue tint
+    img[occ] = (60, 60, 60)
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        col, row = r.to_px(np.array([x, y]))
+        return int(round(col)), int(round(row))
+
+    dot = max(3, int(round(40.0 / um_per_px)))
+    for t in world.targets_um:
+        cv2.circle(img, px(*t), max(3, int(round(104.0 / um_per_px))), (40, 40, 200), 2, cv2.LINE_AA)
+    if world.start_um is not None:
+        cv2.circle(img, px(*world.start_um), dot, (40, 170, 40), -1, cv2.LINE_AA)
+    if scale_bar_um > 0:
+        rows, cols = occ.shape
+        length = int(round(scale_bar_um / um_per_px))
+        if length < cols // 2:
+            x0, y0 = cols - length - 12, rows - 14
+            cv2.rectangle(img, (x0 - 4, y0 - 18), (x0 + length + 4, y0 + 8), (255, 255, 255), -1)
+            cv2.line(img, (x0, y0), (x0 + length, y0), (0, 0, 0), 3)
+            cv2.putText(img, f"{scale_bar_um:g} um", (x0, y0 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+    return img
+
+
+def register(app: typer.Typer) -> None:
+    world_app = typer.Typer(no_args_is_help=True, help="Inspect worlds (micromazes): list them, draw one to PNG.")
+    app.add_typer(world_app, name="world")
+
+    @world_app.command("list")
+    def list_worlds() -> None:
+        """List the registered worlds with their size, wall count and start."""
+        from swarmbus.registry import registry
+
+        table = Table("world", "size (um)", "walls", "start (um)", "widest free disc (um)")
+        for name, factory in sorted(registry().worlds.items()):
+            w = factory()
+            start = "-" if w.start_um is None else f"{w.start_um[0]:g}, {w.start_um[1]:g}"
+            widest = 2 * float(w.raster(10.0).clearance_um.max())
+            table.add_row(name, f"{w.width_um:g} x {w.height_um:g}", str(len(w.walls)), start, f"{widest:.0f}")
+        Console().print(table)
+
+    @world_app.command("show")
+    def show(world: Annotated[str, typer.Argument(help="A registered world name, a TOML file or a maze image.")],
+             out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write; default <world>.png.")] = None,
+             um_per_px: Annotated[float, typer.Option("--um-per-px", help="Scale of the picture (um/px).")] = 5.0,
+             clearance: Annotated[bool, typer.Option("--clearance", help="Shade free space by clearance.")] = False,
+             buffer_um: Annotated[float, typer.Option("--buffer-um", help="Tint free space this near a wall.")] = 0.0,
+             image_um_per_px: Annotated[float | None, typer.Option(
+                 "--image-um-per-px", help="Scale of an image world (um per image pixel).")] = None,
+             walls: Annotated[str, typer.Option("--walls", help="Walls of an image world: dark or light.")] = "dark",
+             ) -> None:
+        """Draw a world (walls, start, optionally its clearance field) to a PNG."""
+        if not um_per_px > 0:
+            raise SwarmbusError(f"--um-per-px must be positive, not {um_per_px}.")
+        w = open_world(world, image_um_per_px, walls)
+        target = out or Path(f"{w.name}.png")
+        img = draw_world(w, um_per_px, clearance, buffer_um)
+        if not cv2.imwrite(str(target), img):
+            raise SwarmbusError(f"{target}: could not write the PNG (does the folder exist?).")
+        typer.echo(f"{target}: {w.name}, {w.width_um:g} x {w.height_um:g} um, {len(w.walls)} walls, "
+                   f"{img.shape[1]} x {img.shape[0]} px at {um_per_px:g} um/px")

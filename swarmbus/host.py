@@ -1,0 +1,417 @@
+"""The host: runs one machine's share of a profile, each node in its own process, and supervises them.
+
+It opens the host's hub session, starts the recorder and the nodes, waits until every node is ready, drives
+the sim clock or lets the nodes run on the wall clock, applies the crash policy, and on stop (duration over,
+a node's request, Ctrl-C or SIGTERM) ends every node within two seconds and finalises the recording.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import IO, Any
+
+from rich.console import Console
+from rich.markup import escape
+
+from swarmbus import __version__
+from swarmbus.bus import Bus, check_port_free, data_key, hub_settings, local_endpoint, open_session, sys_key
+from swarmbus.clock import Participant, SimClock
+from swarmbus.errors import SwarmbusError
+from swarmbus.profile import NodeSpec, Profile
+from swarmbus.recording import git_revision
+from swarmbus.registry import registry
+
+STOP_GRACE_S = 1.2
+READY_TIMEOUT_S = 60.0
+
+
+@dataclass
+class NodeProcess:
+    """One node's process and what the host knows of it."""
+
+    spec: NodeSpec
+    runtime_spec: dict[str, Any]
+    log_path: Path
+    proc: subprocess.Popen[bytes] | None = None
+    state: str = "starting"
+    restarts: int = 0
+    restart_at: float | None = None
+    ready: threading.Event = field(default_factory=threading.Event)
+    crash_traceback: str = ""
+    msg_times: deque[float] = field(default_factory=lambda: deque(maxlen=400))
+    last_msg: float | None = None
+    log_file: IO[bytes] | None = None
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def rate_hz(self, now: float) -> float:
+        recent = [t for t in self.msg_times if now - t <= 2.0]
+        return len(recent) / 2.0
+
+
+@dataclass
+class RunResult:
+    """What a run did: why it stopped, where it recorded, what each topic carried."""
+
+    exit_code: int
+    reason: str
+    record_path: Path | None
+    topic_counts: dict[str, int]
+    sim_time_s: float | None
+    wall_time_s: float
+    log_dir: Path
+    failures: list[str] = field(default_factory=list)
+
+
+class Host:
+    """Runs and supervises the nodes of one host of a profile."""
+
+    def __init__(self, profile: Profile, host: str | None = None, duration_s: float | None = None,
+                 record: str | Path | None = None, debug: bool = False, console: Console | None = None,
+                 port: int | None = None, live: bool | None = None, extra_metadata: dict[str, Any] | None = None) -> None:
+        self.profile = profile
+        self.host = host
+        self.debug = debug
+        self.console = console or Console(stderr=True)
+        self.live = self.console.is_terminal if live is None else live
+        self.clock_cfg = profile.clock
+        self.duration_s = duration_s if duration_s is not None else self.clock_cfg.get("duration_s")
+        self.nodes: dict[str, NodeProcess] = {}
+        self.stop_reason: str | None = None
+        self.failures: list[str] = []
+        self.topic_counts: Counter[str] = Counter()
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.extra_metadata = extra_metadata or {}
+        self._select_nodes()
+        self.settings = self._hub_settings(port)
+        self.record_path = self._record_path(record)
+        stem = self.record_path.with_suffix("") if self.record_path else Path("runs") / self._run_name()
+        self.log_dir = Path(f"{stem}.logs")
+
+    # --- set-up -------------------------------------------------------------------------------------------
+    def _select_nodes(self) -> None:
+        hosts = self.profile.data.get("hosts", {})
+        if self.host is not None and hosts and self.host not in hosts:
+            raise SwarmbusError(f"{self.profile.path}: --host {self.host!r} is not defined; defined hosts: "
+                                f"{', '.join(sorted(hosts))}.")
+        names = {n.host for n in self.profile.nodes.values()}
+        if self.host is None and len(names - {"local"}) > 1:
+            self.specs = self.profile.nodes_on(None)
+        else:
+            self.specs = self.profile.nodes_on(self.host) if self.host else self.profile.nodes_on(None)
+        if not self.specs:
+            raise SwarmbusError(f"{self.profile.path}: no node runs on host {self.host!r}; nodes name their host "
+                                f"with host = \"...\" in [nodes.NAME].")
+
+    def _hub_settings(self, port: int | None) -> dict[str, Any]:
+        host_table = self.profile.data.get("hosts", {}).get(self.host or "", {})
+        settings = hub_settings(self.profile.data.get("zenoh", {}), host_table.get("zenoh"))
+        if port is not None:
+            eps = [e for e in settings["listen"]["endpoints"] if not e.startswith("tcp/127.0.0.1:")]
+            settings["listen"]["endpoints"] = [f"tcp/127.0.0.1:{port}", *eps]
+        return settings
+
+    def _run_name(self) -> str:
+        return f"{self.profile.rig}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+    def _record_path(self, record: str | Path | None) -> Path | None:
+        table = self.profile.data.get("record", {})
+        if record is None and not table.get("enabled", True):
+            return None
+        if record is not None:
+            return Path(record)
+        template = table.get("path", "runs/{rig}-{time}.mcap")
+        path = Path(template.format(rig=self.profile.rig, time=datetime.now().strftime("%Y%m%d-%H%M%S"),
+                                    seed=self.profile.seed, host=self.host or "local"))
+        return path if path.is_absolute() else Path.cwd() / path
+
+    def metadata(self) -> dict[str, dict[str, Any]]:
+        """The MCAP metadata that makes a run explain itself."""
+        reg = registry()
+        used = sorted({n.plugin for n in self.specs})
+        plugins = {name: f"{reg.plugins[name].distribution} {reg.plugins[name].version}" for name in used}
+        profile = {k: v for k, v in self.profile.data.items() if not k.startswith("_")}
+        return {
+            "profile": {"path": str(self.profile.path), "resolved": json.dumps(profile, sort_keys=True)},
+            "run": {"swarmbus": __version__, "git": git_revision(), "seed": str(self.profile.seed),
+                    "rig": self.profile.rig, "host": self.host or "local", "clock": self.clock_cfg["mode"],
+                    "started": datetime.now().astimezone().isoformat(), "python": sys.version.split()[0],
+                    **{k: str(v) for k, v in self.extra_metadata.items()}},
+            "plugins": plugins,
+        }
+
+    def _runtime_spec(self, spec: NodeSpec, hub: str) -> dict[str, Any]:
+        world = self.profile.data.get("world")
+        return {"name": spec.name, "plugin": spec.plugin, "params": spec.params, "rate_hz": spec.rate_hz,
+                "rig": self.profile.rig, "seed": self.profile.seed, "clock": self.clock_cfg, "hub": hub,
+                "world": world, "world_dir": self.profile.data.get("_world_dir", str(self.profile.base_dir)),
+                "debug": self.debug}
+
+    # --- process management -------------------------------------------------------------------------------
+    def _spawn(self, np_: NodeProcess) -> None:
+        np_.log_path.parent.mkdir(parents=True, exist_ok=True)
+        if np_.log_file is None:
+            np_.log_file = open(np_.log_path, "ab")  # noqa: SIM115 - closed at the end of the run
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "NB_LEAK_WARNINGS": "0"}
+        np_.proc = subprocess.Popen([sys.executable, "-m", "swarmbus.node"], stdin=subprocess.PIPE,
+                                    stdout=np_.log_file, stderr=np_.log_file, env=env, start_new_session=True)
+        assert np_.proc.stdin is not None
+        np_.proc.stdin.write(json.dumps(np_.runtime_spec).encode())
+        np_.proc.stdin.close()
+        np_.state = "starting"
+        np_.ready.clear()
+
+    def _log_tail(self, np_: NodeProcess, lines: int = 40) -> str:
+        try:
+            return "\n".join(np_.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+    def _on_ready(self, sample: Any) -> None:
+        hello = json.loads(sample.payload.to_bytes())
+        np_ = self.nodes.get(hello["node"])
+        if np_ is None or np_.ready.is_set():
+            return
+        if self.clock is not None and not np_.runtime_spec.get("raw"):
+            self.clock.participants[np_.spec.name] = Participant(tuple(hello["inputs"]), float(hello["rate_hz"]))
+        np_.ready.set()
+        np_.state = "running"
+        if self._started:
+            self._go([np_.spec.name])
+
+    def _go(self, names: list[str]) -> None:
+        self.bus.put(sys_key(self.profile.rig, "go"), json.dumps({"nodes": names}).encode())
+
+    def _on_crash(self, sample: Any) -> None:
+        info = json.loads(sample.payload.to_bytes())
+        np_ = self.nodes.get(info["node"])
+        if np_ is not None:
+            np_.crash_traceback = info["traceback"]
+
+    def _on_stop_request(self, sample: Any) -> None:
+        info = json.loads(sample.payload.to_bytes())
+        self.request_stop(f"{info['node']}: {info['reason']}")
+
+    def _on_data(self, sample: Any) -> None:
+        topic = str(sample.key_expr).removeprefix(f"swarmbus/{self.profile.rig}/")
+        now = time.monotonic()
+        with self._lock:
+            self.topic_counts[topic] += 1
+        att = sample.attachment
+        if att is not None:
+            np_ = self.nodes.get(att.to_bytes().split(b":", 1)[0].decode(errors="replace"))
+            if np_ is not None:
+                np_.msg_times.append(now)
+                np_.last_msg = now
+
+    def request_stop(self, reason: str) -> None:
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def _supervise(self) -> None:
+        """Notice crashed nodes and apply the profile's policy."""
+        policy = self.profile.policy
+        for np_ in self.nodes.values():
+            if np_.state == "restarting" and np_.restart_at is not None and time.monotonic() >= np_.restart_at:
+                np_.restart_at = None
+                self._spawn(np_)
+                continue
+            if np_.state not in ("running", "starting") or np_.proc is None or np_.proc.poll() is None:
+                continue
+            code = np_.proc.returncode
+            tb = np_.crash_traceback or self._log_tail(np_)
+            if self.clock is not None:
+                self.clock.participants.pop(np_.spec.name, None)
+            np_.state = "crashed"
+            what = f"node {np_.spec.name!r} (plugin {np_.spec.plugin}) crashed with exit code {code}"
+            self.console.print(f"[red]{escape(what)}[/red]:\n{escape(_indent(tb))}")
+            np_.crash_traceback = ""
+            if policy["on_crash"] == "restart" and np_.restarts < int(policy["max_restarts"]):
+                delay = float(policy["backoff_s"]) * 2 ** np_.restarts
+                np_.restarts += 1
+                np_.state = "restarting"
+                np_.restart_at = time.monotonic() + delay
+                self.console.print(f"[yellow]restarting {np_.spec.name!r} in {delay:.1f} s "
+                                   f"(restart {np_.restarts} of {policy['max_restarts']})[/yellow]")
+            else:
+                self.failures.append(what)
+                self.request_stop(f"{what}; policy on_crash = {policy['on_crash']!r}")
+
+    # --- the run ------------------------------------------------------------------------------------------
+    def run(self) -> RunResult:
+        t0 = time.monotonic()
+        for ep in self.settings.get("listen", {}).get("endpoints", []):
+            check_port_free(ep, f"{self.profile.path}: [zenoh] listen.endpoints")
+        hub = local_endpoint(self.settings)
+        session = open_session(self.settings, where=f"{self.profile.path}: [zenoh]")
+        self.bus = Bus(session, self.profile.rig)
+        self.clock: SimClock | None = None
+        self._started = False
+        if self.clock_cfg["mode"] == "sim":
+            self.clock = SimClock(self.bus, float(self.clock_cfg["step_s"]), float(self.clock_cfg["node_timeout_s"]))
+        rig = self.profile.rig
+        self.bus.subscribe(sys_key(rig, "ready"), self._on_ready)
+        self.bus.subscribe(sys_key(rig, "crash"), self._on_crash)
+        self.bus.subscribe(sys_key(rig, "stop"), self._on_stop_request)
+        self.bus.subscribe(data_key(rig, "**"), self._on_data)
+        previous = {s: signal.signal(s, lambda *_: self.request_stop("interrupted")) for s in (signal.SIGINT, signal.SIGTERM)}
+        exit_code = 0
+        try:
+            self._create_nodes(hub)
+            for np_ in self.nodes.values():
+                self._spawn(np_)
+            self._wait_ready()
+            self._started = True
+            self._go([n for n, p in self.nodes.items() if p.ready.is_set()])
+            if self.clock is not None:
+                self._run_sim()
+            else:
+                self._run_wall()
+        except SwarmbusError as exc:
+            self.failures.append(str(exc))
+            self.request_stop(str(exc))
+        finally:
+            self._shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+            self.bus.close()
+            session.close()
+        if self.failures:
+            exit_code = 1
+        elif self.stop_reason == "interrupted":
+            exit_code = 130
+        sim_t = self.clock.step * self.clock.step_s if self.clock else None
+        return RunResult(exit_code, self.stop_reason or "finished", self.record_path, dict(self.topic_counts),
+                         sim_t, time.monotonic() - t0, self.log_dir, self.failures)
+
+    def _create_nodes(self, hub: str) -> None:
+        if self.record_path is not None:
+            table = self.profile.data.get("record", {})
+            params = {"path": str(self.record_path), "metadata": self.metadata(),
+                      **{k: table[k] for k in ("chunk_size", "compression") if k in table}}
+            spec = NodeSpec("recorder", "mcap", params, 0.0, self.host or "local")
+            rs = self._runtime_spec(spec, hub)
+            rs["raw"] = True
+            self.nodes["recorder"] = NodeProcess(spec, rs, self.log_dir / "recorder.log")
+        for spec in self.specs:
+            self.nodes[spec.name] = NodeProcess(spec, self._runtime_spec(spec, hub), self.log_dir / f"{spec.name}.log")
+
+    def _wait_ready(self) -> None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not all(n.ready.is_set() for n in self.nodes.values()):
+            if self._stop.is_set():
+                raise SwarmbusError(self.stop_reason or "stopped before start")
+            for np_ in self.nodes.values():
+                if not np_.ready.is_set() and np_.proc is not None and np_.proc.poll() is not None:
+                    raise SwarmbusError(self._start_failure(np_))
+            if time.monotonic() > deadline:
+                late = ", ".join(n for n, p in self.nodes.items() if not p.ready.is_set())
+                raise SwarmbusError(f"node(s) {late} did not become ready within {READY_TIMEOUT_S:g} s; "
+                                    f"see their logs in {self.log_dir}.")
+            time.sleep(0.01)
+
+    def _start_failure(self, np_: NodeProcess) -> str:
+        tb = (np_.crash_traceback or self._log_tail(np_)).strip().splitlines()
+        last = tb[-1] if tb else "no output"
+        detail = f"\n{_indent(chr(10).join(tb))}" if self.debug else f" Full traceback in {np_.log_path}."
+        return (f"node {np_.spec.name!r} (plugin {np_.spec.plugin}) failed at start: {last}.{detail}")
+
+    def _run_sim(self) -> None:
+        assert self.clock is not None
+        progress = None
+        if self.live:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            progress = Progress(TextColumn("[bold]sim[/bold] {task.fields[t]:>8.1f} s"), BarColumn(),
+                                TimeElapsedColumn(), console=self.console, transient=True)
+            task = progress.add_task("sim", total=self.duration_s or None, t=0.0)
+            progress.start()
+        last_supervise = 0.0
+
+        def on_step(t: float) -> None:
+            nonlocal last_supervise
+            if progress is not None and int(t * 10) % 5 == 0:
+                progress.update(task, completed=t, t=t)
+            if time.monotonic() - last_supervise > 0.1:
+                last_supervise = time.monotonic()
+                self._supervise()
+
+        try:
+            self.clock.run(self.duration_s, self._stop.is_set,
+                           lambda n: self.nodes[n].alive or self.nodes[n].state == "restarting", on_step)
+        finally:
+            if progress is not None:
+                progress.stop()
+        if self.stop_reason is None:
+            self.stop_reason = f"duration of {self.duration_s:g} s simulated"
+
+    def _run_wall(self) -> None:
+        from swarmbus.status import live_table
+
+        t_end = time.monotonic() + self.duration_s if self.duration_s else None
+        live = None
+        if self.live:
+            from rich.live import Live
+
+            live = Live(live_table(self), console=self.console, refresh_per_second=4, transient=True)
+            live.start()
+        try:
+            while not self._stop.wait(0.05):
+                self._supervise()
+                if live is not None:
+                    live.update(live_table(self))
+                if t_end is not None and time.monotonic() >= t_end:
+                    self.stop_reason = f"duration of {self.duration_s:g} s elapsed"
+                    break
+        finally:
+            if live is not None:
+                live.stop()
+
+    def _shutdown(self) -> None:
+        """End every node within the grace time: ask, then SIGTERM, then SIGKILL; the recorder last."""
+        with self._lock:
+            expect = dict(self.topic_counts)
+        if self.clock is not None:
+            expect = {t: max(n, expect.get(t, 0)) for t, n in self.clock.sent.items()}
+        self.bus.put(sys_key(self.profile.rig, "end"), json.dumps({"expect": expect}).encode())
+        others = [p for n, p in self.nodes.items() if n != "recorder"]
+        recorder = [p for n, p in self.nodes.items() if n == "recorder"]
+        for group, grace in ((others, STOP_GRACE_S * 0.5), (recorder, STOP_GRACE_S * 0.5)):
+            _wait_exit(group, grace)
+            for np_ in group:
+                if np_.alive:
+                    np_.proc.send_signal(signal.SIGTERM)  # type: ignore[union-attr]
+            _wait_exit(group, 0.5)
+            for np_ in group:
+                if np_.alive:
+                    np_.proc.kill()  # type: ignore[union-attr]
+                    np_.proc.wait()  # type: ignore[union-attr]
+        for np_ in self.nodes.values():
+            if np_.state in ("running", "starting"):
+                np_.state = "stopped"
+            if np_.log_file is not None:
+                np_.log_file.close()
+
+
+def _wait_exit(group: list[NodeProcess], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while any(p.alive for p in group) and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def _indent(text: str) -> str:
+    return "\n".join("    " + line for line in text.splitlines())

@@ -1,0 +1,294 @@
+"""The node process: one plugin instance on its own Zenoh session, driven by the wall or the sim clock.
+
+The host starts ``python -m swarmbus.node`` with the node's resolved spec as JSON on stdin. The node
+subscribes its input topics, announces itself on ``@sys/ready`` and then either runs at its rate in real
+time (``wall``) or answers the host's clock ticks (``sim``): at each tick it is due, it waits until it holds
+every message the tick says was sent on its inputs, hands them to the plugin in a fixed order, calls
+``on_tick`` when its rate is due, and reports what it published.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import logging
+import os
+import queue
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from swarmbus.bus import Bus, data_key, node_settings, open_session, sys_key
+from swarmbus.messages import TOPICS, decoder_for, encode
+from swarmbus.profile import build_params
+from swarmbus.registry import registry
+
+
+class NodeStopped(Exception):
+    """Raised inside the node loop when the host asks the node to stop."""
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to send SIGTERM to this process when its host dies, even by SIGKILL."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def rate_due(step: int, step_s: float, rate_hz: float) -> bool:
+    """Whether a node of ``rate_hz`` ticks at clock step ``step`` (always at step 0; never at rate 0)."""
+    if rate_hz <= 0:
+        return False
+    if step == 0:
+        return True
+    eps = 1e-9
+    return int(step * step_s * rate_hz + eps) > int((step - 1) * step_s * rate_hz + eps)
+
+
+class NodeRuntime:
+    """Implements :class:`swarmbus.plugin.Node` for one plugin instance over the bus."""
+
+    def __init__(self, spec: dict[str, Any]) -> None:
+        self.spec = spec
+        self.name: str = spec["name"]
+        self.rig: str = spec["rig"]
+        self.seed: int = int(spec.get("seed", 0))
+        self.clock_mode: str = spec["clock"]["mode"]
+        self.log = logging.getLogger(f"swarmbus.{self.name}")
+        self._now_ns = 0
+        self._seq = 0
+        self._world: Any = None
+        self._published: Counter[str] = Counter()
+        self._queue: queue.Queue[tuple[str, Any, int]] = queue.Queue()
+        self._stop = threading.Event()
+        self._end_expect: dict[str, int] = {}
+        info = registry().plugin(spec["plugin"])
+        self.cls = info.cls
+        self.params = build_params(self.cls, spec.get("params", {}), where=f"nodes.{self.name}.params")
+        rate = spec.get("rate_hz")
+        self.rate_hz = float(self.cls.default_rate_hz if rate is None else rate)
+        self.inputs: tuple[str, ...] = tuple(spec.get("inputs") or self.cls.inputs)
+        topics = {**TOPICS, **registry().topics}
+        self._decoders = {t: decoder_for(topics.get(t)) for t in self.inputs}
+        self.bus: Bus | None = None
+        self.plugin: Any = None
+
+    # --- the Node protocol offered to plugins -------------------------------------------------------------
+    @property
+    def world(self) -> Any:
+        if self._world is None and self.spec.get("world"):
+            from swarmbus.world import resolve_world
+
+            self._world = resolve_world(self.spec["world"], Path(self.spec.get("world_dir", ".")))
+        return self._world
+
+    def now_ns(self) -> int:
+        return self._now_ns if self.clock_mode == "sim" else time.time_ns()
+
+    def publish(self, topic: str, msg: Any, parents: Sequence[Any] = ()) -> None:
+        self._seq += 1
+        if isinstance(msg, msgspec.Struct) and hasattr(msg, "source"):
+            msg.source = self.name
+            msg.seq = self._seq
+            msg.parents = [f"{p.source}/{p.seq}" for p in parents if getattr(p, "source", "")]
+            if self.clock_mode == "wall":
+                msg.wall_ns = time.time_ns()
+        assert self.bus is not None
+        self.bus.put(data_key(self.rig, topic), encode(msg), attachment=f"{self.name}:{self._seq}".encode())
+        self._published[topic] += 1
+
+    def request_stop(self, reason: str) -> None:
+        assert self.bus is not None
+        self.bus.put(sys_key(self.rig, "stop"), json.dumps({"node": self.name, "reason": reason}).encode())
+
+    # --- running ------------------------------------------------------------------------------------------
+    def run(self) -> int:
+        session = open_session(node_settings(self.spec["hub"]), where=f"node {self.name}")
+        try:
+            self.bus = Bus(session, self.rig)
+            for topic in ("**",) if self.cls.wants_raw else self.inputs:
+                self.bus.subscribe(data_key(self.rig, topic), self._on_data)
+            self.bus.subscribe(sys_key(self.rig, "tick"), lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
+            self.bus.subscribe(sys_key(self.rig, "end"), self._on_end)
+            self.bus.subscribe(sys_key(self.rig, "go"), self._on_go)
+            self.plugin = self.cls(self.params, self)
+            try:
+                self.plugin.start()
+                self._announce()
+                if self.cls.wants_raw:
+                    self._run_raw()
+                elif self.clock_mode == "sim":
+                    self._run_sim()
+                else:
+                    self._run_wall()
+            finally:
+                self.plugin.close()
+            return 0
+        except NodeStopped:
+            return 0
+        except Exception:
+            tb = traceback.format_exc()
+            sys.stderr.write(tb)
+            sys.stderr.flush()
+            if self.bus is not None:
+                self.bus.put(sys_key(self.rig, "crash"), json.dumps({"node": self.name, "traceback": tb}).encode())
+                time.sleep(0.05)
+            return 1
+        finally:
+            if self.bus is not None:
+                self.bus.close()
+            session.close()
+
+    def _on_data(self, sample: Any) -> None:
+        topic = str(sample.key_expr).removeprefix(f"swarmbus/{self.rig}/")
+        self._queue.put((topic, sample.payload.to_bytes(), time.time_ns()))
+
+    def _on_go(self, sample: Any) -> None:
+        if self.name in json.loads(sample.payload.to_bytes()).get("nodes", ()):
+            self._queue.put(("@go", None, 0))
+
+    def _on_end(self, sample: Any) -> None:
+        try:
+            self._end_expect = json.loads(sample.payload.to_bytes()).get("expect", {})
+        finally:
+            self._stop.set()
+
+    def _announce(self) -> None:
+        """Say ready until the host answers ``go``; data that arrives meanwhile is kept for later."""
+        assert self.bus is not None
+        hello = json.dumps({"node": self.name, "inputs": list(self.inputs), "rate_hz": self.rate_hz,
+                            "pid": os.getpid()}).encode()
+        held: list[tuple[str, Any, int]] = []
+        while not self._stop.is_set():
+            self.bus.put(sys_key(self.rig, "ready"), hello)
+            deadline = time.monotonic() + 0.1
+            while (left := deadline - time.monotonic()) > 0:
+                try:
+                    item = self._queue.get(timeout=left)
+                except queue.Empty:
+                    break
+                if item[0] == "@go":
+                    for it in held:
+                        self._queue.put(it)
+                    return
+                held.append(item)
+        raise NodeStopped
+
+    def _decode(self, topic: str, payload: bytes) -> Any:
+        return self._decoders[topic].decode(payload)
+
+    def _run_wall(self) -> None:
+        period = 1.0 / self.rate_hz if self.rate_hz > 0 else None
+        next_tick = time.monotonic()
+        while not self._stop.is_set():
+            timeout = 0.1 if period is None else max(0.0, next_tick - time.monotonic())
+            try:
+                topic, payload, _ = self._queue.get(timeout=min(timeout, 0.1))
+                if not topic.startswith("@"):
+                    self.plugin.on_message(topic, self._decode(topic, payload))
+            except queue.Empty:
+                pass
+            if period is not None and time.monotonic() >= next_tick:
+                self.plugin.on_tick(time.time_ns())
+                next_tick += period
+                if next_tick < time.monotonic():  # fell behind: skip missed ticks rather than bursting
+                    next_tick = time.monotonic() + period
+
+    def _run_raw(self) -> None:
+        """Hand every data message to the plugin; at the end, drain until all that was sent has arrived."""
+        received: Counter[str] = Counter()
+        deadline: float | None = None
+        while True:
+            if self._stop.is_set():
+                deadline = deadline or time.monotonic() + 2.0
+                if all(received[t] >= n for t, n in self._end_expect.items()) or time.monotonic() > deadline:
+                    if self._queue.empty():
+                        return
+            try:
+                topic, payload, receipt_ns = self._queue.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if not topic.startswith("@"):
+                self.plugin.on_raw(topic, payload, receipt_ns)
+                received[topic] += 1
+
+    def _run_sim(self) -> None:
+        pending: list[tuple[str, bytes]] = []
+        received: Counter[str] = Counter()
+        timeout_s = float(self.spec["clock"].get("node_timeout_s", 30.0))
+        while not self._stop.is_set():
+            try:
+                topic, payload, _ = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if topic != "@tick":
+                if not topic.startswith("@"):
+                    pending.append((topic, payload))
+                    received[topic] += 1
+                continue
+            tick = json.loads(payload)
+            if self.name not in tick["due"]:
+                continue
+            expect = tick["expect"]
+            deadline = time.monotonic() + timeout_s
+            while any(received[t] < expect.get(t, 0) for t in self.inputs):
+                left = deadline - time.monotonic()
+                if left <= 0 or self._stop.is_set():
+                    missing = {t: expect.get(t, 0) - received[t] for t in self.inputs if received[t] < expect.get(t, 0)}
+                    raise RuntimeError(f"node {self.name}: messages sent at step {tick['step']} never arrived: {missing}")
+                try:
+                    topic, payload, _ = self._queue.get(timeout=min(left, 0.1))
+                except queue.Empty:
+                    continue
+                if not topic.startswith("@"):
+                    pending.append((topic, payload))
+                    received[topic] += 1
+            self._now_ns = int(tick["now_ns"])
+            self._published = Counter()
+            msgs = [(topic, self._decode(topic, p)) for topic, p in pending]
+            pending = []
+            msgs.sort(key=lambda tm: (getattr(tm[1], "stamp_ns", 0), tm[0], getattr(tm[1], "source", ""),
+                                      getattr(tm[1], "seq", 0)))
+            for topic, msg in msgs:
+                self.plugin.on_message(topic, msg)
+            if self.name in tick.get("rate_due", ()):
+                self.plugin.on_tick(self._now_ns)
+            assert self.bus is not None
+            done = {"node": self.name, "step": tick["step"], "round": tick["round"], "published": self._published}
+            self.bus.put(sys_key(self.rig, "done"), json.dumps(done).encode())
+
+
+def main() -> None:
+    """Entry point of a node process: read the spec from stdin and run until stopped."""
+    _die_with_parent()
+    spec = json.loads(sys.stdin.read())
+    logging.basicConfig(level=logging.DEBUG if spec.get("debug") else logging.INFO,
+                        format=f"%(asctime)s {spec['name']} %(levelname)s %(message)s")
+    stop_requested = threading.Event()
+
+    def on_term(signum: int, frame: Any) -> None:
+        stop_requested.set()
+        raise NodeStopped
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the host, which stops the nodes in order
+    try:
+        runtime = NodeRuntime(spec)
+    except Exception:
+        sys.stderr.write(traceback.format_exc())
+        sys.exit(3)
+    sys.exit(runtime.run())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,192 @@
+"""Physical invariants of the virtual rig: walls hold, bounces keep speed, tracking stops targets, seeds repeat."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from swarmbus_plugins.simulator.physics import (
+    Drive,
+    Setup,
+    Simulation,
+    SwarmModel,
+    SwarmState,
+    TargetState,
+    Walls,
+    step_swarm,
+    step_target,
+    track,
+)
+
+from swarmbus.registry import registry
+from swarmbus.world import World, rect
+
+PX = 2.0  # physics raster scale of the default Setup
+commands = st.lists(st.tuples(st.floats(-math.pi, math.pi), st.floats(-1.6, 1.6), st.booleans(),
+                              st.integers(1, 80)), min_size=1, max_size=12)
+
+
+def world(name: str) -> World:
+    return registry().worlds[name]()
+
+
+@settings(max_examples=30, deadline=None)
+@given(name=st.sampled_from(["maze-default", "maze-hard", "maze-easy"]), cmds=commands,
+       seed=st.integers(0, 2**16), fast=st.booleans(), start=st.tuples(st.floats(0, 3000), st.floats(0, 3000)))
+def test_no_command_sequence_moves_the_swarm_through_a_wall(name, cmds, seed, fast, start):
+    """Whatever the commands, noise and speed, the swarm centre keeps its contact radius from every wall."""
+    w = world(name)
+    model = SwarmModel(v_max_um_s=400.0 if fast else 45.0, noise_um_sqrt_s=40.0 if fast else 2.0,
+                       drift_um_s=(30.0, -20.0) if fast else (0.0, 0.0))
+    sim = Simulation(w, model, Setup(start_um=start, n_targets=0), seed=seed)
+    r = model.contact_radius_um
+    for alpha, gamma, enabled, steps in cmds:
+        sim.set_drive(Drive(alpha, gamma, enabled))
+        for _ in range(steps):
+            sim.step()
+            d = float(w.distance_to_walls_um(np.array([sim.swarm.x_um, sim.swarm.y_um])))
+            assert d >= r - 1.5 * PX, (d, sim.swarm)
+
+
+def test_swarm_driven_into_a_wall_stops_slides_and_counts_one_collision():
+    w = World("wall", (2000.0, 2000.0), (rect(1000, 0, 1100, 2000),))
+    sim = Simulation(w, SwarmModel(noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0),
+                     Setup(start_um=(700.0, 1000.0), n_targets=0))
+    sim.set_drive(Drive(math.radians(30), 1.0, True))  # into the wall at 30 degrees: it slides upward
+    sim.advance(20 * 10**9)
+    s = sim.swarm
+    assert 1000 - 100 - 1.5 * PX <= s.x_um <= 900.0
+    assert 1000 + 200 < s.y_um < 1900 - 100  # slid along the wall
+    assert s.collisions == 1 and s.in_contact
+    sim.set_drive(Drive(math.pi, 1.0, True))  # away, then back again: a second collision
+    sim.advance(sim.time_ns + 5 * 10**9)
+    assert not sim.swarm.in_contact
+    sim.set_drive(Drive(0.0, 1.0, True))
+    sim.advance(sim.time_ns + 20 * 10**9)
+    assert sim.swarm.collisions == 2
+
+
+def test_speed_follows_pitch_up_to_gamma_m_and_degrades_past_it():
+    m = SwarmModel()
+    assert m.commanded_speed(0.0) == (0.0, 1.0)
+    assert m.commanded_speed(0.5)[0] == pytest.approx(22.5)
+    assert m.commanded_speed(1.0) == (pytest.approx(45.0), 1.0)
+    v, noise = m.commanded_speed(1.3)
+    assert v < 45.0 * 0.3 and noise > 2.0
+    assert m.commanded_speed(-0.5)[0] == pytest.approx(-22.5)
+    # the first-order lag: after tau the speed has covered 1 - 1/e of the step
+    s = SwarmState(1500.0, 1500.0)
+    walls = Walls(world("open"), PX)
+    for _ in range(50):
+        step_swarm(s, Drive(0.0, 1.0, True), replace(m, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0),
+                   walls, 0.01, (0.0, 0.0, 0.0))
+    assert s.speed_um_s == pytest.approx(45.0 * (1 - math.exp(-1.0)), rel=1e-6)
+
+
+def test_field_off_keeps_the_swarm_in_place_up_to_drift():
+    w = world("open")
+    sim = Simulation(w, SwarmModel(), Setup(n_targets=0), seed=1)
+    sim.advance(10 * 10**9)
+    assert (sim.swarm.x_um, sim.swarm.y_um) == (1500.0, 1500.0)
+    sim = Simulation(w, SwarmModel(drift_um_s=(3.0, 0.0)), Setup(n_targets=0), seed=1)
+    sim.advance(10 * 10**9)
+    assert sim.swarm.x_um == pytest.approx(1530.0) and sim.swarm.y_um == pytest.approx(1500.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(name=st.sampled_from(["maze-default", "maze-hard", "maze-easy", "open"]), seed=st.integers(0, 2**16))
+def test_a_bounce_keeps_the_target_speed(name, seed):
+    w = world(name)
+    sim = Simulation(w, setup=Setup(n_targets=3), seed=seed)
+    walls = sim.walls
+    turns = 0
+    for k in range(10000):  # 100 s, 1600 um: some target meets a wall or the border
+        before = [(t.vx_um_s, t.vy_um_s) for t in sim.targets]
+        for t in sim.targets:
+            step_target(t, walls, 0.01)
+        for t, (vx, vy) in zip(sim.targets, before, strict=True):
+            assert abs(math.hypot(t.vx_um_s, t.vy_um_s) - 16.0) < 1e-9
+            turns += (t.vx_um_s, t.vy_um_s) != (vx, vy)
+        if k % 20 == 0:
+            pts = np.array([(t.x_um, t.y_um) for t in sim.targets])
+            assert np.all(w.distance_to_walls_um(pts) >= 104.0 - 1.5 * PX)
+    assert turns >= 1
+
+
+def test_bounce_is_specular_off_a_flat_wall():
+    w = World("wall", (2000.0, 2000.0), (rect(1000, 0, 1100, 2000),))
+    t = TargetState(0, 800.0, 1000.0, 16.0 * math.cos(0.5), 16.0 * math.sin(0.5), 104.0)
+    walls = Walls(w, PX)
+    for _ in range(3000):
+        step_target(t, walls, 0.01)
+    assert t.vx_um_s == pytest.approx(-16.0 * math.cos(0.5), abs=1e-9)
+    assert t.vy_um_s == pytest.approx(16.0 * math.sin(0.5), abs=1e-9)
+
+
+@given(dx=st.floats(-300, 300), dy=st.floats(-300, 300))
+def test_tracking_deactivates_and_stops_a_target(dx, dy):
+    swarm = SwarmState(1000.0, 1000.0)
+    t = TargetState(7, 1000.0 + dx, 1000.0 + dy, 10.0, -5.0, 104.0)
+    hit = track(swarm, [t], 123)
+    inside = math.hypot(dx, dy) <= 104.0
+    assert (hit == [t]) == inside
+    assert t.active is not inside
+    if inside:
+        assert (t.vx_um_s, t.vy_um_s, t.tracked_ns) == (0.0, 0.0, 123)
+        x, y = t.x_um, t.y_um
+        step_target(t, Walls(world("open"), PX), 0.01)
+        assert (t.x_um, t.y_um) == (x, y)
+
+
+def test_swarm_driven_at_a_target_tracks_it_and_it_stays():
+    w = world("open")
+    sim = Simulation(w, setup=Setup(n_targets=1, target_speed_um_s=0.0), seed=4)
+    t = sim.targets[0]
+    sim.set_drive(Drive(math.atan2(t.y_um - sim.swarm.y_um, t.x_um - sim.swarm.x_um), 1.0, True))
+    hit = sim.advance(120 * 10**9)
+    assert hit == [t] and not t.active and sim.done
+    pos = (t.x_um, t.y_um)
+    sim.advance(sim.time_ns + 10**9)
+    assert (t.x_um, t.y_um) == pos
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31), cmds=commands)
+def test_the_same_seed_gives_the_same_trajectory(seed, cmds):
+    def run(s: int) -> list[tuple[float, ...]]:
+        sim = Simulation(world("maze-default"), seed=s)
+        out = [tuple((t.x_um, t.y_um) for t in sim.targets)]
+        for alpha, gamma, enabled, steps in cmds:
+            sim.set_drive(Drive(alpha, gamma, enabled))
+            for _ in range(steps):
+                sim.step()
+                out.append((sim.swarm.x_um, sim.swarm.y_um, sim.swarm.heading_rad,
+                            *(c for t in sim.targets for c in (t.x_um, t.y_um, t.vx_um_s))))
+        return out
+
+    assert run(seed) == run(seed)
+    assert run(seed)[0] != run(seed + 1)[0]  # the targets start elsewhere
+
+
+def test_random_target_starts_are_free_apart_and_away_from_the_swarm():
+    w = world("maze-hard")
+    for seed in range(5):
+        sim = Simulation(w, seed=seed)
+        pts = np.array([(t.x_um, t.y_um) for t in sim.targets])
+        assert len(pts) == 3
+        assert np.all(w.distance_to_walls_um(pts) >= 104.0)
+        assert np.all(np.hypot(pts[:, 0] - sim.swarm.x_um, pts[:, 1] - sim.swarm.y_um) >= 600.0)
+        d = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+        assert np.all(d[~np.eye(3, dtype=bool)] >= 208.0)
+        assert all(math.hypot(t.vx_um_s, t.vy_um_s) == pytest.approx(16.0) for t in sim.targets)
+
+
+def test_a_start_inside_a_wall_moves_to_the_nearest_free_place():
+    w = World("wall", (2000.0, 2000.0), (rect(1000, 0, 1100, 2000),))
+    sim = Simulation(w, setup=Setup(start_um=(1050.0, 1000.0), n_targets=0))
+    assert w.distance_to_walls_um(np.array([sim.swarm.x_um, sim.swarm.y_um])) >= 100.0 - 1.5 * PX
+    assert abs(sim.swarm.y_um - 1000.0) < 5.0
