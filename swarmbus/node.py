@@ -211,9 +211,9 @@ class NodeRuntime:
         while True:
             if self._stop.is_set():
                 deadline = deadline or time.monotonic() + 2.0
-                if all(received[t] >= n for t, n in self._end_expect.items()) or time.monotonic() > deadline:
-                    if self._queue.empty():
-                        return
+                drained = all(received[t] >= n for t, n in self._end_expect.items()) or time.monotonic() > deadline
+                if drained and self._queue.empty():
+                    return
             try:
                 topic, payload, receipt_ns = self._queue.get(timeout=0.05)
             except queue.Empty:
