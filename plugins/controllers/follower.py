@@ -1,0 +1,175 @@
+"""The path follower: path iteration (eq. 7), a control law on the cross-track error, direction and pitch.
+
+:class:`PathFollower` holds the only state a controller node keeps (current path and segment, the error's
+integral and derivative filter, the last stamp); it is driven by message stamps, never by wall time. The
+control law is pluggable (:class:`SlidingMode` or :class:`Pid`); everything around it is shared so that a
+comparison of the two differs in the law alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from swarmbus_plugins.controllers import geometry, laws
+
+
+@dataclass(frozen=True)
+class Shaping:
+    """The parameters shared by every law: path iteration, cases, saturations and the pitch law."""
+
+    lambda_um: float = 5.0
+    switch_on_pass: bool = True
+    e_far_um: float = 150.0
+    e_on_um: float = 1.0
+    c_d: float = 0.02
+    alpha_c_max_rad: float = math.pi / 2
+    c_v: float = 0.005
+    gamma_m_rad: float = 1.0
+    gamma_min_rad: float = 0.2
+    pitch_law: str = "slow_on_error"
+    integral_limit_um_s: float = 200.0
+    max_dt_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class Output:
+    """One command's worth of values."""
+
+    alpha_d_rad: float
+    gamma_v_rad: float
+    e_um: float
+    s: float
+    u: float
+    case: int
+    segment: int
+    enabled: bool
+
+
+class Law(Protocol):
+    """A control law on the cross-track error; ``integral`` is kept (with anti-windup) by the follower."""
+
+    def control(self, e: float, integral: float, derivative: float) -> tuple[float, float]:
+        """The control signal u and the surface value s (for PID: the weighted error it acts on)."""
+        ...
+
+
+@dataclass(frozen=True)
+class SlidingMode:
+    """The sliding-mode module of eq. 13 (``phi`` > 0: boundary layer sat(s/phi) instead of sgn)."""
+
+    c_m: float = 1.0
+    c_i: float = 0.2
+    eps: float = 5.0
+    k: float = 1.0
+    phi: float = 5.0
+
+    def control(self, e: float, integral: float, derivative: float) -> tuple[float, float]:
+        return laws.sm_control(e, integral, self.c_m, self.c_i, self.eps, self.k, self.phi)
+
+
+@dataclass(frozen=True)
+class Pid:
+    """The PID baseline; s reports kp*e + ki*integral + kd*e', the quantity the law drives to zero."""
+
+    kp: float = 1.0
+    ki: float = 0.1
+    kd: float = 0.5
+
+    def control(self, e: float, integral: float, derivative: float) -> tuple[float, float]:
+        u = laws.pid_control(e, integral, derivative, self.kp, self.ki, self.kd)
+        return u, -u
+
+
+class PathFollower:
+    """Follows a key-point path with a control law; feed it every swarm position with its stamp."""
+
+    def __init__(self, law: Law, shaping: Shaping, derivative_tau_s: float = 0.0) -> None:
+        self.law = law
+        self.shaping = shaping
+        self.derivative_tau_s = derivative_tau_s
+        self.points = np.zeros((0, 2))
+        self.segment = 0
+        self.integral = 0.0
+        self.derivative = 0.0
+        self._last_e: float | None = None
+        self._last_stamp_ns: int | None = None
+
+    @property
+    def has_path(self) -> bool:
+        return len(self.points) >= 2
+
+    @property
+    def finished(self) -> bool:
+        """True once the swarm has passed the end of the path's last segment."""
+        return self.has_path and self.segment >= len(self.points) - 1
+
+    def set_path(self, points_um: object, x: float | None = None, y: float | None = None) -> None:
+        """Take up a (new) path: the same points keep the segment; new ones are entered at the nearest segment.
+
+        The integral is kept (the law continues without a jump); the derivative memory restarts on the new
+        path's error so a changed geometry gives no derivative kick.
+        """
+        pts = geometry.as_points(points_um)
+        if len(pts) == len(self.points) and np.array_equal(pts, self.points):
+            return
+        self.points = pts
+        self._last_e = None
+        if len(pts) < 2:
+            self.segment = 0
+            return
+        self.segment = geometry.locate(pts, x, y) if x is not None and y is not None else 0
+
+    def clear(self) -> None:
+        """Forget the path and the law's memory (no path, swarm lost)."""
+        self.points = np.zeros((0, 2))
+        self.reset()
+
+    def reset(self) -> None:
+        self.segment = 0
+        self.integral = 0.0
+        self.derivative = 0.0
+        self._last_e = None
+        self._last_stamp_ns = None
+
+    def pause(self) -> None:
+        """The swarm is out of sight: keep path, segment and integral, but integrate nothing over the gap."""
+        self._last_e = None
+        self._last_stamp_ns = None
+
+    def idle(self, stamp_ns: int) -> Output:
+        """A disabled command (field off) that carries the follower's state."""
+        self._last_stamp_ns = stamp_ns
+        return Output(0.0, 0.0, 0.0, 0.0, 0.0, 0, self.segment, False)
+
+    def step(self, x: float, y: float, stamp_ns: int) -> Output:
+        """The command for the swarm at (x, y) um seen at ``stamp_ns``."""
+        sh = self.shaping
+        if not self.has_path:
+            return self.idle(stamp_ns)
+        last = len(self.points) - 1
+        self.segment = geometry.advance(self.points, self.segment, x, y, sh.lambda_um, sh.switch_on_pass)
+        if self.segment >= last:
+            return self.idle(stamp_ns)
+        err = geometry.segment_error(self.points[self.segment], self.points[self.segment + 1], x, y)
+        e = err.e_um
+        dt = 0.0
+        if self._last_stamp_ns is not None:
+            dt = min(max((stamp_ns - self._last_stamp_ns) * 1e-9, 0.0), sh.max_dt_s)
+        case = laws.classify(e, sh.e_far_um, sh.e_on_um)
+        if self._last_e is not None and dt > 0:
+            if case != laws.CASE_FAR:  # conditional integration: no winding up while the angle is saturated
+                lim = sh.integral_limit_um_s
+                self.integral = max(-lim, min(lim, self.integral + self._last_e * dt))
+            tau = self.derivative_tau_s
+            self.derivative = (tau * self.derivative + (e - self._last_e)) / (tau + dt)
+        elif self._last_e is None:
+            self.derivative = 0.0
+        self._last_e = e
+        self._last_stamp_ns = stamp_ns
+        u, s = self.law.control(e, self.integral, self.derivative)
+        alpha_c = laws.compensation(case, e, u, sh.c_d, sh.alpha_c_max_rad)
+        gamma = laws.pitch(case, u, sh.c_v, sh.gamma_m_rad, sh.gamma_min_rad, sh.pitch_law)
+        return Output(laws.wrap_angle(err.alpha_l_rad + alpha_c), gamma, e, s, u, case, self.segment, True)

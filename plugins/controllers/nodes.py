@@ -1,0 +1,183 @@
+"""The controller nodes ``sm`` and ``pid``: thin wrappers that turn swarm and path messages into commands."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+from swarmbus_plugins.controllers import geometry
+from swarmbus_plugins.controllers.follower import Law, PathFollower, Pid, Shaping, SlidingMode
+
+from swarmbus.messages import Command, Path, Swarm
+from swarmbus.plugin import Plugin, param
+
+_READING = """
+    Reading of the paper (Section II-C), where it is ambiguous:
+
+    - The desired position M_d is the foot of the perpendicular from the swarm centre M onto the current
+      segment P_m P_{m+1}, so e = M - M_d is the signed cross-track distance (um, positive left of the
+      segment's direction). Progress along the segment is not an error: it is the pitch law's job.
+    - The law's u is negative for a swarm left of the segment, and alpha_c = c_d * u turns it right (toward
+      the segment); Case I uses alpha_c = -sgn(e) * pi/2, i.e. perpendicular *toward* the segment.
+    - Case thresholds: Case I when |e| > e_far_um, Case III when |e| <= e_on_um, Case II between; in Case II
+      alpha_c is limited to +-alpha_c_max_rad (<= pi/2) so the swarm never turns backward along the path.
+    - Pitch (eqs. 20-21): the literal gamma_v = min(c_v * u, gamma_m) is negative for half the errors and zero
+      on the path, which would stop the swarm. ``pitch_law = "slow_on_error"`` (default) reads it as
+      gamma_v = min(gamma_m - c_v * |u|, gamma_m): full pitch on the path, slower where the error (and so |u|)
+      grows; ``"paper"`` uses min(c_v * |u|, gamma_m). Both are floored at gamma_min_rad so the swarm keeps
+      moving forward, and Case I uses gamma_m to return quickly.
+    - Segment switching is eq. 7 (within lambda_um of P_{m+1}); with switch_on_pass the swarm also moves on
+      once its projection has passed P_{m+1}, so a swarm that misses the small lambda disc does not turn back.
+      At the end of the last segment the path is finished and the field is switched off (with stop_at_end
+      the node then asks the host to end the run).
+    - A new path is entered at its segment nearest to the swarm (ties: the earlier one), the integral is kept
+      and the derivative memory restarts, so replanning at 2 Hz or more gives no jump in the command.
+    - Time is the swarm messages' stamps: the integral is a left Riemann sum over stamp differences, each
+      interval capped at max_dt_s; nothing is integrated while the swarm is lost or in Case I (anti-windup,
+      together with the clamp integral_limit_um_s).
+
+    Every command carries e_um, s, u, case (1, 2, 3 of Fig. 3) and segment; enabled is False when there is no
+    path, the path is empty (target_id -1), the swarm is lost, or the path is finished.
+"""
+
+
+@dataclass
+class SharedParams:
+    """Path iteration, case thresholds, saturations and the pitch law, the same for every law."""
+
+    lambda_um: float = param(5.0, "eq. 7: switch to the next segment within this distance of its end point (um)",
+                             ge=0.0)
+    switch_on_pass: bool = param(True, "also switch once the swarm's projection has passed the segment's end")
+    e_far_um: float = param(150.0, "Case I (alpha_c = pi/2 toward the segment) when |e| exceeds this (um)", ge=0.0)
+    e_on_um: float = param(1.0, "Case III (alpha_c = 0, on the segment) when |e| is at most this (um)", ge=0.0)
+    c_d: float = param(0.02, "eq. 17: compensation angle per unit of u, alpha_c = c_d * u (rad)", ge=0.0)
+    alpha_c_max_rad: float = param(math.pi / 2, "limit of |alpha_c| in Case II (rad)", ge=0.0, le=math.pi / 2)
+    c_v: float = param(0.005, "eq. 20: pitch change per unit of |u| (rad)", ge=0.0)
+    gamma_m_rad: float = param(1.0, "eq. 20: largest pitch at which the swarm stays stable (rad)", ge=0.0,
+                               le=math.pi / 2)
+    gamma_min_rad: float = param(0.2, "smallest commanded pitch while following, keeps the swarm moving (rad)",
+                                 ge=0.0, le=math.pi / 2)
+    pitch_law: str = param("slow_on_error", "reading of eq. 20: slow_on_error (min(gamma_m - c_v|u|, gamma_m)) or "
+                           "paper (min(c_v|u|, gamma_m))", choices=("slow_on_error", "paper"))
+    integral_limit_um_s: float = param(200.0, "anti-windup: clamp of |integral(e dt)| (um s)", ge=0.0)
+    max_dt_s: float = param(0.5, "longest stamp interval integrated at once (s); longer gaps are capped", ge=0.0)
+    stop_at_end: bool = param(False, "ask the host to end the run once the path is finished (path studies)")
+
+    def shaping(self) -> Shaping:
+        return Shaping(**{f.name: getattr(self, f.name) for f in fields(SharedParams) if f.name != "stop_at_end"})
+
+
+@dataclass
+class SMParams(SharedParams):
+    """Parameters of the sliding-mode controller."""
+
+    c_m: float = param(1.0, "eq. 8: e' = c_m * u, the plant gain (um/s per unit u)", ge=1e-9)
+    c_i: float = param(0.2, "eq. 9: weight of the integral in s = e + c_i * integral(e) (1/s)", ge=0.0)
+    eps: float = param(5.0, "eq. 11: switching gain of the reaching law (um/s)", ge=0.0)
+    k: float = param(1.0, "eq. 11: proportional gain of the reaching law (1/s)", ge=0.0)
+    boundary_um: float = param(5.0, "boundary layer: sat(s / boundary_um) instead of sgn(s); 0 = the pure sign "
+                               "function", ge=0.0)
+
+
+@dataclass
+class PIDParams(SharedParams):
+    """Parameters of the PID controller."""
+
+    kp: float = param(1.0, "proportional gain on e (u per um)", ge=0.0)
+    ki: float = param(0.1, "integral gain on integral(e dt) (u per um s)", ge=0.0)
+    kd: float = param(0.5, "derivative gain on e' (u per um/s)", ge=0.0)
+    derivative_tau_s: float = param(0.2, "time constant of the first-order filter on e' (s); 0 = raw difference",
+                                    ge=0.0)
+
+
+class _Controller(Plugin):
+    kind: ClassVar[str] = "controller"
+    inputs: ClassVar[tuple[str, ...]] = ("swarm", "path")
+    outputs: ClassVar[tuple[str, ...]] = ("command",)
+    default_rate_hz: ClassVar[float] = 0.0
+
+    def start(self) -> None:
+        self.follower = self.make_follower()
+        self._path: Path | None = None
+        self._points: np.ndarray | None = None
+        self._stopped = False
+
+    def make_follower(self) -> PathFollower:
+        raise NotImplementedError
+
+    def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "path":
+            self._path = msg
+            self._points = geometry.as_points(msg.points_um)
+        elif topic == "swarm":
+            self._on_swarm(msg)
+
+    def _on_swarm(self, swarm: Swarm) -> None:
+        path = self._path
+        parents: list[Any] = [swarm] + ([path] if path is not None else [])
+        if path is None or path.target_id < 0 or self._points is None or len(self._points) < 2:
+            self.follower.clear()
+            out = self.follower.idle(swarm.stamp_ns)
+        elif swarm.lost:
+            self.follower.pause()
+            out = self.follower.idle(swarm.stamp_ns)
+        else:
+            self.follower.set_path(self._points, swarm.x_um, swarm.y_um)
+            out = self.follower.step(swarm.x_um, swarm.y_um, swarm.stamp_ns)
+            if self.follower.finished and self.params.stop_at_end and not self._stopped:
+                self._stopped = True
+                self.node.request_stop("path finished")
+        self.node.publish("command", Command(stamp_ns=swarm.stamp_ns, **asdict(out)), parents=parents)
+
+
+class SMController(_Controller):
+    __doc__ = """The paper's sliding-mode (SM) motion controller (Section II-C, eqs. 7-21).
+
+    Follows the selected path segment by segment. On the cross-track error e it computes the integral sliding
+    surface s = e + c_i * integral(e dt) (eq. 9) and the control u = (-eps * sgn(s) - k * c_i * integral(e)
+    - (k + c_i) * e) / c_m (eq. 13), which gives the reaching law s' = -eps * sgn(s) - k * s (eq. 11) on the
+    plant e' = c_m * u (eq. 8); with boundary_um > 0, sat(s / boundary_um) replaces sgn against chattering.
+    The direction alpha_d = alpha_l + alpha_c follows the three cases of Fig. 3 (eqs. 16-19) and the pitch
+    gamma_v the velocity law (eqs. 20-21). With the lateral plant e' ~ v * sin(alpha_c), c_m is about the
+    swarm speed times c_d, so only c_d / c_m matters for the direction.
+
+    The discrete reaching law with step dt never increases V = s^2/2 when dt <= 2 / (k + eps / boundary_um)
+    (boundary layer) or, with the pure sign function, dt < 2 / k outside the band |s| <= eps*dt / (2 - k*dt).
+    """ + _READING
+
+    name: ClassVar[str] = "sm"
+    Params: ClassVar[type] = SMParams
+
+    def make_follower(self) -> PathFollower:
+        p: SMParams = self.params
+        return PathFollower(SlidingMode(p.c_m, p.c_i, p.eps, p.k, p.boundary_um), p.shaping())
+
+
+class PIDController(_Controller):
+    __doc__ = """The PID baseline motion controller, identical to ``sm`` except for the control law.
+
+    u = -(kp * e + ki * integral(e dt) + kd * e') on the same cross-track error e, with the derivative
+    filtered by a first-order lag (derivative_tau_s), the same anti-windup on the integral, the same cases,
+    the same angle and pitch saturations and the same pitch law. ``s`` in its commands reports -u, the
+    weighted error the law drives to zero.
+    """ + _READING
+
+    name: ClassVar[str] = "pid"
+    Params: ClassVar[type] = PIDParams
+
+    def make_follower(self) -> PathFollower:
+        p: PIDParams = self.params
+        return PathFollower(Pid(p.kp, p.ki, p.kd), p.shaping(), derivative_tau_s=p.derivative_tau_s)
+
+
+def law_of(plugin: str, params: dict[str, Any]) -> tuple[Law, Shaping, float]:
+    """The law, shaping and derivative filter a ``sm`` or ``pid`` node builds from a params table."""
+    from swarmbus.profile import build_params
+
+    cls = {"sm": SMController, "pid": PIDController}[plugin]
+    p = build_params(cls, params, where=f"{plugin}.params")
+    if plugin == "sm":
+        return SlidingMode(p.c_m, p.c_i, p.eps, p.k, p.boundary_um), p.shaping(), 0.0
+    return Pid(p.kp, p.ki, p.kd), p.shaping(), p.derivative_tau_s
