@@ -1,0 +1,149 @@
+"""What every planner plugin shares: one query with its measurements, and the planner node wrapper.
+
+A planner plugin only supplies :meth:`PlannerPlugin.solve` (start and goal already valid, buffer given);
+this module snaps a start or goal that lies inside the buffer to the buffer's edge, times the query,
+measures length (eq. 5) and clearance, and on every tick replans from the latest swarm to each active
+target and publishes one ``Candidates`` message.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from swarmbus.messages import Candidates, PlannedPath, Swarm, Targets
+from swarmbus.plugin import Plugin
+
+from .geometry import Workspace, path_length
+from .orrt import collision_buffer_layer
+
+
+@dataclass
+class Solution:
+    """What a planning function returns for a query between two valid points."""
+
+    points: np.ndarray
+    success: bool
+    tree_size: int = 0
+    iterations: int = 0
+    simplify_time_s: float = 0.0
+    stages: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class PlanOutcome:
+    """One planning query with OMPL-benchmark-style figures; ``points`` run from the start to the goal."""
+
+    points: np.ndarray
+    success: bool
+    length_um: float
+    time_s: float
+    min_clearance_um: float
+    sigma_um: float
+    tree_size: int = 0
+    iterations: int = 0
+    simplify_time_s: float = 0.0
+    stages: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields ``swarmbus plan --json`` prints."""
+        return {"success": self.success, "path": [[float(x), float(y)] for x, y in self.points],
+                "length_um": self.length_um, "time_s": self.time_s, "min_clearance_um": self.min_clearance_um}
+
+
+def query_seed(*parts: int) -> int:
+    """A 32-bit seed derived deterministically from integers (node seed, cycle, target id)."""
+    return int(np.random.SeedSequence([abs(int(p)) for p in parts]).generate_state(1)[0])
+
+
+class PlannerPlugin(Plugin):
+    """Base of the planner nodes: replans from the latest swarm to every active target at the node's rate.
+
+    Inputs ``swarm`` and ``targets``; output ``candidates`` (one ``PlannedPath`` per active target, eqs.
+    4-5). The buffer is sigma_h = c_h * l_s / 2 (eq. 1) with l_s the latest detected swarm length. A start
+    or goal inside the buffer is joined to the nearest point on the buffer's edge by a first or last segment
+    that may cross the buffer but not a wall. Nothing is planned while the swarm is lost or no target is
+    active (an empty ``candidates`` is published). Seeds derive from the node seed, the cycle and the target.
+    """
+
+    kind: ClassVar[str] = "planner"
+    inputs: ClassVar[tuple[str, ...]] = ("swarm", "targets")
+    outputs: ClassVar[tuple[str, ...]] = ("candidates",)
+    default_rate_hz: ClassVar[float] = 2.0
+    reactive: ClassVar[bool] = False
+
+    @classmethod
+    def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
+              hint: np.ndarray | None) -> Solution:
+        """Plan between two points that respect the buffer; ``hint`` is the previous path to this goal."""
+        raise NotImplementedError
+
+    @classmethod
+    def plan_query(cls, params: Any, ws: Workspace, start: Any, goal: Any, swarm_length_um: float, seed: int = 0,
+                   hint: np.ndarray | None = None) -> PlanOutcome:
+        """One timed query from ``start`` to ``goal`` with the buffer of a swarm of ``swarm_length_um``."""
+        t0 = time.perf_counter()
+        sigma = collision_buffer_layer(params.c_h, swarm_length_um)
+        start, goal = np.asarray(start, float), np.asarray(goal, float)
+        s, g = ws.snap(start, sigma), ws.snap(goal, sigma)
+        if s is None or g is None:
+            return PlanOutcome(start[None, :], False, 0.0, time.perf_counter() - t0, 0.0, sigma)
+        sol = cls.solve(params, ws, s, g, sigma, seed, hint)
+        pts = np.asarray(sol.points, float)
+        if sol.success:
+            if not np.array_equal(s, start):
+                pts = np.concatenate([start[None, :], pts])
+            if not np.array_equal(g, goal):
+                pts = np.concatenate([pts, goal[None, :]])
+        elapsed = time.perf_counter() - t0
+        return PlanOutcome(pts, sol.success, path_length(pts) if sol.success else 0.0, elapsed,
+                           ws.path_clearance(pts) if sol.success else 0.0, sigma, sol.tree_size, sol.iterations,
+                           sol.simplify_time_s, sol.stages)
+
+    def start(self) -> None:
+        self._swarm: Swarm | None = None
+        self._targets: Targets | None = None
+        self._ws: Workspace | None = None
+        self._cycle = 0
+        self._previous: dict[int, np.ndarray] = {}
+
+    def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "swarm":
+            self._swarm = msg
+        elif topic == "targets":
+            self._targets = msg
+
+    def workspace(self) -> Workspace:
+        """The workspace of the node's world, built on first use."""
+        if self._ws is None:
+            self._ws = Workspace.from_world(self.node.world)
+        return self._ws
+
+    def on_tick(self, now_ns: int) -> None:
+        swarm, targets = self._swarm, self._targets
+        parents = [m for m in (swarm, targets) if m is not None]
+        active = [t for t in (targets.targets if targets else []) if t.active]
+        if swarm is None or swarm.lost or not active:
+            self.node.publish("candidates", Candidates(stamp_ns=now_ns, paths=[]), parents=parents)
+            return
+        self._cycle += 1
+        ws = self.workspace()
+        start = np.array([swarm.x_um, swarm.y_um])
+        paths, sigma = [], 0.0
+        for target in active:
+            seed = query_seed(self.node.seed, self._cycle, target.id)
+            out = self.plan_query(self.params, ws, start, (target.x_um, target.y_um), swarm.length_um, seed,
+                                  self._previous.get(target.id))
+            sigma = out.sigma_um
+            if out.success:
+                self._previous[target.id] = out.points
+            else:
+                self._previous.pop(target.id, None)
+            paths.append(PlannedPath(target_id=target.id, points_um=[(float(x), float(y)) for x, y in out.points],
+                                     length_um=out.length_um, plan_time_s=out.time_s, success=out.success,
+                                     planner=self.name, tree_size=out.tree_size,
+                                     min_clearance_um=out.min_clearance_um))
+        self.node.publish("candidates", Candidates(stamp_ns=now_ns, paths=paths, sigma_h_um=sigma), parents=parents)

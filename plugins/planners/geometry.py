@@ -1,0 +1,169 @@
+"""Exact collision geometry of a world for planners: walls, the arena border and the collision buffer sigma_h.
+
+A point or segment is valid when its Euclidean distance to every wall and to the arena border is at least
+sigma_h (the collision buffer layer of the paper's eq. 1). Distances are computed exactly by GEOS (shapely)
+against the wall polygons, so a segment can never cut a wall's corner the way a sampled check can.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+import shapely.ops
+from shapely.geometry.polygon import orient
+
+#: Numerical slack in micrometres: a clearance of sigma_h - TOL_UM still counts as respecting the buffer.
+TOL_UM = 1e-6
+
+
+def buffer_threshold(sigma_um: float) -> float:
+    """The distance below which a geometry violates a buffer of ``sigma_um`` (touching a wall always does)."""
+    return max(sigma_um - TOL_UM, 0.0)
+
+
+def path_length(points: np.ndarray) -> float:
+    """Length of a polyline (the paper's eq. 5): the sum of its segment lengths."""
+    pts = np.asarray(points, float)
+    if len(pts) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+class Workspace:
+    """The walls and border of one world with vectorised, exact validity and clearance queries."""
+
+    def __init__(self, walls: Sequence[np.ndarray], size_um: tuple[float, float]) -> None:
+        self.width_um, self.height_um = float(size_um[0]), float(size_um[1])
+        polys = [shapely.make_valid(shapely.Polygon(np.asarray(w, float))) for w in walls if len(w) >= 3]
+        self.walls = shapely.union_all(polys) if polys else shapely.Polygon()
+        big = max(self.width_um, self.height_um)
+        frame = shapely.box(-big, -big, self.width_um + big, self.height_um + big).difference(
+            shapely.box(0.0, 0.0, self.width_um, self.height_um))
+        #: Walls plus a thick frame around the arena: the distance to it is the clearance.
+        self.obstacle = shapely.union_all([self.walls, frame])
+        shapely.prepare(self.obstacle)
+
+    @classmethod
+    def from_world(cls, world: object) -> Workspace:
+        """The workspace of a :class:`swarmbus.world.World`."""
+        return cls(world.walls, world.size_um)  # type: ignore[attr-defined]
+
+    def _inside(self, pts: np.ndarray) -> np.ndarray:
+        return ((pts[..., 0] >= 0) & (pts[..., 0] <= self.width_um)
+                & (pts[..., 1] >= 0) & (pts[..., 1] <= self.height_um))
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance of each point to the nearest wall or the arena border; 0 inside a wall or outside."""
+        pts = np.atleast_2d(np.asarray(points, float))
+        out = shapely.distance(shapely.points(pts), self.obstacle)
+        return np.where(self._inside(pts), out, 0.0)
+
+    def points_valid(self, points: np.ndarray, sigma_um: float) -> np.ndarray:
+        """True for each point whose clearance is at least ``sigma_um``."""
+        pts = np.atleast_2d(np.asarray(points, float))
+        near = shapely.dwithin(shapely.points(pts), self.obstacle, buffer_threshold(sigma_um))
+        return self._inside(pts) & ~near
+
+    def segments_valid(self, p: np.ndarray, q: np.ndarray, sigma_um: float) -> np.ndarray:
+        """True for each segment p[i]-q[i] that keeps at least ``sigma_um`` from every wall (exact)."""
+        p = np.atleast_2d(np.asarray(p, float))
+        q = np.atleast_2d(np.asarray(q, float))
+        p, q = np.broadcast_arrays(p, q)
+        if len(p) == 0:
+            return np.zeros(0, bool)
+        degenerate = np.all(p == q, axis=1)
+        q = np.where(degenerate[:, None], q + 1e-9, q)  # GEOS needs two distinct points per line
+        lines = shapely.linestrings(np.stack([p, q], axis=1))
+        near = shapely.dwithin(lines, self.obstacle, buffer_threshold(sigma_um))
+        return self._inside(p) & self._inside(q) & ~near
+
+    def segment_valid(self, p: Sequence[float], q: Sequence[float], sigma_um: float) -> bool:
+        """Whether one segment respects the buffer (the scalar fast path of :meth:`segments_valid`)."""
+        px, py = float(p[0]), float(p[1])
+        qx, qy = float(q[0]), float(q[1])
+        w, h = self.width_um, self.height_um
+        if not (0 <= px <= w and 0 <= py <= h and 0 <= qx <= w and 0 <= qy <= h):
+            return False
+        geom = shapely.Point(px, py) if (px, py) == (qx, qy) else shapely.LineString([(px, py), (qx, qy)])
+        return not shapely.dwithin(geom, self.obstacle, buffer_threshold(sigma_um))
+
+    def path_valid(self, points: np.ndarray, sigma_um: float) -> bool:
+        """Whether every segment of a polyline respects the buffer."""
+        pts = np.asarray(points, float)
+        if len(pts) < 2:
+            return bool(len(pts) == 1 and self.points_valid(pts, sigma_um)[0])
+        return bool(self.segments_valid(pts[:-1], pts[1:], sigma_um).all())
+
+    def path_clearance(self, points: np.ndarray) -> float:
+        """The minimum distance of a polyline to any wall or the border (exact)."""
+        pts = np.asarray(points, float)
+        if len(pts) == 0:
+            return 0.0
+        if not self._inside(pts).all():
+            return 0.0
+        geom = shapely.points(pts[0]) if len(pts) == 1 else shapely.linestrings(pts)
+        return float(shapely.distance(geom, self.obstacle))
+
+    @functools.lru_cache(maxsize=8)  # noqa: B019 - one workspace per world, a few buffer sizes
+    def free_region(self, sigma_um: float, quad_segs: int = 16) -> shapely.Geometry:
+        """The buffered configuration space: points at least ``sigma_um`` from walls and border.
+
+        Round buffer corners are replaced by polygons that circumscribe the true arcs (each chord is tangent
+        to the circle of radius sigma_h), so every point of the region truly keeps the buffer, and the shortest
+        path around a corner is longer than the true one by at most a factor tan(x) / x with
+        x = pi / (4 quad_segs) on the arc parts (0.08 % at the default 16 segments per quarter circle).
+        """
+        sigma = float(sigma_um)
+        arena = shapely.box(sigma, sigma, self.width_um - sigma, self.height_um - sigma)
+        if sigma <= 0:
+            free = arena.difference(self.walls)
+        else:
+            radius = sigma / math.cos(math.pi / (4 * quad_segs))
+            free = arena.difference(self.walls.buffer(radius, quad_segs=quad_segs))
+        return free
+
+    @functools.cached_property
+    def convex_corners(self) -> np.ndarray:
+        """Convex wall corners as rows ``(x, y, phi_in, turn)``: the buffer arc around a corner starts at the
+        outward normal angle ``phi_in`` and turns counter-clockwise by ``turn`` radians."""
+        rows: list[np.ndarray] = []
+        for poly in getattr(self.walls, "geoms", [self.walls]):
+            if poly.is_empty or poly.geom_type != "Polygon":
+                continue
+            poly = orient(poly, 1.0)
+            for ring in (poly.exterior, *poly.interiors):
+                pts = np.asarray(ring.coords)[:-1]
+                if len(pts) < 3:
+                    continue
+                d_in = pts - np.roll(pts, 1, axis=0)
+                d_out = np.roll(pts, -1, axis=0) - pts
+                cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
+                dot = (d_in * d_out).sum(axis=1)
+                turn = np.arctan2(cross, dot)
+                phi_in = np.arctan2(-d_in[:, 0], d_in[:, 1])  # outward normal of the incoming edge
+                keep = turn > 1e-9
+                rows.append(np.column_stack([pts[keep], phi_in[keep], turn[keep]]))
+        return np.concatenate(rows) if rows else np.zeros((0, 4))
+
+    def snap(self, point: Sequence[float], sigma_um: float) -> np.ndarray | None:
+        """The nearest point that respects the buffer: ``point`` itself if valid, else a point on the buffer's
+        edge; None when no free point exists or the way there crosses a wall."""
+        p = np.asarray(point, float)
+        if self.points_valid(p, sigma_um)[0]:
+            return p
+        free = self.free_region(max(sigma_um, 0.0) + 1e-3, 64)
+        if free.is_empty:
+            return None
+        _, nearest = shapely.ops.nearest_points(shapely.Point(p), free)
+        q = np.array([nearest.x, nearest.y])
+        if not self.points_valid(q, sigma_um)[0]:
+            return None
+        # the connector may enter the buffer but must not touch a wall
+        if np.linalg.norm(q - p) > 0 and self._inside(p) and not self.segment_valid(p, q, 0.0):
+            return None
+        return q
+

@@ -1,0 +1,155 @@
+"""OMPL geometric planners (pip package ``ompl`` 2, nanobind bindings) on a workspace with exact checks.
+
+States are valid when they keep sigma_h from every wall; motions are checked by an exact segment test (a
+:class:`ompl.base.MotionValidator` subclass), not OMPL's default sampled check, which lets paths cut wall
+corners. Runs are reproducible: OMPL's RNG is seeded before every query and the termination condition
+counts planner iterations unless a wall-clock budget is asked for.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Workspace
+
+#: OMPL geometric planners usable here. Left out: AORRTC (crashes on mazes) and PRM / PRMstar (they grow
+#: their roadmap in a second thread that calls the Python validity checker and deadlocks).
+PLANNERS = ("RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "RRTConnect", "RRT", "FMT", "BFMT", "KPIECE1",
+            "BKPIECE1", "LBKPIECE1")
+#: Planners that keep improving a solution until the budget ends (the others stop at the first solution).
+OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "FMT", "BFMT"}
+SIMPLIFY = ("none", "reduce", "bspline")
+
+_silenced = False
+
+
+def _silence_exit_leak_warnings() -> None:
+    """OMPL 2's nanobind bindings report leaked references when the interpreter exits; the bindings do not
+    expose nanobind's switch, so stderr is pointed at /dev/null once every exit handler before ran."""
+    global _silenced
+    if _silenced:
+        return
+    _silenced = True
+
+    def hush() -> None:
+        try:
+            sys.stderr.flush()
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+        except OSError:
+            pass
+
+    atexit.register(hush)
+
+
+def _ompl():  # noqa: ANN202 - the modules are imported lazily: loading OMPL costs about 0.3 s
+    _silence_exit_leak_warnings()
+    import ompl.base as ob
+    import ompl.geometric as og
+    import ompl.util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)
+    return ob, og, ou
+
+
+@dataclass
+class OMPLResult:
+    """The outcome of one OMPL query, with the figures of OMPL's benchmark logs."""
+
+    points: np.ndarray
+    success: bool
+    tree_size: int
+    iterations: int
+    simplify_time_s: float
+    approximate: bool = False
+
+
+def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, planner: str, seed: int,
+              *, iterations: int = 2000, time_budget_s: float = 0.0, range_um: float = 0.0,
+              goal_bias: float = 0.05, simplify: str = "none") -> OMPLResult:
+    """Plan with the OMPL geometric planner named ``planner`` in the buffered space of ``sigma_um``.
+
+    The query ends after ``iterations`` evaluations of the termination condition (one per planner
+    iteration for the tree planners), or after ``time_budget_s`` of wall time when that is positive.
+    ``simplify`` post-processes the solution: ``reduce`` (OMPL's reduceVertices shortcutting) or
+    ``bspline`` (reduceVertices then smoothBSpline), every step checked by the exact motion validator.
+    """
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown OMPL planner {planner!r}; known: {', '.join(PLANNERS)}")
+    if simplify not in SIMPLIFY:
+        raise ValueError(f"unknown simplification {simplify!r}; known: {', '.join(SIMPLIFY)}")
+    ob, og, ou = _ompl()
+    ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)  # OMPL rejects 0; seeds every RNG allocated from here on
+
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, 0.0)
+    bounds.setHigh(0, ws.width_um)
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, ws.height_um)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+
+    def valid(state: object) -> bool:
+        return ws.segment_valid((state[0], state[1]), (state[0], state[1]), sigma_um)  # type: ignore[index]
+
+    class ExactMotion(ob.MotionValidator):
+        def checkMotion(self, a: object, b: object) -> bool:  # noqa: N802 - OMPL's name
+            return ws.segment_valid((a[0], a[1]), (b[0], b[1]), sigma_um)  # type: ignore[index]
+
+    si.setStateValidityChecker(valid)
+    validator = ExactMotion(si)
+    si.setMotionValidator(validator)
+    si.setup()
+
+    pdef = ob.ProblemDefinition(si)
+    s, g = space.allocState(), space.allocState()
+    s[0], s[1] = float(start[0]), float(start[1])
+    g[0], g[1] = float(goal[0]), float(goal[1])
+    pdef.setStartAndGoalStates(s, g)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+
+    algo = getattr(og, planner)(si)
+    if range_um > 0 and hasattr(algo, "setRange"):
+        algo.setRange(range_um)
+    if hasattr(algo, "setGoalBias"):
+        algo.setGoalBias(goal_bias)
+    algo.setProblemDefinition(pdef)
+    algo.setup()
+
+    if time_budget_s > 0:
+        ptc = ob.timedPlannerTerminationCondition(time_budget_s)
+        count = [0]
+    else:
+        count = [0]
+
+        def done() -> bool:
+            count[0] += 1
+            if planner not in OPTIMIZING and pdef.hasExactSolution():
+                return True
+            return count[0] > iterations
+
+        ptc = ob.PlannerTerminationCondition(done)
+    algo.solve(ptc)
+
+    data = ob.PlannerData(si)
+    algo.getPlannerData(data)
+    tree_size = int(data.numVertices())
+    if not pdef.hasExactSolution():
+        return OMPLResult(np.asarray([start], float), False, tree_size, count[0], 0.0, pdef.hasApproximateSolution())
+    path = pdef.getSolutionPath()
+    t0 = time.perf_counter()
+    if simplify != "none":
+        simplifier = og.PathSimplifier(si)
+        simplifier.reduceVertices(path)
+        if simplify == "bspline":
+            simplifier.smoothBSpline(path)
+    simplify_time = time.perf_counter() - t0 if simplify != "none" else 0.0
+    pts = np.array([(st[0], st[1]) for st in path.getStates()], float)
+    return OMPLResult(pts, True, tree_size, count[0], simplify_time)

@@ -1,0 +1,179 @@
+"""The planner plugins: ORRT* (the paper's planner), OMPL's RRT* (the paper's baseline), any OMPL planner by
+name, and the exact visibility-graph reference. They differ only in their planning function."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from swarmbus.plugin import param
+
+from .base import PlannerPlugin, Solution
+from .geometry import Workspace
+from .ompl_backend import PLANNERS, SIMPLIFY, plan_ompl
+from .orrt import orrt_star
+from .visgraph import cached_graph
+
+
+def _resample(points: np.ndarray, spacing_um: float) -> np.ndarray:
+    """A polyline's vertices plus points every ``spacing_um`` of arclength, in order, without its first point;
+    consecutive points then lie on one segment of the polyline, so they see each other when it is valid."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 0:
+        return np.zeros((0, 2))
+    s = np.unique(np.concatenate([np.arange(spacing_um, cum[-1], spacing_um), cum[1:]]))
+    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+
+
+class ORRTStar(PlannerPlugin):
+    """ORRT*, the paper's optimised RRT* (Section II-A, Algorithm 1), with exact collision checks.
+
+    Algorithm 1 step by step: CollisionBufferLayer sets sigma_h = c_h * l_s / 2 (eq. 1) around every wall
+    and the border. The tree grows from the swarm for ``K`` iterations: Sample draws a free point (the goal
+    with probability ``goal_bias``; with ``reuse_previous`` the first samples follow the previous cycle's
+    path to this target), Nearest finds the closest node, Steer moves at most ``step_um`` towards the sample,
+    CollisionCheck tests the segment exactly against the buffered walls (keeping the longest free part of
+    the step), NearArea gathers the nodes within ``r``, ChooseParent picks the cheapest collision-free parent
+    and Rewire reparents neighbours that become cheaper. The goal joins the tree when a new node sees it
+    within ``r``; if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the
+    path is found: TriangleInequality (eqs. 2-3) replaces two sides of a triangle by the third wherever that
+    side is collision-free, over all pairs of path nodes; BiasedSampling places nodes on the edge of the
+    buffer around the wall corners the path bends at (as close to the walls as the buffer allows);
+    TriangleInequality runs again over these nodes; Smoothing cuts the remaining corners (Chaikin) where the
+    cut keeps the buffer; the smoothed path is checked again and replaced by the unsmoothed one if it
+    collides. Each post-processing step can be switched off to study it alone. The iteration budget makes a
+    query reproducible for a seed, whatever the machine's speed.
+    """
+
+    name = "orrt_star"
+
+    @dataclass
+    class Params:
+        c_h: float = param(1.75, "buffer factor c_h of eq. 1 (paper: 1.5-2); sigma_h = c_h * l_s / 2",
+                           ge=0.0, le=4.0)
+        K: int = param(300, "iterations K of Algorithm 1's loop", ge=1)
+        K_max: int = param(6000, "iteration cap while no path is found after K iterations", ge=1)
+        r: float = param(600.0, "radius r of NearArea in um (also the goal connection radius)", ge=1.0)
+        step_um: float = param(400.0, "maximum Steer step in um", ge=1.0)
+        goal_bias: float = param(0.1, "probability that Sample returns the goal", ge=0.0, le=1.0)
+        triangle_inequality: bool = param(True, "run TriangleInequality (eqs. 2-3) on the tree's path")
+        biased_sampling: bool = param(True, "run BiasedSampling near the walls and TriangleInequality again")
+        smoothing: bool = param(True, "run Smoothing (corner cutting that keeps the buffer)")
+        bias_radius_um: float = param(0.0, "BiasedSampling uses wall corners within sigma_h + this of a path "
+                                           "node; 0 means r", ge=0.0)
+        bias_gap_um: float = param(0.0, "distance of biased nodes outside the buffer; 0 means 1 % of "
+                                        "sigma_h (at least 0.5 um)", ge=0.0)
+        bias_window: int = param(2, "biased nodes connect to the nodes of this many following path nodes",
+                                 ge=1)
+        smooth_iterations: int = param(2, "Smoothing passes", ge=0)
+        smooth_max_cut_um: float = param(20.0, "Smoothing moves a corner by at most this much", ge=0.0)
+        reuse_previous: bool = param(False, "seed the first samples with the previous cycle's path (slower so far)")
+
+    @classmethod
+    def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
+              hint: np.ndarray | None) -> Solution:
+        hint_pts = None
+        if params.reuse_previous and hint is not None and len(hint) >= 2:
+            hint_pts = _resample(np.asarray(hint, float), params.step_um)
+        res = orrt_star(ws, start, goal, sigma_um, np.random.default_rng(seed), K=params.K, K_max=params.K_max,
+                        r=params.r, step_um=params.step_um, goal_bias=params.goal_bias,
+                        triangle=params.triangle_inequality, biased=params.biased_sampling,
+                        smooth=params.smoothing, bias_radius_um=params.bias_radius_um,
+                        bias_gap_um=params.bias_gap_um, bias_window=params.bias_window,
+                        smooth_iterations=params.smooth_iterations, smooth_max_cut_um=params.smooth_max_cut_um,
+                        hint=hint_pts)
+        return Solution(res.points, res.success, res.tree_size, res.iterations, res.postprocess_time_s,
+                        res.stage_lengths)
+
+
+class RRTStar(PlannerPlugin):
+    """OMPL's RRTstar as the paper's basic RRT* (Fig. 6): no collision buffer by default, as in the paper.
+
+    States and motions are checked exactly (an exact segment test replaces OMPL's sampled motion check,
+    which cuts corners). The query ends after ``iterations`` planner iterations (reproducible for a seed:
+    OMPL's RNG is seeded per query) or after ``time_budget_s`` of wall time when that is positive. Set
+    ``c_h`` > 0 to plan with the buffer sigma_h = c_h * l_s / 2; ``simplify`` applies OMPL's path
+    simplification. Reference-leak warnings of the OMPL bindings at exit are suppressed.
+    """
+
+    name = "rrt_star"
+    planner = "RRTstar"
+
+    @dataclass
+    class Params:
+        c_h: float = param(0.0, "buffer factor c_h of eq. 1; 0 plans without buffer like the paper's RRT*",
+                           ge=0.0, le=4.0)
+        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
+        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
+                                     ge=0.0)
+        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
+        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
+        simplify: str = param("none", "path simplification: none, reduce (shortcuts) or bspline",
+                              choices=SIMPLIFY)
+
+    @classmethod
+    def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
+              hint: np.ndarray | None) -> Solution:
+        res = plan_ompl(ws, start, goal, sigma_um, getattr(params, "planner", cls.planner), seed,
+                        iterations=params.iterations, time_budget_s=params.time_budget_s,
+                        range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
+        return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s)
+
+
+class OMPLPlanner(RRTStar):
+    """Any OMPL geometric planner by name (RRTstar, InformedRRTstar, SORRTstar, BITstar, RRTConnect, RRT, FMT,
+    BFMT, KPIECE1, ...), in the same buffered space as ORRT* by default, with exact motion checks.
+
+    ``iterations`` counts termination-condition checks (one per iteration for the tree planners; planners
+    that do not optimise stop at their first solution), ``time_budget_s`` > 0 uses wall time instead.
+    ``simplify = "bspline"`` is OMPL's shortcutting followed by B-spline smoothing. AORRTC (crashes on mazes)
+    and PRM/PRMstar (their roadmap thread deadlocks with a Python validity checker) are not offered.
+    """
+
+    name = "ompl"
+
+    @dataclass
+    class Params:
+        planner: str = param("BITstar", "OMPL geometric planner", choices=PLANNERS)
+        c_h: float = param(1.75, "buffer factor c_h of eq. 1; sigma_h = c_h * l_s / 2", ge=0.0, le=4.0)
+        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
+        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
+                                     ge=0.0)
+        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
+        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
+        simplify: str = param("bspline", "path simplification: none, reduce (shortcuts) or bspline",
+                              choices=SIMPLIFY)
+
+
+class VisGraph(PlannerPlugin):
+    """The exact shortest path in the buffered configuration space: visibility graph plus Dijkstra.
+
+    The free region keeps sigma_h = c_h * l_s / 2 from walls and border; its round corners are polygons with
+    ``quad_segs`` sides per quarter circle that circumscribe the true arcs, so the path always keeps the
+    buffer; along an arc it is longer than the true optimum by at most tan(x) / x - 1 with
+    x = pi / (4 quad_segs) (0.08 % at 16), and a whole path by much less.
+    The graph joins the reflex vertices of the region along bitangent, collision-free lines; it is built
+    once per workspace and buffer. Deterministic; used as the yardstick of ``swarmbus bench planners``.
+    """
+
+    name = "visgraph"
+
+    @dataclass
+    class Params:
+        c_h: float = param(1.75, "buffer factor c_h of eq. 1; sigma_h = c_h * l_s / 2", ge=0.0, le=4.0)
+        quad_segs: int = param(16, "polygon sides per quarter circle of a rounded buffer corner", ge=2, le=256)
+
+    @classmethod
+    def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
+              hint: np.ndarray | None) -> Solution:
+        graph = cached_graph(ws, float(sigma_um), int(params.quad_segs))
+        pts = graph.shortest_path(start, goal)
+        if pts is None:
+            return Solution(np.asarray([start]), False, len(graph.vertices))
+        return Solution(pts, True, len(graph.vertices))
+
+
+PLANNER_PLUGINS = (ORRTStar, RRTStar, OMPLPlanner, VisGraph)

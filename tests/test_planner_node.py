@@ -1,0 +1,90 @@
+"""The planner node wrapper: replanning from the latest swarm to every active target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from swarmbus_plugins.planners import ORRTStar, RRTStar, VisGraph
+from swarmbus_plugins.planners.geometry import Workspace, path_length
+
+from swarmbus.messages import Candidates, Swarm, Target, Targets
+from swarmbus.testing import make_plugin
+from swarmbus.world import world_from_dict
+
+WORLD = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [600, 0, 700, 800]},
+                                                            {"rect": [1300, 400, 1400, 1200]}]}, "s-maze")
+
+
+def feed(plugin, swarm: Swarm, targets: list[Target]) -> None:
+    plugin.on_message("swarm", swarm)
+    plugin.on_message("targets", Targets(stamp_ns=swarm.stamp_ns, targets=targets))
+
+
+def test_one_candidate_per_active_target_with_eq_5_lengths() -> None:
+    plugin, node = make_plugin(ORRTStar, {"K": 100}, world=WORLD, seed=7)
+    targets = [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0),
+               Target(id=2, x_um=300.0, y_um=1000.0, radius_um=100.0),
+               Target(id=3, x_um=1000.0, y_um=600.0, radius_um=100.0, active=False)]
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=120.0), targets)
+    plugin.on_tick(500_000_000)
+    msg = node.last("candidates")
+    assert isinstance(msg, Candidates) and msg.stamp_ns == 500_000_000
+    assert [p.target_id for p in msg.paths] == [1, 2]
+    assert msg.sigma_h_um == pytest.approx(1.75 * 120.0 / 2)
+    ws = Workspace.from_world(WORLD)
+    for p in msg.paths:
+        pts = np.array(p.points_um)
+        assert p.success and p.planner == "orrt_star" and p.tree_size > 0 and p.plan_time_s > 0
+        assert p.length_um == pytest.approx(path_length(pts))
+        assert tuple(pts[0]) == (250.0, 250.0)
+        assert p.min_clearance_um >= msg.sigma_h_um - 1e-6
+        assert ws.path_valid(pts, msg.sigma_h_um)
+    assert msg.paths[0].points_um[-1] == (1800.0, 200.0)
+
+
+def test_replanning_is_deterministic_for_a_seed() -> None:
+    runs = []
+    for _ in range(2):
+        plugin, node = make_plugin(ORRTStar, {"K": 80, "reuse_previous": True}, world=WORLD, seed=3)
+        for k in range(2):
+            feed(plugin, Swarm(stamp_ns=k, x_um=250.0 + 20 * k, y_um=250.0, length_um=120.0),
+                 [Target(id=1, x_um=1800.0, y_um=200.0 + 10 * k, radius_um=100.0)])
+            plugin.on_tick(k)
+        runs.append([m.paths[0].points_um for t, m in node.published])
+    assert runs[0] == runs[1]
+
+
+def test_lost_swarm_or_no_active_target_publishes_empty_candidates() -> None:
+    plugin, node = make_plugin(VisGraph, {}, world=WORLD)
+    plugin.on_tick(0)
+    assert node.last("candidates").paths == []
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=100.0, lost=True),
+         [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0)])
+    plugin.on_tick(1)
+    assert node.last("candidates").paths == []
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=100.0),
+         [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0, active=False)])
+    plugin.on_tick(2)
+    assert node.last("candidates").paths == []
+
+
+def test_goal_inside_the_buffer_is_reached_through_the_buffer_edge() -> None:
+    plugin, node = make_plugin(VisGraph, {}, world=WORLD)
+    # 40 um from the wall at x = 1300 with sigma_h = 105 um: the last segment crosses the buffer
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=120.0),
+         [Target(id=4, x_um=1260.0, y_um=900.0, radius_um=100.0)])
+    plugin.on_tick(0)
+    path = node.last("candidates").paths[0]
+    assert path.success and path.points_um[-1] == (1260.0, 900.0)
+    assert path.min_clearance_um == pytest.approx(40.0, abs=0.01)
+
+
+def test_rrt_star_has_no_buffer_by_default() -> None:
+    plugin, node = make_plugin(RRTStar, {"iterations": 300}, world=WORLD, seed=1)
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=120.0),
+         [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0)])
+    plugin.on_tick(0)
+    msg = node.last("candidates")
+    assert msg.sigma_h_um == 0.0 and msg.paths[0].planner == "rrt_star"
+    if msg.paths[0].success:
+        assert Workspace.from_world(WORLD).path_valid(np.array(msg.paths[0].points_um), 0.0)
