@@ -19,6 +19,8 @@ import zenoh
 from swarmbus.errors import SwarmbusError
 
 DEFAULT_HUB_PORT = 7447
+#: How long a hub waits for a silent link before declaring the other side gone (ms).
+LINK_LEASE_MS = 3000
 SYS = "@sys"
 
 
@@ -47,13 +49,29 @@ def flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def make_config(settings: dict[str, Any], where: str = "[zenoh]") -> zenoh.Config:
     """A Zenoh config from nested settings; each leaf is inserted at its path, so every Zenoh key is reachable."""
     conf = zenoh.Config()
-    for path, value in flatten(settings).items():
+    _insert(conf, settings, "", where)
+    return conf
+
+
+def _insert(conf: zenoh.Config, table: dict[str, Any], prefix: str, where: str) -> None:
+    for key, value in table.items():
+        path = f"{prefix}/{key}" if prefix else key
+        if isinstance(value, dict):
+            try:
+                _insert(conf, value, path, where)
+                continue
+            except SwarmbusError as leaf_error:
+                # An optional table that Zenoh leaves unset (e.g. connect.retry) takes only a whole object.
+                try:
+                    conf.insert_json5(path, json.dumps(value))
+                except Exception:
+                    raise leaf_error from None
+                continue
         try:
             conf.insert_json5(path, json.dumps(value))
         except Exception as exc:
             raise SwarmbusError(f"{where}: Zenoh rejected the setting '{path.replace('/', '.')}' = {value!r}: "
                                 f"{exc}. See the Zenoh configuration reference for allowed keys.") from None
-    return conf
 
 
 def hub_settings(profile_zenoh: dict[str, Any], host_zenoh: dict[str, Any] | None = None,
@@ -65,6 +83,10 @@ def hub_settings(profile_zenoh: dict[str, Any], host_zenoh: dict[str, Any] | Non
         "mode": "router",
         "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
         "scouting": {"multicast": {"enabled": False}},
+        # A lost link (cable, switch, a host down) is noticed within the lease, and a connect endpoint is
+        # retried every 0.25 s to 2 s for ever, so a returning host rejoins without restarting anything.
+        "connect": {"retry": {"period_init_ms": 250, "period_max_ms": 2000, "period_increase_factor": 2}},
+        "transport": {"link": {"tx": {"lease": LINK_LEASE_MS, "keep_alive": 4}}},
     }
     return deep_merge(deep_merge(defaults, profile_zenoh), host_zenoh or {})
 

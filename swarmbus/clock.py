@@ -29,6 +29,7 @@ class Participant:
 
     inputs: tuple[str, ...]
     rate_hz: float
+    reactive: bool = True
 
 
 class NodeHang(SwarmbusError):
@@ -68,13 +69,14 @@ class SimClock:
         for rnd in range(MAX_ROUNDS):
             if not due:
                 return
-            tick = {"step": self.step, "round": rnd, "now_ns": self.now_ns, "due": due,
-                    "rate_due": sorted(rate_due_now), "expect": dict(self.sent)}
-            self.bus.put(sys_key(self.bus.rig, "tick"), json.dumps(tick).encode())
+            for name in due:
+                tick = {"step": self.step, "round": rnd, "now_ns": self.now_ns, "rate_due": name in rate_due_now,
+                        "expect": {t: self.sent[t] for t in self.participants[name].inputs if t in self.sent}}
+                self.bus.put(sys_key(self.bus.rig, "tick", name), json.dumps(tick).encode())
             published = self._collect(set(due), rnd, alive)
             self.sent.update(published)
             fresh = {t for t, n in published.items() if n}
-            due = [n for n, p in self.participants.items() if fresh.intersection(p.inputs)]
+            due = [n for n, p in self.participants.items() if p.reactive and fresh.intersection(p.inputs)]
             rate_due_now = set()
         raise SwarmbusError(f"sim clock: messages still flowing after {MAX_ROUNDS} rounds at t = "
                             f"{self.step * self.step_s:.3f} s; some nodes answer each other's messages in a loop. "

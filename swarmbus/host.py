@@ -26,10 +26,14 @@ from rich.markup import escape
 from swarmbus import __version__
 from swarmbus.bus import Bus, check_port_free, data_key, hub_settings, local_endpoint, open_session, sys_key
 from swarmbus.clock import Participant, SimClock
+from swarmbus.doctor import preflight
 from swarmbus.errors import SwarmbusError
+from swarmbus.messages import SCHEMA_NAMES, TOPICS, json_schema
+from swarmbus.presence import HostPresence
 from swarmbus.profile import NodeSpec, Profile
 from swarmbus.recording import git_revision
 from swarmbus.registry import registry
+from swarmbus.tls import resolve_tls_paths
 
 STOP_GRACE_S = 1.2
 READY_TIMEOUT_S = 60.0
@@ -95,6 +99,7 @@ class Host:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self.extra_metadata = extra_metadata or {}
+        self._world_data: dict[str, Any] | None = None
         self._select_nodes()
         self.settings = self._hub_settings(port)
         self.record_path = self._record_path(record)
@@ -118,7 +123,8 @@ class Host:
 
     def _hub_settings(self, port: int | None) -> dict[str, Any]:
         host_table = self.profile.data.get("hosts", {}).get(self.host or "", {})
-        settings = hub_settings(self.profile.data.get("zenoh", {}), host_table.get("zenoh"))
+        settings = resolve_tls_paths(hub_settings(self.profile.data.get("zenoh", {}), host_table.get("zenoh")),
+                                     self.profile.base_dir)
         if port is not None:
             eps = [e for e in settings["listen"]["endpoints"] if not e.startswith("tcp/127.0.0.1:")]
             settings["listen"]["endpoints"] = [f"tcp/127.0.0.1:{port}", *eps]
@@ -129,7 +135,8 @@ class Host:
 
     def _record_path(self, record: str | Path | None) -> Path | None:
         table = self.profile.data.get("record", {})
-        if record is None and not table.get("enabled", True):
+        host_table = self.profile.data.get("hosts", {}).get(self.host or "", {})
+        if record is None and not (table.get("enabled", True) and host_table.get("record", True)):
             return None
         if record is not None:
             return Path(record)
@@ -154,11 +161,12 @@ class Host:
         }
 
     def _runtime_spec(self, spec: NodeSpec, hub: str) -> dict[str, Any]:
-        world = self.profile.data.get("world")
-        return {"name": spec.name, "plugin": spec.plugin, "params": spec.params, "rate_hz": spec.rate_hz,
-                "rig": self.profile.rig, "seed": self.profile.seed, "clock": self.clock_cfg, "hub": hub,
-                "world": world, "world_dir": self.profile.data.get("_world_dir", str(self.profile.base_dir)),
-                "debug": self.debug}
+        if self._world_data is None and "world" in self.profile.data:
+            self._world_data = self.profile.world().to_dict()
+        return {"name": spec.name, "plugin": spec.plugin, "entry_point": registry().plugins[spec.plugin].entry_point,
+                "params": spec.params, "rate_hz": spec.rate_hz, "rig": self.profile.rig, "seed": self.profile.seed,
+                "clock": self.clock_cfg, "hub": hub, "world": self._world_data, "debug": self.debug,
+                "host": self.host or "local"}
 
     # --- process management -------------------------------------------------------------------------------
     def _spawn(self, np_: NodeProcess) -> None:
@@ -186,7 +194,8 @@ class Host:
         if np_ is None or np_.ready.is_set():
             return
         if self.clock is not None and not np_.runtime_spec.get("raw"):
-            self.clock.participants[np_.spec.name] = Participant(tuple(hello["inputs"]), float(hello["rate_hz"]))
+            self.clock.participants[np_.spec.name] = Participant(tuple(hello["inputs"]), float(hello["rate_hz"]),
+                                                                 bool(hello.get("reactive", True)))
         np_.ready.set()
         np_.state = "running"
         if self._started:
@@ -259,6 +268,7 @@ class Host:
         hub = local_endpoint(self.settings)
         session = open_session(self.settings, where=f"{self.profile.path}: [zenoh]")
         self.bus = Bus(session, self.profile.rig)
+        self.presence = HostPresence(self, session)
         self.clock: SimClock | None = None
         self._started = False
         if self.clock_cfg["mode"] == "sim":
@@ -271,6 +281,7 @@ class Host:
         previous = {s: signal.signal(s, lambda *_: self.request_stop("interrupted")) for s in (signal.SIGINT, signal.SIGTERM)}
         exit_code = 0
         try:
+            preflight(self)
             self._create_nodes(hub)
             for np_ in self.nodes.values():
                 self._spawn(np_)
@@ -288,6 +299,7 @@ class Host:
             self._shutdown()
             for s, handler in previous.items():
                 signal.signal(s, handler)
+            self.presence.close()
             self.bus.close()
             session.close()
         if self.failures:
@@ -301,7 +313,7 @@ class Host:
     def _create_nodes(self, hub: str) -> None:
         if self.record_path is not None:
             table = self.profile.data.get("record", {})
-            params = {"path": str(self.record_path), "metadata": self.metadata(),
+            params = {"path": str(self.record_path), "metadata": self.metadata(), "schemas": topic_schemas(),
                       **{k: table[k] for k in ("chunk_size", "compression") if k in table}}
             spec = NodeSpec("recorder", "mcap", params, 0.0, self.host or "local")
             rs = self._runtime_spec(spec, hub)
@@ -387,7 +399,7 @@ class Host:
             expect = dict(self.topic_counts)
         if self.clock is not None:
             expect = {t: max(n, expect.get(t, 0)) for t, n in self.clock.sent.items()}
-        self.bus.put(sys_key(self.profile.rig, "end"), json.dumps({"expect": expect}).encode())
+        self.bus.put(sys_key(self.profile.rig, "end"), json.dumps({"expect": expect, "host": self.host or "local"}).encode())
         others = [p for n, p in self.nodes.items() if n != "recorder"]
         recorder = [p for n, p in self.nodes.items() if n == "recorder"]
         for group, grace in ((others, STOP_GRACE_S * 0.5), (recorder, STOP_GRACE_S * 0.5)):
@@ -405,6 +417,12 @@ class Host:
                 np_.state = "stopped"
             if np_.log_file is not None:
                 np_.log_file.close()
+
+
+def topic_schemas() -> dict[str, list[str]]:
+    """``{topic: [schema name, JSON Schema text]}`` of every known topic, for the recorder."""
+    types = {**TOPICS, **registry().topics}
+    return {t: [SCHEMA_NAMES.get(t, f"swarmbus.{tp.__name__}"), json.dumps(json_schema(tp))] for t, tp in types.items()}
 
 
 def _wait_exit(group: list[NodeProcess], timeout_s: float) -> None:

@@ -28,6 +28,7 @@ import msgspec
 
 from swarmbus.bus import Bus, data_key, node_settings, open_session, sys_key
 from swarmbus.messages import TOPICS, decoder_for, encode
+from swarmbus.presence import declare_node
 from swarmbus.profile import build_params
 from swarmbus.registry import registry
 
@@ -72,13 +73,13 @@ class NodeRuntime:
         self._queue: queue.Queue[tuple[str, Any, int]] = queue.Queue()
         self._stop = threading.Event()
         self._end_expect: dict[str, int] = {}
-        info = registry().plugin(spec["plugin"])
+        info = registry(only=(spec["entry_point"],) if spec.get("entry_point") else None).plugin(spec["plugin"])
         self.cls = info.cls
         self.params = build_params(self.cls, spec.get("params", {}), where=f"nodes.{self.name}.params")
         rate = spec.get("rate_hz")
         self.rate_hz = float(self.cls.default_rate_hz if rate is None else rate)
         self.inputs: tuple[str, ...] = tuple(spec.get("inputs") or self.cls.inputs)
-        topics = {**TOPICS, **registry().topics}
+        topics = {**TOPICS, **registry(only=(spec["entry_point"],) if spec.get("entry_point") else None).topics}
         self._decoders = {t: decoder_for(topics.get(t)) for t in self.inputs}
         self.bus: Bus | None = None
         self.plugin: Any = None
@@ -87,9 +88,10 @@ class NodeRuntime:
     @property
     def world(self) -> Any:
         if self._world is None and self.spec.get("world"):
-            from swarmbus.world import resolve_world
+            from swarmbus.world import world_from_dict
 
-            self._world = resolve_world(self.spec["world"], Path(self.spec.get("world_dir", ".")))
+            data = self.spec["world"]
+            self._world = world_from_dict(data, data.get("name", "world"), source="profile [world]")
         return self._world
 
     def now_ns(self) -> int:
@@ -116,9 +118,11 @@ class NodeRuntime:
         session = open_session(node_settings(self.spec["hub"]), where=f"node {self.name}")
         try:
             self.bus = Bus(session, self.rig)
+            self._token = declare_node(session, self.rig, self.spec.get("host", "local"), self.name)
             for topic in ("**",) if self.cls.wants_raw else self.inputs:
                 self.bus.subscribe(data_key(self.rig, topic), self._on_data)
-            self.bus.subscribe(sys_key(self.rig, "tick"), lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
+            self.bus.subscribe(sys_key(self.rig, "tick", self.name),
+                               lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
             self.bus.subscribe(sys_key(self.rig, "end"), self._on_end)
             self.bus.subscribe(sys_key(self.rig, "go"), self._on_go)
             self.plugin = self.cls(self.params, self)
@@ -159,15 +163,19 @@ class NodeRuntime:
 
     def _on_end(self, sample: Any) -> None:
         try:
-            self._end_expect = json.loads(sample.payload.to_bytes()).get("expect", {})
-        finally:
-            self._stop.set()
+            end = json.loads(sample.payload.to_bytes())
+            if end.get("host", self.spec.get("host", "local")) != self.spec.get("host", "local"):
+                return  # another host of a distributed rig is ending; this node's host goes on
+            self._end_expect = end.get("expect", {})
+        except ValueError:
+            pass
+        self._stop.set()
 
     def _announce(self) -> None:
         """Say ready until the host answers ``go``; data that arrives meanwhile is kept for later."""
         assert self.bus is not None
         hello = json.dumps({"node": self.name, "inputs": list(self.inputs), "rate_hz": self.rate_hz,
-                            "pid": os.getpid()}).encode()
+                            "reactive": self.cls.reactive, "pid": os.getpid()}).encode()
         held: list[tuple[str, Any, int]] = []
         while not self._stop.is_set():
             self.bus.put(sys_key(self.rig, "ready"), hello)
@@ -237,8 +245,6 @@ class NodeRuntime:
                     received[topic] += 1
                 continue
             tick = json.loads(payload)
-            if self.name not in tick["due"]:
-                continue
             expect = tick["expect"]
             deadline = time.monotonic() + timeout_s
             while any(received[t] < expect.get(t, 0) for t in self.inputs):
@@ -261,7 +267,7 @@ class NodeRuntime:
                                       getattr(tm[1], "seq", 0)))
             for topic, msg in msgs:
                 self.plugin.on_message(topic, msg)
-            if self.name in tick.get("rate_due", ()):
+            if tick["rate_due"]:
                 self.plugin.on_tick(self._now_ns)
             assert self.bus is not None
             done = {"node": self.name, "step": tick["step"], "round": tick["round"], "published": self._published}
@@ -287,6 +293,14 @@ def main() -> None:
     except Exception:
         sys.stderr.write(traceback.format_exc())
         sys.exit(3)
+    prof_dir = os.environ.get("SWARMBUS_PROFILE_DIR")
+    if prof_dir:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        code = profiler.runcall(runtime.run)
+        profiler.dump_stats(os.path.join(prof_dir, f"{runtime.name}.prof"))
+        sys.exit(code)
     sys.exit(runtime.run())
 
 

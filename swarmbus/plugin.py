@@ -66,6 +66,9 @@ class Plugin:
     outputs: ClassVar[tuple[str, ...]] = ()
     #: Default rate of on_tick in Hz; 0 means the node only reacts to messages.
     default_rate_hz: ClassVar[float] = 0.0
+    #: False when on_message never publishes: under the sim clock its inputs then wait for its next tick
+    #: instead of costing a round of their own.
+    reactive: ClassVar[bool] = True
     #: True for nodes that take every data topic of the rig as raw JSON bytes (recorders, bridges).
     wants_raw: ClassVar[bool] = False
 

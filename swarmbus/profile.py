@@ -25,6 +25,7 @@ NODE_KEYS = {"plugin", "params", "rate_hz", "host", "enabled"}
 CLOCK_KEYS = {"mode", "step_s", "node_timeout_s", "duration_s"}
 POLICY_KEYS = {"on_crash", "max_restarts", "backoff_s"}
 RECORD_KEYS = {"path", "enabled", "chunk_size", "compression"}
+HOST_KEYS = {"zenoh", "description", "record", "preflight", "preflight_wait_s", "max_clock_offset_ms"}
 
 
 @dataclass
@@ -187,11 +188,31 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
         profile.nodes[name] = NodeSpec(name, spec["plugin"], params, None if rate is None else float(rate), host)
     hosts = data.get("hosts", {})
     _check_type(where, "hosts", hosts, dict)
+    for name, table in hosts.items():
+        _check_hosts_table(where, name, table)
     for n in profile.nodes.values():
         if hosts and n.host != "local" and n.host not in hosts:
             raise SwarmbusError(f"{where}: key 'nodes.{n.name}.host' is {n.host!r}, which no [hosts.NAME] table "
                                 f"defines; defined hosts: {', '.join(sorted(hosts))}.")
     return profile
+
+
+def _check_hosts_table(where: str, name: str, table: Any) -> None:
+    """One ``[hosts.NAME]`` table: its Zenoh settings and the pre-flight options (see docs/distributed.md)."""
+    key = f"hosts.{name}"
+    _check_keys(where, key, table, HOST_KEYS)
+    _check_type(where, f"{key}.zenoh", table.get("zenoh", {}), dict)
+    _check_type(where, f"{key}.description", table.get("description", ""), str)
+    if not isinstance(table.get("record", True), bool):
+        raise SwarmbusError(f"{where}: key '{key}.record' must be true or false (false: this host runs no recorder; "
+                            f"one host of a rig records every host's messages).")
+    if not isinstance(table.get("preflight", False), bool):
+        raise SwarmbusError(f"{where}: key '{key}.preflight' must be true or false (true: run the doctor's checks "
+                            f"before starting this host's nodes and refuse to start while one fails).")
+    for opt in ("preflight_wait_s", "max_clock_offset_ms"):
+        value = table.get(opt, 1)
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and value > 0):
+            raise SwarmbusError(f"{where}: key '{key}.{opt}' must be a positive number, not {value!r}.")
 
 
 def build_params(cls: type[Plugin], values: dict[str, Any], where: str) -> Any:

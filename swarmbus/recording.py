@@ -42,13 +42,15 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 256 * 1024, compression: str = "zstd",
-                 topic_types: dict[str, type] | None = None) -> None:
+                 schemas: dict[str, tuple[str, str]] | None = None) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         self._writer.start(profile="", library="swarmbus")
-        self._types = {**TOPICS, **(topic_types or {})}
+        self._schemas = {t: (SCHEMA_NAMES.get(t, f"swarmbus.{tp.__name__}"), json.dumps(json_schema(tp)))
+                         for t, tp in TOPICS.items()}
+        self._schemas.update({t: (name, text) for t, (name, text) in (schemas or {}).items()})
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         for name, data in (metadata or {}).items():
@@ -58,9 +60,8 @@ class McapRecorder:
     def _channel(self, topic: str) -> int:
         channel = self._channels.get(topic)
         if channel is None:
-            msg_type = self._types.get(topic)
-            name = SCHEMA_NAMES.get(topic) or (f"swarmbus.{msg_type.__name__}" if msg_type else f"swarmbus.{topic}")
-            schema = self._writer.register_schema(name, "jsonschema", json.dumps(json_schema(msg_type)).encode())
+            name, text = self._schemas.get(topic, (f"swarmbus.{topic}", json.dumps(json_schema(None))))
+            schema = self._writer.register_schema(name, "jsonschema", text.encode())
             channel = self._writer.register_channel(topic, "json", schema)
             self._channels[topic] = channel
         return channel

@@ -39,6 +39,8 @@ class PluginInfo:
     cls: type[Plugin]
     distribution: str
     version: str
+    #: The entry point that registered it; a node process loads only this one.
+    entry_point: str = ""
 
     @property
     def name(self) -> str:
@@ -85,9 +87,9 @@ class Registry:
                                 ("register_topics", self._topic_adder)):
             for impl in getattr(pm.hook, hook).get_hookimpls():
                 dist_name, dist_version = dists.get(id(impl.plugin), (impl.plugin_name, "0"))
-                impl.function(register=adder_for(dist_name, dist_version))
+                impl.function(register=adder_for(dist_name, dist_version, impl.plugin_name))
 
-    def _plugin_adder(self, dist_name: str, dist_version: str) -> Callable[[type[Plugin]], None]:
+    def _plugin_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[type[Plugin]], None]:
         def add_plugin(cls: type[Plugin]) -> None:
             if not (isinstance(cls, type) and issubclass(cls, Plugin)):
                 raise SwarmbusError(f"Distribution {dist_name} registered {cls!r}, which is not a swarmbus.Plugin.")
@@ -97,14 +99,14 @@ class Registry:
             if cls.name in self.plugins:
                 other = self.plugins[cls.name].distribution
                 raise SwarmbusError(f"Plugin name {cls.name!r} is registered twice: by {other} and by {dist_name}.")
-            self.plugins[cls.name] = PluginInfo(cls, dist_name, dist_version)
+            self.plugins[cls.name] = PluginInfo(cls, dist_name, dist_version, entry_point)
 
         return add_plugin
 
-    def _world_adder(self, dist_name: str, dist_version: str) -> Callable[[str, Callable[[], Any]], None]:
+    def _world_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, Callable[[], Any]], None]:
         return self.worlds.__setitem__
 
-    def _topic_adder(self, dist_name: str, dist_version: str) -> Callable[[str, type], None]:
+    def _topic_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, type], None]:
         return self.topics.__setitem__
 
     def plugin(self, name: str) -> PluginInfo:
@@ -123,12 +125,17 @@ def unknown_name_message(what: str, name: str, known: list[str]) -> str:
 
 
 @functools.cache
-def registry() -> Registry:
-    """The process-wide registry, loaded from the ``swarmbus`` entry-point group on first use."""
+def registry(only: tuple[str, ...] | None = None) -> Registry:
+    """The process-wide registry, loaded from the ``swarmbus`` entry-point group on first use.
+
+    ``only`` names the entry points to load (a node process needs its own plugin's and the worlds'), which
+    keeps node start-up from importing every installed plugin.
+    """
     pm = pluggy.PluginManager(ENTRY_POINT_GROUP)
     pm.add_hookspecs(hookspecs)
     try:
-        pm.load_setuptools_entrypoints(ENTRY_POINT_GROUP)
+        for name in only or (None,):
+            pm.load_setuptools_entrypoints(ENTRY_POINT_GROUP, name=name)
     except Exception as exc:
         raise SwarmbusError(f"A plugin distribution in the {ENTRY_POINT_GROUP!r} entry-point group failed to "
                             f"load: {type(exc).__name__}: {exc}. Run with --debug for the traceback.") from exc

@@ -72,6 +72,16 @@ class World:
     def height_um(self) -> float:
         return self.size_um[1]
 
+    def to_dict(self) -> dict[str, Any]:
+        """The world in the TOML layout (walls as polygons); ``world_from_dict`` reads it back unchanged."""
+        out: dict[str, Any] = {"name": self.name, "size_um": list(self.size_um),
+                               "walls": [{"polygon": w.tolist()} for w in self.walls]}
+        if self.start_um is not None:
+            out["start_um"] = list(self.start_um)
+        if self.targets_um:
+            out["targets_um"] = [list(t) for t in self.targets_um]
+        return out
+
     def raster(self, um_per_px: float = 5.0) -> Raster:
         """The occupancy grid and clearance field at ``um_per_px``, computed once per scale."""
         if um_per_px not in self._cache:

@@ -104,7 +104,7 @@ def test_a_bounce_keeps_the_target_speed(name, seed):
     sim = Simulation(w, setup=Setup(n_targets=3), seed=seed)
     walls = sim.walls
     turns = 0
-    for k in range(10000):  # 100 s, 1600 um: some target meets a wall or the border
+    for k in range(30000):  # up to 300 s, 4800 um: longer than any straight line in a 3000 um arena
         before = [(t.vx_um_s, t.vy_um_s) for t in sim.targets]
         for t in sim.targets:
             step_target(t, walls, 0.01)
@@ -114,6 +114,8 @@ def test_a_bounce_keeps_the_target_speed(name, seed):
         if k % 20 == 0:
             pts = np.array([(t.x_um, t.y_um) for t in sim.targets])
             assert np.all(w.distance_to_walls_um(pts) >= 104.0 - 1.5 * PX)
+        if turns >= 3:
+            break
     assert turns >= 1
 
 

@@ -75,6 +75,7 @@ class CoilDriver(Plugin):
     inputs = ("command", "swarm")
     outputs = ("coil",)
     default_rate_hz = 100.0
+    reactive = False
 
     def __init__(self, params: CoilParams, node: Any) -> None:
         super().__init__(params, node)

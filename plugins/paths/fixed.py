@@ -70,6 +70,7 @@ class FixedPath(Plugin):
     inputs: ClassVar[tuple[str, ...]] = ()
     outputs: ClassVar[tuple[str, ...]] = ("path",)
     default_rate_hz: ClassVar[float] = 1.0
+    reactive: ClassVar[bool] = False
 
     def start(self) -> None:
         self.points = build_points(self.params, self.node.world)

@@ -10,7 +10,6 @@ from typing import Any
 from swarmbus.hookspecs import hookimpl
 from swarmbus.plugin import Plugin, param
 from swarmbus.recording import COMPRESSIONS, McapRecorder
-from swarmbus.registry import registry
 
 
 @dataclass
@@ -20,6 +19,8 @@ class McapParams:
                             ge=1024)
     compression: str = param("zstd", "Chunk compression.", choices=tuple(COMPRESSIONS))
     metadata: dict[str, Any] = param({}, "MCAP metadata records {name: {key: value}}; the host fills it.")
+    schemas: dict[str, list[str]] = param({}, "{topic: [schema name, JSON Schema]} beyond the builtin topics; "
+                                              "the host fills it.")
 
 
 class McapRecorderPlugin(Plugin):
@@ -36,8 +37,9 @@ class McapRecorderPlugin(Plugin):
     def start(self) -> None:
         metadata = {name: {k: v if isinstance(v, str) else json.dumps(v) for k, v in table.items()}
                     for name, table in self.params.metadata.items()}
+        schemas = {t: (v[0], v[1]) for t, v in self.params.schemas.items()}
         self.recorder = McapRecorder(self.params.path, metadata, self.params.chunk_size, self.params.compression,
-                                     topic_types=registry().topics)
+                                     schemas=schemas)
 
     def on_raw(self, topic: str, payload: bytes, receipt_ns: int) -> None:
         self.recorder.write(topic, payload, receipt_ns or time.time_ns())

@@ -111,6 +111,7 @@ class Simulator(Plugin):
     inputs: ClassVar[tuple[str, ...]] = ("command",)
     outputs: ClassVar[tuple[str, ...]] = ("frame", "truth")
     default_rate_hz: ClassVar[float] = 10.0
+    reactive: ClassVar[bool] = False
 
     def start(self) -> None:
         p: SimulatorParams = self.params

@@ -43,7 +43,9 @@ def main() -> None:
     _register_all()
     state["debug"] = "--debug" in sys.argv
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)  # click returns typer.Exit's code instead of exiting
+        if isinstance(code, int) and code:
+            raise SystemExit(code)
     except SwarmbusError as exc:
         if state["debug"]:
             traceback.print_exc()

@@ -1,0 +1,80 @@
+"""``swarmbus report RUN.mcap``: the metrics of a recorded run as a table, and its figures as PNG files."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from swarmbus.metrics import RunMetrics, metrics_of
+
+
+def metrics_table(metrics: RunMetrics, title: str = "") -> Table:
+    """The metrics grouped as rows: group, metric, value, unit."""
+    table = Table(title=title or None, show_header=True, header_style="bold")
+    table.add_column("group")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    table.add_column("unit")
+    last = None
+    for m in metrics.metrics.values():
+        table.add_row(m.group if m.group != last else "", m.label, format_value(m.value), m.unit)
+        last = m.group
+    return table
+
+
+def format_value(value: float | None) -> str:
+    """Four significant digits; '—' for a value that does not exist (a target never tracked)."""
+    if value is None:
+        return "—"
+    if float(value).is_integer() and abs(value) < 1e6:
+        return str(int(value))
+    return f"{value:.4g}"
+
+
+def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:  # type: ignore[no-untyped-def]
+    """The run's trajectory, distance-error and speed figures into ``out``."""
+    from swarmbus import figures
+
+    made = [figures.trajectory_figure(rec, metrics, out / f"{stem}-trajectory.png", title=stem)]
+    made.append(figures.series_figure([metrics], "error_um", out / f"{stem}-error.png", "distance error (um)",
+                                      title=f"{stem}: distance error"))
+    made.append(figures.series_figure([metrics], "speed_um_s", out / f"{stem}-speed.png", "speed (um/s)",
+                                      title=f"{stem}: swarm speed"))
+    return [p for p in made if p is not None]
+
+
+def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a truncated one is read as far as it goes."),
+           out: Path = typer.Option(None, "--out", help="Folder for the PNG figures and metrics CSV (default: beside the run)."),
+           no_figures: bool = typer.Option(False, "--no-figures", help="Print the table only."),
+           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s).")) -> None:
+    """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
+    console = Console()
+    rec, metrics = metrics_of(str(run), speed_window)
+    console.print(metrics_table(metrics, title=f"{run}{' (truncated)' if rec.truncated else ''}"))
+    for problem in metrics.problems:
+        console.print(f"[yellow]not reported[/yellow]: {escape(problem)}", highlight=False)
+    if no_figures:
+        return
+    out = out or run.parent
+    out.mkdir(parents=True, exist_ok=True)
+    made = write_figures(rec, metrics, out, run.stem)
+    with open(out / f"{run.stem}-metrics.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["key", "label", "value", "unit"])
+        for m in metrics.metrics.values():
+            w.writerow([m.key, m.label, "" if m.value is None else m.value, m.unit])
+    if metrics.plans:
+        with open(out / f"{run.stem}-plans.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(metrics.plans[0]))
+            w.writeheader()
+            w.writerows(metrics.plans)
+    console.print("figures: " + ", ".join(str(p) for p in made))
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(report)

@@ -1,0 +1,148 @@
+"""``swarmbus compare`` (profiles over seeds) and ``swarmbus sweep`` (a parameter grid over seeds)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from swarmbus.errors import SwarmbusError
+from swarmbus.study import (
+    HEADLINE,
+    StudyResult,
+    SummaryRow,
+    Variant,
+    cell,
+    compare_variants,
+    fmt,
+    fmt_p,
+    run_study,
+    sweep_variants,
+    write_report,
+)
+
+console = Console()
+
+
+def _run(variants: list[Variant], seeds: int, first_seed: int, jobs: int, out: Path, duration: float | None,
+         cluster: str | None, fresh: bool, keep_frames: bool) -> StudyResult:
+    if seeds < 1:
+        raise SwarmbusError(f"--seeds {seeds}: give at least one seed.")
+    seed_list = list(range(first_seed, first_seed + seeds))
+    columns = (TextColumn("[bold]runs[/bold]"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[last]}"),
+               TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+        task = bar.add_task("runs", total=len(variants) * seeds, last="")
+
+        def progress(done: int, total: int, row: dict[str, Any] | None) -> None:
+            last = ""
+            if row is not None:
+                ok = "[green]ok[/green]" if row.get("exit_code") == 0 else "[red]failed[/red]"
+                last = f"{escape(row['variant'])} seed {row['seed']} {ok} ({row.get('wall_s', 0):.1f} s)"
+            bar.update(task, completed=done, total=total, last=last)
+
+        result = run_study(variants, seed_list, out, jobs=jobs, duration_s=duration, cluster=cluster, fresh=fresh,
+                           keep_topics=keep_frames, progress=progress)
+    return result
+
+
+def _print(result: StudyResult, summary: list[SummaryRow], transpose: bool) -> None:
+    labels = [v.label for v in result.variants]
+    base = labels[0]
+    if not transpose:
+        table = Table(title=f"{' vs '.join(labels)}: median [95 % CI] over seeds; Δ and Wilcoxon p vs {base}",
+                      header_style="bold")
+        table.add_column("metric")
+        table.add_column("unit")
+        for lab in labels:
+            table.add_column(lab, justify="right")
+        for lab in labels[1:]:
+            table.add_column(f"Δ {lab}", justify="right")
+            table.add_column("p", justify="right")
+        for row in summary:
+            cells = [row.label, row.unit, *(cell(row.stats[lab]) for lab in labels)]
+            for lab in labels[1:]:
+                cells += [fmt(row.tests[lab].median_diff), fmt_p(row.tests[lab].p)]
+            table.add_row(*cells)
+    else:
+        rows = [r for r in summary if r.key in HEADLINE]
+        table = Table(title="sweep: median [95 % CI] over seeds", header_style="bold")
+        table.add_column("setting")
+        for r in rows:
+            table.add_column(f"{r.key}" + (f" ({r.unit})" if r.unit else ""), justify="right")
+        for lab in labels:
+            table.add_row(lab, *(cell(r.stats[lab]).replace(" (n=", "\n(n=") for r in rows))
+    console.print(table)
+    failed = [r for r in result.rows if r.get("exit_code") != 0]
+    for r in failed:
+        console.print(f"[red]failed[/red]: {escape(r['variant'])} seed {r['seed']}: "
+                      f"{escape(str(r.get('reason', '')).strip().splitlines()[0] if r.get('reason') else '?')}")
+
+
+def _command() -> str:
+    return "swarmbus " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def compare(profiles: list[Path] = typer.Argument(..., help="Two or more profiles; the first is the baseline."),
+            seeds: int = typer.Option(10, "--seeds", help="Number of seeds; every profile runs with the same ones."),
+            first_seed: int = typer.Option(1, "--first-seed", help="The first seed (seeds are consecutive)."),
+            jobs: int = typer.Option(2, "--jobs", "-j", help="Runs at a time on this machine."),
+            out: Path = typer.Option(Path("study"), "--out", help="Folder for report.md, runs.csv, figures, runs."),
+            duration: float = typer.Option(None, "--duration", help="Simulated seconds per run (default: the "
+                                                                    "profile's [clock] duration_s)."),
+            cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
+            fresh: bool = typer.Option(False, "--fresh", help="Run everything again instead of reusing finished runs."),
+            keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
+            ) -> None:
+    """Run profiles over the same seeds under the sim clock and compare them with paired statistics."""
+    if len(profiles) < 2:
+        raise SwarmbusError("compare needs at least two profiles (the first is the baseline); for one profile "
+                            "use `swarmbus sweep`.")
+    result = _run(compare_variants(profiles), seeds, first_seed, jobs, out, duration, cluster, fresh, keep_frames)
+    summary, md = write_report(result, _command())
+    _print(result, summary, transpose=False)
+    console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'} ({result.reused} runs reused, "
+                  f"{result.wall_s:.1f} s)")
+    if any(r.get("exit_code") != 0 for r in result.rows):
+        raise typer.Exit(1)
+
+
+def sweep(profile: Path = typer.Argument(..., help="The profile whose parameters are varied."),
+          vary: list[str] = typer.Option(..., "--vary", help="dotted.key=START:STOP:STEP or dotted.key=A,B,C; "
+                                                             "repeat for a grid."),
+          seeds: int = typer.Option(5, "--seeds", help="Number of seeds per grid point."),
+          first_seed: int = typer.Option(1, "--first-seed", help="The first seed."),
+          jobs: int = typer.Option(2, "--jobs", "-j", help="Runs at a time on this machine."),
+          out: Path = typer.Option(Path("sweep"), "--out", help="Folder for report.md, runs.csv and figures."),
+          duration: float = typer.Option(None, "--duration", help="Simulated seconds per run."),
+          cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
+          fresh: bool = typer.Option(False, "--fresh", help="Run everything again."),
+          keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
+          ) -> None:
+    """Run a grid of parameter values over seeds and plot every metric against every varied parameter."""
+    variants, keys = sweep_variants(profile, vary)
+    result = _run(variants, seeds, first_seed, jobs, out, duration, cluster, fresh, keep_frames)
+    summary, md = write_report(result, _command(), sweep_params=keys)
+    _print(result, summary, transpose=True)
+    console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'}")
+    if any(r.get("exit_code") != 0 for r in result.rows):
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(compare)
+    app.command()(sweep)
