@@ -35,7 +35,9 @@ from swarmbus.recording import git_revision
 from swarmbus.registry import registry
 from swarmbus.tls import resolve_tls_paths
 
-STOP_GRACE_S = 1.2
+#: Seconds a node group gets to finish after the end message, and again after SIGTERM; two groups stay < 2 s.
+STOP_GRACE_S = 0.5
+TERM_GRACE_S = 0.3
 READY_TIMEOUT_S = 60.0
 
 
@@ -402,12 +404,12 @@ class Host:
         self.bus.put(sys_key(self.profile.rig, "end"), json.dumps({"expect": expect, "host": self.host or "local"}).encode())
         others = [p for n, p in self.nodes.items() if n != "recorder"]
         recorder = [p for n, p in self.nodes.items() if n == "recorder"]
-        for group, grace in ((others, STOP_GRACE_S * 0.5), (recorder, STOP_GRACE_S * 0.5)):
+        for group, grace in ((others, STOP_GRACE_S), (recorder, STOP_GRACE_S)):
             _wait_exit(group, grace)
             for np_ in group:
                 if np_.alive:
                     np_.proc.send_signal(signal.SIGTERM)  # type: ignore[union-attr]
-            _wait_exit(group, 0.5)
+            _wait_exit(group, TERM_GRACE_S)
             for np_ in group:
                 if np_.alive:
                     np_.proc.kill()  # type: ignore[union-attr]

@@ -218,7 +218,7 @@ class NodeRuntime:
         deadline: float | None = None
         while True:
             if self._stop.is_set():
-                deadline = deadline or time.monotonic() + 2.0
+                deadline = deadline or time.monotonic() + 0.4
                 drained = all(received[t] >= n for t, n in self._end_expect.items()) or time.monotonic() > deadline
                 if drained and self._queue.empty():
                     return

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +43,7 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 256 * 1024, compression: str = "zstd",
-                 schemas: dict[str, tuple[str, str]] | None = None) -> None:
+                 schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
@@ -56,6 +57,8 @@ class McapRecorder:
         for name, data in (metadata or {}).items():
             self._writer.add_metadata(name, data)
         self._finished = False
+        self._chunk_started = time.monotonic()
+        self.chunk_seconds = chunk_seconds
 
     def _channel(self, topic: str) -> int:
         channel = self._channels.get(topic)
@@ -73,8 +76,15 @@ class McapRecorder:
         seq = self.counts.get(topic, 0)
         self._writer.add_message(self._channel(topic), log_time=log_time_ns, data=data, publish_time=stamp_ns,
                                  sequence=seq)
-        self._file.flush()  # a completed chunk reaches the OS at once; cheap while the chunk is filling
         self.counts[topic] = seq + 1
+        if time.monotonic() - self._chunk_started > self.chunk_seconds:
+            # A slow topic must not sit in an unwritten chunk for minutes: close the chunk on time too.
+            # mcap's Writer has no public call for this; its chunk finaliser is name-mangled.
+            finalize = getattr(self._writer, "_Writer__finalize_chunk", None)
+            if finalize is not None:
+                finalize()
+            self._chunk_started = time.monotonic()
+        self._file.flush()  # a completed chunk reaches the OS at once; cheap while the chunk is filling
 
     def finish(self) -> None:
         """Write the summary and close the file; safe to call twice."""

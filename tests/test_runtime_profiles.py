@@ -1,0 +1,89 @@
+"""Profiles: extends with deep merge, and one-paragraph errors naming the file, the key and what is allowed."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+
+from swarmbus.errors import SwarmbusError
+from swarmbus.profile import load_profile
+
+BASE = """
+rig = "t"
+[clock]
+mode = "sim"
+[world]
+name = "open"
+[nodes.sim]
+plugin = "simulator"
+[nodes.sim.params]
+n_targets = 2
+camera_fps = 10.0
+[nodes.det]
+plugin = "truth"
+"""
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_extends_deep_merges_relative_to_the_naming_file(tmp_path):
+    write(tmp_path / "base" / "base.toml", BASE) if (tmp_path / "base").mkdir() is None else None
+    child = write(tmp_path / "child.toml", """
+        extends = "base/base.toml"
+        [nodes.sim.params]
+        n_targets = 3
+    """)
+    prof = load_profile(child)
+    assert prof.data["nodes"]["sim"]["params"] == {"n_targets": 3, "camera_fps": 10.0}
+    assert set(prof.nodes) == {"sim", "det"} and prof.clock["mode"] == "sim"
+
+
+def test_extends_cycle_is_refused(tmp_path):
+    write(tmp_path / "a.toml", 'extends = "b.toml"\n')
+    write(tmp_path / "b.toml", 'extends = "a.toml"\n')
+    with pytest.raises(SwarmbusError, match="cycle"):
+        load_profile(tmp_path / "a.toml")
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("rig = \n", ["not valid TOML", "line 1"]),
+    (BASE.replace('plugin = "truth"', 'plugin = "truht"'),
+     ["nodes.det.plugin", 'unknown plugin "truht"', 'Did you mean "truth"', "Known plugins:", "orrt_star"]),
+    (BASE.replace("n_targets = 2", "n_target = 2"),
+     ["nodes.sim.params.n_target", 'Did you mean "n_targets"', "Known parameter of plugin 'simulator's:"]),
+    (BASE.replace("n_targets = 2", 'n_targets = "two"'),
+     ["nodes.sim.params.n_targets", "Expected `int`, got `str`"]),
+    (BASE.replace('mode = "sim"', 'mode = "fast"'), ["clock.mode", "'wall'", "'sim'"]),
+    (BASE + "\n[polcy]\non_crash = 'stop'\n", ["unknown key 'polcy'", 'Did you mean "policy"']),
+    (BASE.replace('name = "open"', 'name = "mazee-default"'), ['unknown world "mazee-default"', "maze-default"]),
+])
+def test_check_reports_bad_input_in_one_paragraph(tmp_path, text, expected):
+    profile = write(tmp_path / "bad.toml", text)
+    out = run_cli("check", str(profile))
+    assert out.returncode == 2
+    message = " ".join(out.stderr.split())
+    assert str(profile) in message
+    for fragment in expected:
+        assert fragment in message, (fragment, message)
+    assert "Traceback" not in out.stderr
+
+
+def test_missing_profile_file_is_named(tmp_path):
+    out = run_cli("up", str(tmp_path / "nope.toml"))
+    assert out.returncode == 2 and "nope.toml: profile file not found" in " ".join(out.stderr.split())
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    out = run_cli("--debug", "check", str(write(tmp_path / "bad.toml", "rig = \n")))
+    assert out.returncode == 2 and "Traceback" in out.stderr
+
+
+def test_check_accepts_a_good_profile(tmp_path):
+    out = run_cli("check", str(write(tmp_path / "good.toml", BASE)))
+    assert out.returncode == 0 and "ok" in out.stderr and "open" in out.stderr

@@ -1,0 +1,217 @@
+"""swarmbus up over real processes and a real Zenoh bus: recording, determinism, stop, crashes, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from conftest import SWARMBUS, run_cli
+
+from swarmbus.recording import read_recording, recover
+
+PIPELINE = """
+rig = "up"
+seed = {seed}
+[clock]
+mode = "sim"
+[world]
+name = "open"
+[nodes.sim]
+plugin = "simulator"
+[nodes.sim.params]
+n_targets = 2
+stop_when_done = false
+[nodes.detector]
+plugin = "truth"
+[nodes.path]
+plugin = "fixed_path"
+[nodes.path.params]
+shape = "circle"
+radius_um = 400.0
+[nodes.controller]
+plugin = "sm"
+"""
+
+WALKERS = """
+rig = "w"
+seed = 2
+[clock]
+mode = "{mode}"
+[policy]
+on_crash = "{policy}"
+max_restarts = 1
+backoff_s = 0.2
+[nodes.walk]
+plugin = "walker"
+[nodes.walk.params]
+{walk_params}
+[nodes.home]
+plugin = "homing"
+"""
+
+
+def profile(tmp_path: Path, text: str, name: str = "p.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def children_of(pid: int) -> set[int]:
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    found.add(int(entry.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return found
+
+
+def alive(pids: set[int]) -> set[int]:
+    out = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            out.add(pid)
+    return out
+
+
+def comparable(path: Path) -> list[tuple[str, str]]:
+    """Every message with its topic, minus receipt times: what determinism promises."""
+    return [(m.topic, json.dumps(m.data, sort_keys=True)) for m in read_recording(path).messages]
+
+
+def test_pipeline_records_every_topic_with_schemas_and_metadata(tmp_path, port):
+    rec_path = tmp_path / "run.mcap"
+    out = run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=4))), "--duration", "3", "--record", str(rec_path),
+                  "--port", str(port), check=True)
+    assert str(rec_path) in " ".join(out.stderr.split())
+    rec = read_recording(rec_path)
+    assert not rec.truncated
+    counts = {t: len(rec.topic(t)) for t in rec.topics}
+    assert counts["frame"] == counts["truth"] == counts["swarm"] == counts["command"] == 30
+    assert counts["path"] >= 3
+    assert rec.schemas["frame"] == "foxglove.CompressedImage" and rec.schemas["command"] == "swarmbus.Command"
+    assert json.loads(rec.metadata["profile"]["resolved"])["nodes"]["sim"]["plugin"] == "simulator"
+    assert rec.metadata["run"]["seed"] == "4" and rec.metadata["run"]["clock"] == "sim"
+    assert "git" in rec.metadata["run"] and rec.metadata["plugins"]["sm"].startswith("swarmbus ")
+    frame = rec.topic("frame")[5]
+    assert frame.stamp_ns == 500_000_000 and frame.data["timestamp"] == {"sec": 0, "nsec": 500_000_000}
+    command = rec.topic("command")[5].data
+    assert command["stamp_ns"] == 500_000_000 and command["parents"]
+
+
+def test_same_seed_gives_the_same_messages(tmp_path, port):
+    runs = []
+    for i in range(2):
+        path = tmp_path / f"r{i}.mcap"
+        run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=9))), "--duration", "4", "--record", str(path),
+                "--port", str(port), check=True)
+        runs.append(comparable(path))
+    assert sorted(runs[0]) == sorted(runs[1])
+    other = tmp_path / "other.mcap"
+    run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=10), "q.toml")), "--duration", "4", "--record",
+            str(other), "--port", str(port), check=True)
+    assert sorted(comparable(other)) != sorted(runs[0])
+
+
+def start_up(tmp_path: Path, text: str, port: int, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([SWARMBUS, "up", str(profile(tmp_path, text)), "--record", str(tmp_path / "run.mcap"),
+                             "--port", str(port), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_messages(path: Path, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.stat().st_size > 2000:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the run recorded nothing")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_everything_within_two_seconds_and_keeps_the_recording(walker_dist, tmp_path, port, sig):
+    host = start_up(tmp_path, WALKERS.format(mode="wall", policy="stop", walk_params="step_um = 1.0"), port)
+    wait_for_messages(tmp_path / "run.mcap")
+    nodes = children_of(host.pid)
+    assert len(nodes) == 3  # walker, homing, recorder
+    t0 = time.monotonic()
+    host.send_signal(sig)
+    host.wait(timeout=10)
+    assert time.monotonic() - t0 < 2.0
+    time.sleep(0.1)
+    assert not alive(nodes)
+    rec = read_recording(tmp_path / "run.mcap")
+    assert not rec.truncated and len(rec.topic("swarm")) >= 5
+
+
+def test_crash_with_stop_policy_reports_the_traceback_and_fails(walker_dist, tmp_path, port):
+    host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="crash_after = 5"), port)
+    _, err = host.communicate(timeout=60)
+    assert host.returncode == 1
+    assert "node 'walk' (plugin walker) crashed" in err and "ZeroDivisionError: walker crashed on purpose" in err
+    assert "Traceback" in err  # the node's own traceback is the report
+    rec = read_recording(tmp_path / "run.mcap")
+    assert not rec.truncated and len(rec.topic("swarm")) == 4
+
+
+def test_crash_with_restart_policy_restarts_with_backoff(walker_dist, tmp_path, port):
+    host = start_up(tmp_path, WALKERS.format(mode="wall", policy="restart", walk_params="crash_after = 3"), port)
+    _, err = host.communicate(timeout=60)
+    assert "restarting 'walk' in 0.2 s (restart 1 of 1)" in " ".join(err.split())
+    assert err.count("crashed with exit code 1:") == 2  # the second crash exhausts max_restarts = 1
+    assert host.returncode == 1
+
+
+def test_node_raising_at_start_is_one_paragraph_and_leaves_no_process(walker_dist, tmp_path, port):
+    host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="fail_at_start = true"), port)
+    seen: set[int] = set()
+    while host.poll() is None:
+        seen |= children_of(host.pid)
+        time.sleep(0.02)
+    err = " ".join(host.stderr.read().split())
+    assert host.returncode == 1
+    assert "node 'walk' (plugin walker) failed at start: RuntimeError: walker was told to fail at start" in err
+    assert "Traceback" not in err and "walk.log" in err
+    time.sleep(0.2)
+    assert seen and not alive(seen)
+
+
+def test_port_in_use_is_named(walker_dist, tmp_path, port):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+        s.listen()
+        out = run_cli("up", str(profile(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params=""))),
+                      "--duration", "1", "--port", str(port))
+    message = " ".join(out.stderr.split())
+    assert out.returncode == 2
+    assert f"cannot listen on tcp/127.0.0.1:{port}" in message and "Address already in use" in message
+
+
+def test_host_killed_outright_takes_its_nodes_and_loses_at_most_a_chunk(walker_dist, tmp_path, port):
+    host = start_up(tmp_path, WALKERS.format(mode="wall", policy="stop", walk_params="step_um = 1.0"), port)
+    wait_for_messages(tmp_path / "run.mcap")
+    time.sleep(2.0)
+    nodes = children_of(host.pid)
+    os.kill(host.pid, signal.SIGKILL)
+    host.wait(timeout=10)
+    deadline = time.monotonic() + 3
+    while alive(nodes) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(nodes)
+    fixed = tmp_path / "fixed.mcap"
+    count, _ = recover(tmp_path / "run.mcap", fixed)
+    rec = read_recording(fixed)
+    assert not rec.truncated and count == len(rec.messages) and len(rec.topic("swarm")) >= 10
+    assert "profile" in rec.metadata
