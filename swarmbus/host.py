@@ -28,7 +28,7 @@ from swarmbus.bus import Bus, check_port_free, data_key, hub_settings, local_end
 from swarmbus.clock import Participant, SimClock
 from swarmbus.doctor import preflight
 from swarmbus.errors import SwarmbusError
-from swarmbus.messages import SCHEMA_NAMES, TOPICS, json_schema
+from swarmbus.messages import TOPICS, json_schema, schema_name
 from swarmbus.presence import HostPresence
 from swarmbus.profile import NodeSpec, Profile
 from swarmbus.recording import git_revision
@@ -79,6 +79,8 @@ class RunResult:
     wall_time_s: float
     log_dir: Path
     failures: list[str] = field(default_factory=list)
+    #: Wall seconds from the start of the run until every node was ready (None if they never were).
+    ready_after_s: float | None = None
 
 
 class Host:
@@ -86,7 +88,8 @@ class Host:
 
     def __init__(self, profile: Profile, host: str | None = None, duration_s: float | None = None,
                  record: str | Path | None = None, debug: bool = False, console: Console | None = None,
-                 port: int | None = None, live: bool | None = None, extra_metadata: dict[str, Any] | None = None) -> None:
+                 port: int | None = None, live: bool | None = None, extra_metadata: dict[str, Any] | None = None,
+                 started_at: float | None = None) -> None:
         self.profile = profile
         self.host = host
         self.debug = debug
@@ -102,6 +105,8 @@ class Host:
         self._lock = threading.Lock()
         self.extra_metadata = extra_metadata or {}
         self._world_data: dict[str, Any] | None = None
+        self.ready_after_s: float | None = None
+        self.started_at = started_at
         self._select_nodes()
         self.settings = self._hub_settings(port)
         self.record_path = self._record_path(record)
@@ -288,6 +293,7 @@ class Host:
             for np_ in self.nodes.values():
                 self._spawn(np_)
             self._wait_ready()
+            self.ready_after_s = time.monotonic() - (self.started_at or t0)
             self._started = True
             self._go([n for n, p in self.nodes.items() if p.ready.is_set()])
             if self.clock is not None:
@@ -310,7 +316,7 @@ class Host:
             exit_code = 130
         sim_t = self.clock.step * self.clock.step_s if self.clock else None
         return RunResult(exit_code, self.stop_reason or "finished", self.record_path, dict(self.topic_counts),
-                         sim_t, time.monotonic() - t0, self.log_dir, self.failures)
+                         sim_t, time.monotonic() - t0, self.log_dir, self.failures, self.ready_after_s)
 
     def _create_nodes(self, hub: str) -> None:
         if self.record_path is not None:
@@ -424,7 +430,7 @@ class Host:
 def topic_schemas() -> dict[str, list[str]]:
     """``{topic: [schema name, JSON Schema text]}`` of every known topic, for the recorder."""
     types = {**TOPICS, **registry().topics}
-    return {t: [SCHEMA_NAMES.get(t, f"swarmbus.{tp.__name__}"), json.dumps(json_schema(tp))] for t, tp in types.items()}
+    return {t: [schema_name(tp, t), json.dumps(json_schema(tp))] for t, tp in types.items()}
 
 
 def _wait_exit(group: list[NodeProcess], timeout_s: float) -> None:

@@ -9,7 +9,7 @@ ids (``"node/seq"``) of the messages it was computed from.
 from __future__ import annotations
 
 import base64
-from typing import Any
+from typing import Any, ClassVar
 
 import msgspec
 
@@ -128,6 +128,9 @@ class Time(msgspec.Struct):
 class Frame(Header, kw_only=True, rename={"data_b64": "data"}):
     """A camera image with exactly the fields of ``foxglove.CompressedImage`` (``data`` is base64)."""
 
+    SCHEMA: ClassVar[str] = "foxglove.CompressedImage"
+    BASE64_FIELDS: ClassVar[tuple[str, ...]] = ("data",)
+
     timestamp: Time
     frame_id: str = "camera"
     data_b64: str = ""
@@ -154,8 +157,13 @@ TOPICS: dict[str, type[Header]] = {
     "coil": Coil,
 }
 
-#: Schema names used in recordings; Foxglove's well-known names where the fields match exactly.
-SCHEMA_NAMES: dict[str, str] = {"frame": "foxglove.CompressedImage"}
+
+
+def schema_name(msg_type: type | None, topic: str) -> str:
+    """The schema name a recording uses: Foxglove's well-known name where the fields match exactly."""
+    if msg_type is None:
+        return f"swarmbus.{topic}"
+    return getattr(msg_type, "SCHEMA", None) or f"swarmbus.{msg_type.__name__}"
 
 _encoder = msgspec.json.Encoder()
 
@@ -182,7 +190,9 @@ def json_schema(msg_type: type | None) -> dict[str, Any]:
         rest = {k: v for k, v in defs.items() if k != name}
         if rest:
             top["$defs"] = rest
-        return _retarget_refs(top, name)
+        schema = _retarget_refs(top, name)
+    for field in getattr(msg_type, "BASE64_FIELDS", ()):
+        schema["properties"][field]["contentEncoding"] = "base64"
     return schema
 
 

@@ -23,7 +23,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from swarmbus.errors import SwarmbusError
-from swarmbus.messages import SCHEMA_NAMES, TOPICS, json_schema
+from swarmbus.messages import TOPICS, json_schema, schema_name
 
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
@@ -49,8 +49,7 @@ class McapRecorder:
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         self._writer.start(profile="", library="swarmbus")
-        self._schemas = {t: (SCHEMA_NAMES.get(t, f"swarmbus.{tp.__name__}"), json.dumps(json_schema(tp)))
-                         for t, tp in TOPICS.items()}
+        self._schemas = {t: (schema_name(tp, t), json.dumps(json_schema(tp))) for t, tp in TOPICS.items()}
         self._schemas.update({t: (name, text) for t, (name, text) in (schemas or {}).items()})
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
@@ -83,8 +82,8 @@ class McapRecorder:
             finalize = getattr(self._writer, "_Writer__finalize_chunk", None)
             if finalize is not None:
                 finalize()
+            self._file.flush()  # chunks larger than the file buffer reach the OS at once anyway
             self._chunk_started = time.monotonic()
-        self._file.flush()  # a completed chunk reaches the OS at once; cheap while the chunk is filling
 
     def finish(self) -> None:
         """Write the summary and close the file; safe to call twice."""

@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 
 @dataclass
@@ -48,6 +47,8 @@ class TargetTracker:
         matched_circles: set[int] = set()
         if self.tracks and circles:
             cost = np.array([[math.hypot(c[0] - p[0], c[1] - p[1]) for c in circles] for p in pred])
+            from scipy.optimize import linear_sum_assignment  # 0.3 s to import: only when targets are seen
+
             rows, cols = linear_sum_assignment(cost)
             for ti, ci in zip(rows, cols, strict=True):
                 if cost[ti, ci] <= self.gate_um:

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-import sys
-import traceback
+import time
 
-import typer
-from rich.console import Console
-from rich.markup import escape
+#: When the command started, for start-up figures (`swarmbus up` reports nodes ready relative to it).
+STARTED = time.monotonic()
 
-from swarmbus.errors import SwarmbusError
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+import sys  # noqa: E402
+import traceback  # noqa: E402
+
+import typer  # noqa: E402
+from rich.console import Console  # noqa: E402
+from rich.markup import escape  # noqa: E402
+
+from swarmbus.errors import SwarmbusError  # noqa: E402
 
 app = typer.Typer(name="swarmbus", no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Automatic navigation of magnetic microrobot swarms: plugins over Zenoh, runs in MCAP.")

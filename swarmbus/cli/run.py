@@ -22,11 +22,11 @@ def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
        port: int = typer.Option(None, "--port", help="Loopback port of this host's hub (default 7447)."),
        debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
     """Run the nodes of a profile, each in its own process, until the duration is over or Ctrl-C."""
-    from swarmbus.cli import state
+    from swarmbus.cli import STARTED, state
 
     prof = load_profile(profile)
     result = Host(prof, host=host, duration_s=duration, record=record, debug=debug or state["debug"],
-                  console=console, port=port).run()
+                  console=console, port=port, started_at=STARTED).run()
     print_summary(result)
     raise typer.Exit(result.exit_code)
 
@@ -35,6 +35,8 @@ def print_summary(result: RunResult) -> None:
     """What happened and where the recording went."""
     colour = "green" if result.exit_code == 0 else "red"
     sim = f", {result.sim_time_s:.1f} s simulated" if result.sim_time_s is not None else ""
+    if result.ready_after_s is not None:
+        sim += f"; nodes ready after {result.ready_after_s:.2f} s"
     console.print(f"[{colour}]run ended[/{colour}]: {escape(result.reason)} ({result.wall_time_s:.1f} s wall{sim}).")
     if result.topic_counts:
         table = Table(show_header=True, header_style="bold", box=None)
