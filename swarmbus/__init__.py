@@ -6,3 +6,8 @@ try:
     __version__ = version("swarmbus")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
+
+from swarmbus.hookspecs import hookimpl  # noqa: E402
+from swarmbus.plugin import Plugin, param  # noqa: E402
+
+__all__ = ["Plugin", "__version__", "hookimpl", "param"]
