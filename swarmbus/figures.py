@@ -81,7 +81,10 @@ def trajectory_figure(rec: Recording, metrics: RunMetrics, path: str | Path, tit
     ax.set_xlabel("x (um)")
     ax.set_ylabel("y (um)")
     ax.set_title(title or "trajectory and planned paths")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.plot([], [], color="0.6", lw=0.6, label="planned paths (candidates)")
+    ax.plot([], [], color=TARGET_COLOURS[0], lw=0.8, label="selected paths (by target)")
+    ax.plot([], [], ":", color="0.3", lw=1.0, label="targets")
+    ax.legend(loc="upper right", fontsize=7)
     return _save(fig, path)
 
 

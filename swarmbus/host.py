@@ -119,11 +119,7 @@ class Host:
         if self.host is not None and hosts and self.host not in hosts:
             raise SwarmbusError(f"{self.profile.path}: --host {self.host!r} is not defined; defined hosts: "
                                 f"{', '.join(sorted(hosts))}.")
-        names = {n.host for n in self.profile.nodes.values()}
-        if self.host is None and len(names - {"local"}) > 1:
-            self.specs = self.profile.nodes_on(None)
-        else:
-            self.specs = self.profile.nodes_on(self.host) if self.host else self.profile.nodes_on(None)
+        self.specs = self.profile.nodes_on(self.host)  # without --host, every node of every host runs here
         if not self.specs:
             raise SwarmbusError(f"{self.profile.path}: no node runs on host {self.host!r}; nodes name their host "
                                 f"with host = \"...\" in [nodes.NAME].")

@@ -69,7 +69,7 @@ def latency_chain(recording: Recording | str | Path, frame_topic: str = "frame",
     rec = recording if isinstance(recording, Recording) else read_recording(recording)
     msgs = _index(rec)
     coil_after: dict[str, int] = {}
-    for mid, m in msgs.items():
+    for m in msgs.values():
         if m.topic == coil_topic and m.wall_ns:
             for parent in m.parents:
                 if parent not in coil_after or m.wall_ns < coil_after[parent]:

@@ -127,7 +127,7 @@ class NetnsPair:
 RIG_WORLD = """name = "netns-open"
 size_um = [2000, 2000]
 start_um = [500, 1000]
-targets_um = [[850, 1000], [850, 1450]]
+targets_um = {targets}
 """
 
 RIG_PROFILE = """# A two-host rig for tests and benchmarks: host microscope in namespace A, host planner in namespace B,
@@ -177,7 +177,7 @@ rate_hz = {rate_hz}
 [nodes.sim.params]
 camera_fps = {rate_hz}
 um_per_px = 8.0
-n_targets = 2
+n_targets = {n_targets}
 target_speed_um_s = 0.0
 v_max_um_s = 120.0
 noise_um_sqrt_s = 1.0
@@ -224,7 +224,8 @@ class TwoHostRig:
     """
 
     def __init__(self, workdir: Path, watchdog_s: float = 0.3, rate_hz: float = 20.0, rig: str = "nsrig",
-                 record_b: bool = False) -> None:
+                 record_b: bool = False, targets_um: tuple[tuple[float, float], ...] = ((850, 1000), (850, 1450))
+                 ) -> None:
         from swarmbus.registry import registry
 
         self.dir = Path(workdir)
@@ -241,10 +242,11 @@ class TwoHostRig:
                 raise RuntimeError(f"the two-host rig needs the plugins {', '.join(sorted(missing))}")
             self.dir.mkdir(parents=True, exist_ok=True)
             self._make_certs()
-            (self.dir / "world.toml").write_text(RIG_WORLD)
+            (self.dir / "world.toml").write_text(RIG_WORLD.format(targets=json.dumps([list(t) for t in targets_um])))
             self.profile = self.dir / "rig.toml"
             self.profile.write_text(RIG_PROFILE.format(rig=rig, addr_a=self.pair.addr_a, rate_hz=rate_hz,
-                                                       watchdog_s=watchdog_s, record_b=str(record_b).lower()))
+                                                       watchdog_s=watchdog_s, record_b=str(record_b).lower(),
+                                                       n_targets=len(targets_um)))
         except Exception:
             self.pair.close()
             raise

@@ -99,7 +99,7 @@ class HostPresence:
                 "connect": list(h.settings.get("connect", {}).get("endpoints", []))}
 
     def _on_ping(self, query: zenoh.Query) -> None:
-        query.reply(query.key_expr, json.dumps(self.info()).encode())
+        query.reply(ping_key(self.rig, self.name), json.dumps(self.info()).encode())
 
     def _on_host_token(self, sample: zenoh.Sample) -> None:
         parsed = parse_alive(str(sample.key_expr))

@@ -293,7 +293,10 @@ def run_study(variants: Sequence[Variant], seeds: Sequence[int], out: str | Path
             if progress:
                 progress(len(rows), total, row)
     finally:
-        executor.shutdown(wait=True, cancel_futures=True)
+        if client is None:
+            executor.shutdown(wait=True, cancel_futures=True)
+        else:
+            executor.shutdown(wait=True)
         if client is not None:
             client.close()
     ordered = [rows[s.key] for s in specs]
@@ -520,6 +523,14 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text)
 
 
+def failure_line(row: dict[str, Any]) -> str:
+    """The line of a failed run's reason that says what went wrong (a traceback's last line)."""
+    lines = [ln.strip() for ln in str(row.get("reason", "")).splitlines() if ln.strip()]
+    if not lines:
+        return "no reason recorded"
+    return (lines[-1] if lines[0].startswith("Traceback") else lines[0])[:300]
+
+
 def write_markdown(result: StudyResult, summary: list[SummaryRow], figures: Sequence[Path], command: str,
                    path: Path) -> Path:
     """The study report: what was run, the statistics table, the figures and the CSV."""
@@ -549,8 +560,7 @@ def write_markdown(result: StudyResult, summary: list[SummaryRow], figures: Sequ
     failed = [r for r in result.rows if r.get("exit_code") != 0]
     if failed:
         lines += ["", "## Failed runs", ""]
-        lines += [f"- {r['variant']} seed {r['seed']}: {str(r.get('reason', '')).splitlines()[0][:300]}"
-                  for r in failed]
+        lines += [f"- {r['variant']} seed {r['seed']}: {failure_line(r)}" for r in failed]
     lines += ["", "## Figures", ""]
     lines += [f"![{p.stem}]({p.relative_to(result.out)})" for p in figures]
     lines += ["", "Per-run metrics: [runs.csv](runs.csv); recordings in `runs/` (KEY.mcap, KEY.json).", ""]

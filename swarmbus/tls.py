@@ -94,8 +94,8 @@ def verify_signed_by(cert_path: Path, ca_path: Path) -> str:
         return f"it was issued by {cert.issuer.rfc4514_string()}, not by the CA {ca.subject.rfc4514_string()}"
     try:
         cert.verify_directly_issued_by(ca)
-    except (InvalidSignature, ValueError, TypeError) as exc:
-        return f"its signature does not verify against the CA ({exc or type(exc).__name__})"
+    except (InvalidSignature, ValueError, TypeError):
+        return "its signature does not verify against the CA: another CA of the same name signed it"
     return ""
 
 

@@ -6,7 +6,7 @@ import json
 import textwrap
 from pathlib import Path
 
-from conftest import pip_install, pip_uninstall, run_cli
+from conftest import pip_install, run_cli
 
 from swarmbus.recording import read_recording
 
@@ -74,11 +74,8 @@ def test_a_misspelled_hook_is_refused(tmp_path: Path):
         def register_plugin(register):
             pass
     """))
-    pip_install(src, tmp_path / "build")
-    try:
-        out = run_cli("plugins")
-        assert out.returncode != 0
-        assert "register_plugin" in out.stderr and "register_plugins" in out.stderr
-        assert "Traceback" not in out.stderr
-    finally:
-        pip_uninstall("swarmbus-typo")
+    out = run_cli("plugins", extra_path=pip_install(src, tmp_path / "build"))
+    assert out.returncode != 0
+    message = " ".join(out.stderr.split())
+    assert "register_plugin" in message and "register_plugins" in message and "swarmbus_typo" in message
+    assert "Traceback" not in out.stderr

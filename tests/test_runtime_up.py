@@ -188,6 +188,17 @@ def test_node_raising_at_start_is_one_paragraph_and_leaves_no_process(walker_dis
     assert seen and not alive(seen)
 
 
+def test_a_hanging_node_is_named_after_its_wall_time_limit(walker_dist, tmp_path, port):
+    text = WALKERS.format(mode="sim", policy="stop", walk_params="hang_at = 3").replace(
+        'mode = "sim"', 'mode = "sim"\nnode_timeout_s = 1.0')
+    host = start_up(tmp_path, text, port)
+    _, err = host.communicate(timeout=60)
+    err = " ".join(err.split())
+    assert host.returncode == 1
+    assert "node(s) walk did not answer the tick at t = 0.200 s within 1 s of wall time" in err
+    assert not read_recording(tmp_path / "run.mcap").truncated
+
+
 def test_port_in_use_is_named(walker_dist, tmp_path, port):
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))

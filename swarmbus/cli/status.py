@@ -62,8 +62,16 @@ def status_rows(entries: list[AliveEntry], pings: dict[tuple[str, str], PingResu
     if profile is not None:
         for spec in profile.nodes.values():
             if (profile.rig, spec.name) not in seen:
-                rows.append(NodeRow(profile.rig, spec.host, spec.name, spec.plugin, "MISSING"))
+                # A host that answers may know the node as starting, restarting or crashed; else it is missing.
+                info = pings.get((profile.rig, spec.host))
+                state = (info.info.get("nodes", {}).get(spec.name, {}).get("state") if info else None) or "MISSING"
+                rows.append(NodeRow(profile.rig, spec.host, spec.name, spec.plugin,
+                                    state if state in WAITING else "MISSING" if state == "MISSING" else state))
     return rows
+
+
+#: States of a node that is not alive yet but not a problem either.
+WAITING = ("starting", "restarting")
 
 
 def _session_settings(profile: Profile | None, host: str | None, connect: str | None) -> dict[str, Any]:
@@ -113,15 +121,15 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     for (r_, h), p in sorted(pings.items()):
         console.print(f"host {h} ({r_}): {p.info.get('hostname', '?')}, clock offset {p.offset_s * 1e3:+.2f} ms, "
                       f"round trip {p.rtt_s * 1e3:.2f} ms, swarmbus {p.info.get('swarmbus', '?')}")
-    missing = [r for r in rows if r.state == "MISSING"]
+    missing = [r for r in rows if r.state not in (*WAITING, "running", "alive")]
     if prof is not None:
         for name in sorted(set(prof.data.get("hosts", {})) - {h for _, h in hosts}):
             if prof.nodes_on(name):
                 console.print(f"[bold red]host {name} is not on the bus[/bold red]: start `swarmbus up {profile} "
                               f"--host {name}` there, or run `swarmbus doctor {profile} --host {name}` on it.")
     if missing:
-        console.print(f"[bold red]{len(missing)} expected node(s) missing[/bold red]: "
-                      + ", ".join(f"{r.node} (host {r.host})" for r in missing))
+        console.print(f"[bold red]{len(missing)} expected node(s) missing or down[/bold red]: "
+                      + ", ".join(f"{r.node} (host {r.host}, {r.state})" for r in missing))
         raise typer.Exit(1)
     if not rows:
         console.print(f"[yellow]no node is alive on the bus reached through {endpoint}[/yellow]")

@@ -28,6 +28,7 @@ from swarmbus.study import (
     Variant,
     cell,
     compare_variants,
+    failure_line,
     fmt,
     fmt_p,
     run_study,
@@ -35,7 +36,7 @@ from swarmbus.study import (
     write_report,
 )
 
-console = Console()
+console = Console(width=None if Console().is_terminal else 170)
 
 
 def _run(variants: list[Variant], seeds: int, first_seed: int, jobs: int, out: Path, duration: float | None,
@@ -64,7 +65,8 @@ def _print(result: StudyResult, summary: list[SummaryRow], transpose: bool) -> N
     labels = [v.label for v in result.variants]
     base = labels[0]
     if not transpose:
-        table = Table(title=f"{' vs '.join(labels)}: median [95 % CI] over seeds; Δ and Wilcoxon p vs {base}",
+        table = Table(title=f"{' vs '.join(labels)}: median [95 % CI] over {len(result.seeds)} seeds (n where "
+                            f"fewer runs have the metric); Δ = paired median difference, p = Wilcoxon, vs {base}",
                       header_style="bold")
         table.add_column("metric")
         table.add_column("unit")
@@ -73,8 +75,11 @@ def _print(result: StudyResult, summary: list[SummaryRow], transpose: bool) -> N
         for lab in labels[1:]:
             table.add_column(f"Δ {lab}", justify="right")
             table.add_column("p", justify="right")
+        n_seeds = len(result.seeds)
         for row in summary:
-            cells = [row.label, row.unit, *(cell(row.stats[lab]) for lab in labels)]
+            if row.key.startswith("latency_") and row.key.count("_to_"):
+                continue  # the per-hop latencies are in report.md
+            cells = [row.label, row.unit, *(cell(row.stats[lab]).replace(f" (n={n_seeds})", "") for lab in labels)]
             for lab in labels[1:]:
                 cells += [fmt(row.tests[lab].median_diff), fmt_p(row.tests[lab].p)]
             table.add_row(*cells)
@@ -89,8 +94,7 @@ def _print(result: StudyResult, summary: list[SummaryRow], transpose: bool) -> N
     console.print(table)
     failed = [r for r in result.rows if r.get("exit_code") != 0]
     for r in failed:
-        console.print(f"[red]failed[/red]: {escape(r['variant'])} seed {r['seed']}: "
-                      f"{escape(str(r.get('reason', '')).strip().splitlines()[0] if r.get('reason') else '?')}")
+        console.print(f"[red]failed[/red]: {escape(r['variant'])} seed {r['seed']}: {escape(failure_line(r))}")
 
 
 def _command() -> str:

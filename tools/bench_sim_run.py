@@ -1,0 +1,70 @@
+#!/usr/bin/env python3
+"""Wall time of a simulated run with rendering and recording, as `swarmbus up` runs it.
+
+The default profile is the virtual rig alone: the simulator renders 10 fps frames of the default micromaze
+with three bouncing targets, the truth detector, a fixed square path and the SM controller close the loop,
+and the recorder writes everything. Issue 3's target: a 240 s simulated run in < 10 s of wall time. Pass
+another profile (e.g. profiles/ab/fig8-sm.toml) to time the whole scheme.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PROFILE = """
+rig = "bench"
+seed = 3
+[clock]
+mode = "sim"
+[world]
+name = "maze-default"
+[nodes.sim]
+plugin = "simulator"
+[nodes.sim.params]
+n_targets = 3
+stop_when_done = false
+[nodes.detector]
+plugin = "truth"
+[nodes.path]
+plugin = "fixed_path"
+[nodes.path.params]
+shape = "points"
+points_um = [[300.0, 300.0], [300.0, 300.0]]
+[nodes.controller]
+plugin = "sm"
+"""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("profile", nargs="?", help="profile to run (default: the virtual rig alone)")
+    parser.add_argument("--duration", type=float, default=240.0, help="simulated seconds")
+    args = parser.parse_args()
+    swarmbus = str(Path(sys.executable).with_name("swarmbus"))
+    with tempfile.TemporaryDirectory() as tmp:
+        profile = Path(args.profile) if args.profile else Path(tmp) / "rig.toml"
+        if not args.profile:
+            profile.write_text(PROFILE)
+        record = Path(tmp) / "run.mcap"
+        t0 = time.monotonic()
+        out = subprocess.run([swarmbus, "up", str(profile), "--duration", str(args.duration), "--record", str(record)],
+                             capture_output=True, text=True)
+        wall = time.monotonic() - t0
+        text = " ".join(out.stderr.split())
+        if out.returncode != 0:
+            sys.exit(f"run failed ({out.returncode}): {text}")
+        size = record.stat().st_size / 1e6
+    sim = re.search(r"([0-9.]+) s simulated", text)
+    ready = re.search(r"nodes ready after ([0-9.]+) s", text)
+    print(f"{profile.name}: {sim.group(1) if sim else '?'} s simulated in {wall:.1f} s wall "
+          f"(nodes ready after {ready.group(1) if ready else '?'} s), recording {size:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
