@@ -120,6 +120,10 @@ class Host:
             raise SwarmbusError(f"{self.profile.path}: --host {self.host!r} is not defined; defined hosts: "
                                 f"{', '.join(sorted(hosts))}.")
         self.specs = self.profile.nodes_on(self.host)  # without --host, every node of every host runs here
+        if self.host is not None and self.clock_cfg["mode"] == "sim" and len(self.specs) < len(self.profile.nodes):
+            raise SwarmbusError(f"{self.profile.path}: --host {self.host!r} with [clock] mode = \"sim\": the sim clock "
+                                f"steps every node from one host, so it cannot be split across machines. Run "
+                                f"without --host (all nodes here), or set [clock] mode = \"wall\" for a real rig.")
         if not self.specs:
             raise SwarmbusError(f"{self.profile.path}: no node runs on host {self.host!r}; nodes name their host "
                                 f"with host = \"...\" in [nodes.NAME].")

@@ -73,6 +73,13 @@ def test_driver_field_on_with_command_and_off_after_watchdog() -> None:
     assert coil.field_mT == (0.0, 0.0, 0.0) and plugin.backend.records[-1] == (0.0, 0.0, 0.0)
 
 
+def test_driver_ignores_a_command_that_arrives_too_late() -> None:
+    plugin, node = make_plugin(CoilDriver, {"watchdog_s": 0.5, "max_command_age_s": 0.3})
+    assert _run(plugin, node, S, _cmd(S - S // 10)).enabled  # 0.1 s old: taken
+    coil = _run(plugin, node, 2 * S, _cmd(2 * S - S // 2))  # 0.5 s old, e.g. buffered during an outage
+    assert not coil.enabled and coil.reason.startswith("watchdog")
+
+
 def test_driver_zeroes_on_disabled_command_and_lost_swarm() -> None:
     plugin, node = make_plugin(CoilDriver, {"lost_timeout_s": 0.3, "watchdog_s": 5.0})
     for k in range(1, 5):

@@ -226,3 +226,12 @@ def test_host_killed_outright_takes_its_nodes_and_loses_at_most_a_chunk(walker_d
     rec = read_recording(fixed)
     assert not rec.truncated and count == len(rec.messages) and len(rec.topic("swarm")) >= 10
     assert "profile" in rec.metadata
+
+
+def test_sim_clock_refuses_to_split_across_hosts(tmp_path, port):
+    text = PIPELINE.format(seed=1) + '\n[hosts.a]\n[hosts.b]\n'
+    text = text.replace('plugin = "simulator"', 'plugin = "simulator"\nhost = "a"').replace(
+        'plugin = "sm"', 'plugin = "sm"\nhost = "b"')
+    out = run_cli("up", str(profile(tmp_path, text)), "--host", "a", "--duration", "1", "--port", str(port))
+    assert out.returncode == 2
+    assert "the sim clock steps every node from one host" in " ".join(out.stderr.split())

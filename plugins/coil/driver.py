@@ -29,6 +29,8 @@ class CoilParams:
     max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s")
     watchdog_s: float = param(0.5, "Field off when no command arrived for this long", ge=0)
     lost_timeout_s: float = param(1.0, "Field off when the swarm has been reported lost for longer", ge=0)
+    max_command_age_s: float = param(0.5, "Ignore a command whose stamp is older than this on arrival "
+                                          "(late delivery after a link outage); 0 accepts any", ge=0)
     backend: str = param("dry-run", "Output: 'dry-run' (record only), 'nidaq' (NI analog outputs) or 'serial'",
                          choices=BACKENDS)
     dry_run_log: str = param("", "dry-run: also append every write as a CSV line ix,iy,iz to this file")
@@ -57,7 +59,8 @@ class CoilDriver(Plugin):
     Safety: the field is zero (backend zeroed at once, the slew limit does not apply to switching off) before
     the first command, when no command arrived within ``watchdog_s``, when the last command has
     ``enabled = False``, when the swarm has been reported lost for longer than ``lost_timeout_s``, and on
-    ``close()``. Times are the run's clock (``node.now_ns()``), so this holds under the wall and the sim
+    ``close()``. A command older than ``max_command_age_s`` on arrival (Zenoh delivers what it buffered during
+    a short link outage) is ignored, so a returning link never replays stale steering. Times are the run's clock (``node.now_ns()``), so this holds under the wall and the sim
     clock. If the process ends without ``close()`` an atexit hook and a SIGTERM handler zero the backend (the
     runtime sends SIGTERM on stop and sets PR_SET_PDEATHSIG, so a node dies with its host); nothing in
     software survives SIGKILL, so a rig should also wire its amplifier's enable or a hardware watchdog.
@@ -109,6 +112,11 @@ class CoilDriver(Plugin):
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "command":
             cmd: Command = msg
+            age_s = (self.node.now_ns() - cmd.stamp_ns) * 1e-9
+            if self.params.max_command_age_s and age_s > self.params.max_command_age_s:
+                self.node.log.warning("ignored a command %.2f s old (max_command_age_s %.2f s)", age_s,
+                                      self.params.max_command_age_s)
+                return
             self.command = cmd
             self.safety.on_command(self.node.now_ns(), cmd.enabled)
         elif topic == "swarm":
