@@ -46,8 +46,30 @@ def print_summary(result: RunResult) -> None:
             table.add_row(topic, str(n))
         console.print(table)
     if result.record_path is not None and result.record_path.exists():
+        outcome = run_outcome(result.record_path)
+        if outcome:
+            console.print(f"outcome: {outcome}")
         console.print(f"recording: {result.record_path} ({result.record_path.stat().st_size / 1e6:.1f} MB); "
-                      f"node logs: {result.log_dir}")
+                      f"node logs: {result.log_dir}; full report: swarmbus report {result.record_path}")
+
+
+def run_outcome(path: Path) -> str:
+    """One line of what the run achieved: targets tracked, distance error, collisions (when recorded)."""
+    from swarmbus.metrics import compute_metrics
+    from swarmbus.recording import read_recording
+
+    m = compute_metrics(read_recording(path, topics={"truth", "path", "swarm", "targets"})).metrics
+    parts = []
+    if (n := m.get("targets")) and n.value:
+        times = sorted(v.value for k, v in m.items() if k.startswith("target_") and k.endswith("_tracked_s")
+                       and v.value is not None)
+        at = f" at {', '.join(f'{t:.1f}' for t in times)} s" if times else ""
+        parts.append(f"{m['targets_tracked'].value:.0f} of {n.value:.0f} targets tracked{at}")
+    if (e := m.get("error_mean_um")) and e.value is not None:
+        parts.append(f"distance error mean {e.value:.1f} um, max {m['error_max_um'].value:.1f} um")
+    if (c := m.get("collisions")) and c.value is not None:
+        parts.append(f"{c.value:.0f} wall collisions")
+    return "; ".join(parts)
 
 
 def check(profile: Path = typer.Argument(..., help="The profile TOML to validate.")) -> None:
