@@ -284,7 +284,8 @@ class Host:
         self.bus.subscribe(sys_key(rig, "ready"), self._on_ready)
         self.bus.subscribe(sys_key(rig, "crash"), self._on_crash)
         self.bus.subscribe(sys_key(rig, "stop"), self._on_stop_request)
-        self.bus.subscribe(data_key(rig, "**"), self._on_data)
+        if self.clock is None:  # under the sim clock the done reports count every message; no copy needed here
+            self.bus.subscribe(data_key(rig, "**"), self._on_data)
         previous = {s: signal.signal(s, lambda *_: self.request_stop("interrupted")) for s in (signal.SIGINT, signal.SIGTERM)}
         exit_code = 0
         try:
@@ -315,7 +316,8 @@ class Host:
         elif self.stop_reason == "interrupted":
             exit_code = 130
         sim_t = self.clock.step * self.clock.step_s if self.clock else None
-        return RunResult(exit_code, self.stop_reason or "finished", self.record_path, dict(self.topic_counts),
+        counts = dict(self.clock.sent) if self.clock is not None else dict(self.topic_counts)
+        return RunResult(exit_code, self.stop_reason or "finished", self.record_path, counts,
                          sim_t, time.monotonic() - t0, self.log_dir, self.failures, self.ready_after_s)
 
     def _create_nodes(self, hub: str) -> None:

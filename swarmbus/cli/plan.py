@@ -89,8 +89,9 @@ def register(app: typer.Typer) -> None:
         goal: str = typer.Option(..., "--goal", help="Goal X,Y in um."),
         planner: str = typer.Option("orrt_star", "--planner", help="Planner plugin (orrt_star, rrt_star, ompl, "
                                                                       "visgraph, ...)."),
-        swarm_length_um: float = typer.Option(0.0, "--swarm-length-um", min=0.0,
-                                              help="Swarm length l_s in um; the buffer is c_h * l_s / 2."),
+        swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", min=0.0,
+                                              help="Swarm length l_s in um (default: the simulator's 200 um); "
+                                                   "the buffer is c_h * l_s / 2; 0 plans without a buffer."),
         param: list[str] = typer.Option([], "--param", help="Planner parameter KEY=VALUE (repeatable)."),
         seed: int = typer.Option(0, "--seed", help="Random seed of the query."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
