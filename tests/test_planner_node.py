@@ -88,3 +88,40 @@ def test_rrt_star_has_no_buffer_by_default() -> None:
     assert msg.sigma_h_um == 0.0 and msg.paths[0].planner == "rrt_star"
     if msg.paths[0].success:
         assert Workspace.from_world(WORLD).path_valid(np.array(msg.paths[0].points_um), 0.0)
+
+
+def test_replans_warm_from_the_previous_path_and_periodically_fresh() -> None:
+    plugin, node = make_plugin(ORRTStar, {"K": 100, "cold_every": 2}, world=WORLD, seed=5)
+    ws = Workspace.from_world(WORLD)
+    counts = []
+    for k in range(5):
+        targets = [Target(id=1, x_um=1800.0, y_um=200.0 + 10 * k, radius_um=100.0),
+                   Target(id=2, x_um=300.0 + 15 * k, y_um=1000.0, radius_um=100.0)]
+        feed(plugin, Swarm(stamp_ns=k, x_um=250.0 + 20 * k, y_um=250.0, length_um=120.0), targets)
+        plugin.on_tick(k)
+        msg = node.last("candidates")
+        assert all(p.success and ws.path_valid(np.array(p.points_um), msg.sigma_h_um) for p in msg.paths)
+        counts.append(dict(plugin.warm_counts))
+    assert counts[0] == {1: 0, 2: 0}  # the first plans are cold
+    assert counts[1] == {1: 1, 2: 1}  # then warm
+    # a second opinion on each new route, one target per cycle, then fresh after two warm replans
+    assert counts[2] == {1: 0, 2: 2} and counts[3] == {1: 1, 2: 0}
+    assert counts[4] == {1: 2, 2: 1}
+    for _ in range(2):
+        plugin.on_tick(9)
+        counts.append(dict(plugin.warm_counts))
+    assert counts[5] == {1: 0, 2: 2} and counts[6] == {1: 1, 2: 0}
+
+
+def test_warm_start_falls_back_to_a_cold_plan_when_the_route_changes() -> None:
+    plugin, node = make_plugin(ORRTStar, {"K": 100}, world=WORLD, seed=5)
+    feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=120.0),
+         [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0)])
+    plugin.on_tick(0)
+    feed(plugin, Swarm(stamp_ns=1, x_um=260.0, y_um=250.0, length_um=120.0),
+         [Target(id=1, x_um=1750.0, y_um=1000.0, radius_um=100.0)])  # behind the second wall now
+    plugin.on_tick(1)
+    path = node.last("candidates").paths[0]
+    assert plugin.warm_counts[1] == 0 and path.success
+    assert path.points_um[-1] == (1750.0, 1000.0)
+    assert Workspace.from_world(WORLD).path_valid(np.array(path.points_um), node.last("candidates").sigma_h_um)

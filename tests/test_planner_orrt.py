@@ -8,19 +8,24 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from swarmbus_plugins.planners.geometry import Workspace, path_length
+from swarmbus_plugins.planners.geometry import Workspace, blocked_by_points, path_length
 from swarmbus_plugins.planners.orrt import (
     biased_sampling,
     choose_parent,
     collision_buffer_layer,
     collision_check,
     corner_arc,
+    corner_vertices,
+    grow_tree,
     init_tree,
     insert_node,
+    layer_pairs,
     near_area,
     nearest,
     orrt_star,
+    orrt_star_warm,
     rewire,
+    shortest_through_layers,
     smoothing,
     steer,
     triangle_inequality,
@@ -145,3 +150,110 @@ def test_orrt_star_reports_failure_when_the_goal_is_walled_off() -> None:
     res = orrt_star(ws, np.array([200.0, 500.0]), np.array([800.0, 500.0]), 50.0, np.random.default_rng(0),
                     K=50, K_max=300, r=300.0, step_um=200.0)
     assert not res.success
+
+
+def test_choose_parent_checks_only_what_can_matter(ws: Workspace) -> None:
+    # the same parent and the same rewiring as checking every near node, on a real grown tree
+    tree, _ = grow_tree(ws, np.array([250.0, 250.0]), np.array([1750.0, 250.0]), 100.0,
+                        np.random.default_rng(0), K=150, K_max=150, r=500.0, step_um=300.0, goal_bias=0.1)
+    rng = np.random.default_rng(1)
+    for x_new in rng.uniform([150, 150], [1850, 1050], size=(40, 2)):
+        if not ws.points_valid(x_new, 100.0)[0]:
+            continue
+        near = near_area(tree, x_new, 500.0)
+        if len(near) == 0:
+            continue
+        seen = ws.segments_valid(tree.nodes[near], np.broadcast_to(x_new, (len(near), 2)), 100.0)
+        if not seen.any():
+            continue
+        i_near = int(near[np.flatnonzero(seen)[np.argmin(np.linalg.norm(tree.nodes[near[seen]] - x_new, axis=1))]])
+        best, visible, dist = choose_parent(tree, ws, near, i_near, x_new, 100.0)
+        exhaustive = near[seen][np.argmin((tree.cost[near] + dist)[seen])]
+        assert tree.cost[best] + np.linalg.norm(tree.nodes[best] - x_new) == pytest.approx(
+            tree.cost[exhaustive] + np.linalg.norm(tree.nodes[exhaustive] - x_new))
+        assert np.array_equal(visible[visible >= 0] == 1, seen[visible >= 0])  # what it checked is right
+        c_new = tree.cost[best] + np.linalg.norm(tree.nodes[best] - x_new)
+        improvable = seen & (c_new + dist < tree.cost[near] - 1e-9)
+        assert (visible[improvable] == 1).all()  # every node Rewire could improve was checked
+
+
+def test_lookahead_batches_grow_the_same_tree(ws: Workspace) -> None:
+    kw = dict(K=120, K_max=2000, r=500.0, step_um=300.0, goal_bias=0.1, min_spacing_um=30.0)
+    start, goal = np.array([250.0, 250.0]), np.array([1750.0, 250.0])
+    one, k1 = grow_tree(ws, start, goal, 120.0, np.random.default_rng(4), lookahead=1, **kw)
+    many, k16 = grow_tree(ws, start, goal, 120.0, np.random.default_rng(4), lookahead=16, **kw)
+    assert k1 == k16 and one.n == many.n and one.goal_index == many.goal_index
+    assert np.array_equal(one.nodes[:one.n], many.nodes[:many.n])
+    assert np.array_equal(one.parent[:one.n], many.parent[:many.n])
+
+
+def test_min_spacing_keeps_tree_nodes_apart(ws: Workspace) -> None:
+    goal = np.array([1750.0, 250.0])
+    tree, _ = grow_tree(ws, np.array([250.0, 250.0]), goal, 120.0, np.random.default_rng(2), K=400, K_max=400,
+                        r=500.0, step_um=300.0, goal_bias=0.1, min_spacing_um=60.0)
+    nodes = tree.nodes[:tree.n]
+    nodes = nodes[~np.all(nodes == goal, axis=1)]
+    d = np.linalg.norm(nodes[:, None] - nodes[None], axis=2) + np.eye(len(nodes)) * 1e9
+    # a partial Steer step may end nearer than the spacing to another node, never at a dropped sample
+    assert np.median(d.min(axis=1)) >= 60.0
+    dense, _ = grow_tree(ws, np.array([250.0, 250.0]), goal, 120.0, np.random.default_rng(2), K=400, K_max=400,
+                         r=500.0, step_um=300.0, goal_bias=0.1)
+    assert tree.n < dense.n
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.tuples(st.floats(0, 2000), st.floats(0, 1200)), st.tuples(st.floats(0, 2000), st.floats(0, 1200)),
+       st.floats(1.0, 200.0))
+def test_blocked_by_points_never_blocks_a_valid_segment(p: tuple, q: tuple, sigma: float) -> None:
+    ws = Workspace.from_world(world_from_dict(MAZE, "s-maze"))
+    a, b = np.array([p]), np.array([q])
+    if blocked_by_points(a, b, ws.convex_corners[:, :2], sigma)[0]:
+        assert not ws.segments_valid(a, b, sigma)[0]
+
+
+def test_layer_pairs_follow_the_window() -> None:
+    pairs = {tuple(p) for p in layer_pairs([1, 2, 2, 1], 1)}
+    assert pairs == {(0, 1), (0, 2), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4), (3, 5), (4, 5)}
+    wide = {tuple(p) for p in layer_pairs([1, 2, 2, 1], 1, end_window=2)}
+    assert wide - pairs == {(0, 3), (0, 4), (1, 5), (2, 5)}
+
+
+def test_shortest_through_layers_merges_repeated_nodes(ws: Workspace) -> None:
+    a, b, c = np.array([[300.0, 300.0]]), np.array([[300.0, 1000.0]]), np.array([[1000.0, 1000.0]])
+    # b appears in two layers; the path uses it once
+    out = shortest_through_layers(ws, [a, np.concatenate([b, [[400.0, 600.0]]]), b, c], 50.0, 1)
+    assert out is not None and len(out) == 3 and np.array_equal(out[1], b[0])
+
+
+def test_corner_vertices_reduce_a_path_to_one_vertex_per_corner(ws: Workspace) -> None:
+    sigma = 120.0
+    start, goal = np.array([250.0, 250.0]), np.array([1750.0, 250.0])
+    res = orrt_star(ws, start, goal, sigma, np.random.default_rng(3), K=200, K_max=4000, r=500.0, step_um=300.0)
+    verts = corner_vertices(ws, res.points, sigma, 40.0)
+    assert len(res.points) > 10 and len(verts) == 3  # over the first wall (two corners), under the second
+    corners = ws.convex_corners[:, :2]
+    assert len({int(np.argmin(np.linalg.norm(corners - v, axis=1))) for v in verts}) == 3
+
+
+def test_warm_replan_follows_small_moves_and_gives_up_on_a_new_route(ws: Workspace) -> None:
+    sigma = 120.0
+    start, goal = np.array([250.0, 250.0]), np.array([1750.0, 250.0])
+    cold = orrt_star(ws, start, goal, sigma, np.random.default_rng(3), K=200, K_max=4000, r=500.0, step_um=300.0)
+    graph = VisibilityGraph.build(ws, sigma)
+    s2, g2 = start + [30.0, 25.0], goal + [-20.0, 30.0]
+    warm = orrt_star_warm(ws, cold.points, s2, g2, sigma, r=500.0)
+    assert warm is not None and warm.iterations == 0
+    assert np.array_equal(warm.points[0], s2) and np.array_equal(warm.points[-1], g2)
+    assert ws.path_valid(warm.points, sigma)
+    assert path_length(warm.points) <= 1.01 * path_length(graph.shortest_path(s2, g2))
+    # the target jumped behind the second wall: the old corners cannot lead there
+    assert orrt_star_warm(ws, cold.points, s2, np.array([1750.0, 1000.0]), sigma, r=500.0) is None
+
+
+def test_segments_valid_is_exact_at_the_border_and_for_points(ws: Workspace) -> None:
+    p = np.array([[150.0, 150.0], [150.0, 150.0], [1900.0, 1100.0], [-5.0, 600.0], [300.0, 1000.0]])
+    q = np.array([[150.0, 150.0], [-10.0, 150.0], [2100.0, 1100.0], [-5.0, 700.0], [300.0, 1000.0]])
+    assert ws.segments_valid(p, q, 100.0).tolist() == [True, False, False, False, True]
+    assert ws.segments_valid(p[0], q, 0.0).tolist() == [True, False, False, False, True]  # broadcast one end
+    pts = np.random.default_rng(0).uniform(-100, 2100, size=(200, 2))
+    assert np.array_equal(ws.segments_valid(pts, pts, 80.0), ws.points_valid(pts, 80.0))

@@ -31,6 +31,8 @@ class Solution:
     iterations: int = 0
     simplify_time_s: float = 0.0
     stages: dict[str, float] = field(default_factory=dict)
+    #: Whether the path was replanned from the hint (a warm start) rather than from scratch.
+    warm: bool = False
 
 
 @dataclass
@@ -47,6 +49,7 @@ class PlanOutcome:
     iterations: int = 0
     simplify_time_s: float = 0.0
     stages: dict[str, float] = field(default_factory=dict)
+    warm: bool = False
 
     def to_json(self) -> dict[str, Any]:
         """The fields ``swarmbus plan --json`` prints."""
@@ -65,8 +68,11 @@ class PlannerPlugin(Plugin):
     Inputs ``swarm`` and ``targets``; output ``candidates`` (one ``PlannedPath`` per active target, eqs.
     4-5). The buffer is sigma_h = c_h * l_s / 2 (eq. 1) with l_s the latest detected swarm length. A start
     or goal inside the buffer is joined to the nearest point on the buffer's edge by a first or last segment
-    that may cross the buffer but not a wall. Nothing is planned while the swarm is lost or no target is
-    active (an empty ``candidates`` is published). Seeds derive from the node seed, the cycle and the target.
+    that may cross the buffer but not a wall. Planners that reuse paths (:meth:`hint_interval`) get each
+    target's previous path as ``hint``; one target per cycle that has been replanned from its hint for a
+    while (or once, for a new target) is also planned from scratch (``fresh``). Nothing is planned while the
+    swarm is lost or no target is active (an empty ``candidates`` is published). Seeds derive from the node
+    seed, the cycle and the target.
     """
 
     kind: ClassVar[str] = "planner"
@@ -76,14 +82,22 @@ class PlannerPlugin(Plugin):
     reactive: ClassVar[bool] = False
 
     @classmethod
+    def hint_interval(cls, params: Any) -> int | None:
+        """Whether the node passes each target's previous path as ``hint``: None never; N > 0 passes it and
+        asks for a ``fresh`` plan after the first and after N consecutive warm replans (one target per
+        cycle); 0 never fresh."""
+        return None
+
+    @classmethod
     def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
-              hint: np.ndarray | None) -> Solution:
-        """Plan between two points that respect the buffer; ``hint`` is the previous path to this goal."""
+              hint: np.ndarray | None, fresh: bool = False) -> Solution:
+        """Plan between two points that respect the buffer; ``hint`` is the previous path to this goal, and
+        ``fresh`` asks a planner that reuses it to plan from scratch as well."""
         raise NotImplementedError
 
     @classmethod
     def plan_query(cls, params: Any, ws: Workspace, start: Any, goal: Any, swarm_length_um: float, seed: int = 0,
-                   hint: np.ndarray | None = None) -> PlanOutcome:
+                   hint: np.ndarray | None = None, fresh: bool = False) -> PlanOutcome:
         """One timed query from ``start`` to ``goal`` with the buffer of a swarm of ``swarm_length_um``."""
         t0 = time.perf_counter()
         sigma = collision_buffer_layer(params.c_h, swarm_length_um)
@@ -91,7 +105,7 @@ class PlannerPlugin(Plugin):
         s, g = ws.snap(start, sigma), ws.snap(goal, sigma)
         if s is None or g is None:
             return PlanOutcome(start[None, :], False, 0.0, time.perf_counter() - t0, 0.0, sigma)
-        sol = cls.solve(params, ws, s, g, sigma, seed, hint)
+        sol = cls.solve(params, ws, s, g, sigma, seed, hint, fresh)
         pts = np.asarray(sol.points, float)
         if sol.success:
             if not np.array_equal(s, start):
@@ -101,7 +115,7 @@ class PlannerPlugin(Plugin):
         elapsed = time.perf_counter() - t0
         return PlanOutcome(pts, sol.success, path_length(pts) if sol.success else 0.0, elapsed,
                            ws.path_clearance(pts) if sol.success else 0.0, sigma, sol.tree_size, sol.iterations,
-                           sol.simplify_time_s, sol.stages)
+                           sol.simplify_time_s, sol.stages, sol.warm)
 
     def start(self) -> None:
         self._swarm: Swarm | None = None
@@ -109,6 +123,8 @@ class PlannerPlugin(Plugin):
         self._ws: Workspace | None = None
         self._cycle = 0
         self._previous: dict[int, np.ndarray] = {}
+        self._warm_count: dict[int, int] = {}  # consecutive warm replans per target
+        self._reviewed: set[int] = set()  # targets whose first route got its fresh second opinion
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "swarm":
@@ -122,6 +138,23 @@ class PlannerPlugin(Plugin):
             self._ws = Workspace.from_world(self.node.world)
         return self._ws
 
+    @property
+    def warm_counts(self) -> dict[int, int]:
+        """Consecutive warm replans per target (0 after a plan from scratch)."""
+        return self._warm_count
+
+    def periodic_fresh(self, active: list[Any]) -> int | None:
+        """The target planned from scratch this cycle although it has a previous path: of the targets with
+        :meth:`hint_interval` consecutive warm replans, or with one (a second opinion on a new target's
+        route), the one with the most (one per cycle at most)."""
+        interval = self.hint_interval(self.params)
+        if not interval:
+            return None
+        due = [t.id for t in active if t.id in self._previous
+               and (self._warm_count.get(t.id, 0) >= interval
+                    or (self._warm_count.get(t.id, 0) >= 1 and t.id not in self._reviewed))]
+        return max(due, key=lambda i: (self._warm_count[i], -i)) if due else None
+
     def on_tick(self, now_ns: int) -> None:
         swarm, targets = self._swarm, self._targets
         parents = [m for m in (swarm, targets) if m is not None]
@@ -133,15 +166,23 @@ class PlannerPlugin(Plugin):
         ws = self.workspace()
         start = np.array([swarm.x_um, swarm.y_um])
         paths, sigma = [], 0.0
+        fresh = self.periodic_fresh(active)
+        reuse = self.hint_interval(self.params) is not None
         for target in active:
+            hint = self._previous.get(target.id) if reuse else None
             seed = query_seed(self.node.seed, self._cycle, target.id)
-            out = self.plan_query(self.params, ws, start, (target.x_um, target.y_um), swarm.length_um, seed,
-                                  self._previous.get(target.id))
+            out = self.plan_query(self.params, ws, start, (target.x_um, target.y_um), swarm.length_um, seed, hint,
+                                  fresh=target.id == fresh)
             sigma = out.sigma_um
+            if target.id == fresh:
+                self._reviewed.add(target.id)
             if out.success:
                 self._previous[target.id] = out.points
+                self._warm_count[target.id] = self._warm_count.get(target.id, 0) + 1 if out.warm else 0
             else:
                 self._previous.pop(target.id, None)
+                self._warm_count.pop(target.id, None)
+                self._reviewed.discard(target.id)
             paths.append(PlannedPath(target_id=target.id, points_um=[(float(x), float(y)) for x, y in out.points],
                                      length_um=out.length_um, plan_time_s=out.time_s, success=out.success,
                                      planner=self.name, tree_size=out.tree_size,

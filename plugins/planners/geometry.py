@@ -33,6 +33,22 @@ def path_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
+def blocked_by_points(p: np.ndarray, q: np.ndarray, points: np.ndarray, sigma_um: float) -> np.ndarray:
+    """A vectorised proof of collision: True for each segment p[i]-q[i] that passes within the buffer of one
+    of ``points`` (points of the walls, such as their corners: shape (M, 2) for all segments, or (N, M, 2)
+    per segment); False proves nothing."""
+    thr = buffer_threshold(sigma_um)
+    if points.size == 0 or len(p) == 0:
+        return np.zeros(len(p), bool)
+    px, py = p[:, 0:1], p[:, 1:2]
+    dx, dy = q[:, 0:1] - px, q[:, 1:2] - py
+    vx, vy = points[..., 0] - px, points[..., 1] - py
+    t = np.clip((vx * dx + vy * dy) / np.maximum(dx * dx + dy * dy, 1e-300), 0.0, 1.0)
+    vx -= t * dx
+    vy -= t * dy
+    return (vx * vx + vy * vy < thr * thr).any(axis=1)
+
+
 class Workspace:
     """The walls and border of one world with vectorised, exact validity and clearance queries."""
 
@@ -40,7 +56,7 @@ class Workspace:
         self.width_um, self.height_um = float(size_um[0]), float(size_um[1])
         polys = [shapely.make_valid(shapely.Polygon(np.asarray(w, float))) for w in walls if len(w) >= 3]
         self.walls = shapely.union_all(polys) if polys else shapely.Polygon()
-        big = max(self.width_um, self.height_um)
+        big = 1e3 * max(self.width_um, self.height_um, 1.0)  # beyond any coordinate a planner produces
         frame = shapely.box(-big, -big, self.width_um + big, self.height_um + big).difference(
             shapely.box(0.0, 0.0, self.width_um, self.height_um))
         #: Walls plus a thick frame around the arena: the distance to it is the clearance.
@@ -69,17 +85,16 @@ class Workspace:
         return self._inside(pts) & ~near
 
     def segments_valid(self, p: np.ndarray, q: np.ndarray, sigma_um: float) -> np.ndarray:
-        """True for each segment p[i]-q[i] that keeps at least ``sigma_um`` from every wall (exact)."""
-        p = np.atleast_2d(np.asarray(p, float))
-        q = np.atleast_2d(np.asarray(q, float))
-        p, q = np.broadcast_arrays(p, q)
+        """True for each segment p[i]-q[i] that keeps at least ``sigma_um`` from every wall (exact); one GEOS
+        call for the whole batch. A segment leaving the arena meets the frame around it, so it is invalid."""
+        p = np.asarray(p, float).reshape(-1, 2)
+        q = np.asarray(q, float).reshape(-1, 2)
+        if len(p) != len(q):
+            p, q = np.broadcast_arrays(p, q)
         if len(p) == 0:
             return np.zeros(0, bool)
-        degenerate = np.all(p == q, axis=1)
-        q = np.where(degenerate[:, None], q + 1e-9, q)  # GEOS needs two distinct points per line
         lines = shapely.linestrings(np.stack([p, q], axis=1))
-        near = shapely.dwithin(lines, self.obstacle, buffer_threshold(sigma_um))
-        return self._inside(p) & self._inside(q) & ~near
+        return ~shapely.dwithin(lines, self.obstacle, buffer_threshold(sigma_um))
 
     def segment_valid(self, p: Sequence[float], q: Sequence[float], sigma_um: float) -> bool:
         """Whether one segment respects the buffer (the scalar fast path of :meth:`segments_valid`)."""
@@ -148,6 +163,15 @@ class Workspace:
                 keep = turn > 1e-9
                 rows.append(np.column_stack([pts[keep], phi_in[keep], turn[keep]]))
         return np.concatenate(rows) if rows else np.zeros((0, 4))
+
+    def corners_near(self, points: np.ndarray, dist_um: float) -> np.ndarray:
+        """The convex wall corners (x, y) within ``dist_um`` of any of ``points``."""
+        corners = self.convex_corners[:, :2]
+        pts = np.asarray(points, float).reshape(-1, 2)
+        if len(corners) == 0 or len(pts) == 0:
+            return np.zeros((0, 2))
+        d2 = ((corners[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+        return corners[d2 <= dist_um * dist_um]
 
     def snap(self, point: Sequence[float], sigma_um: float) -> np.ndarray | None:
         """The nearest point that respects the buffer: ``point`` itself if valid, else a point on the buffer's

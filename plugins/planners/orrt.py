@@ -3,21 +3,26 @@
 Every step of Algorithm 1 is a function of its own: :func:`collision_buffer_layer` (eq. 1), :class:`Sampler`
 (Sample), :func:`nearest`, :func:`steer`, :func:`collision_check`, :func:`near_area`, :func:`choose_parent`,
 :func:`insert_node`, :func:`rewire`, and after the tree reaches the goal :func:`triangle_inequality`
-(eqs. 2-3), :func:`biased_sampling`, :func:`triangle_inequality` again over the biased nodes and
-:func:`smoothing`, followed by a final exact collision check of the smoothed path. :func:`orrt_star` runs
-them in the paper's order; each post-processing step can be switched off.
+(eqs. 2-3), :func:`biased_sampling`, :func:`triangle_inequality_layers` (TriangleInequality over the biased
+nodes) and :func:`smoothing`, followed by a final exact collision check of the smoothed path.
+:func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree),
+:func:`postprocess` the steps after it, and :func:`orrt_star` both in the paper's order; each
+post-processing step can be switched off. :func:`orrt_star_warm` replans from the previous cycle's path
+(its :func:`corner_vertices`) instead of a new tree, for live replanning against moving targets.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .geometry import Workspace, path_length
+from .geometry import Workspace, blocked_by_points, path_length
 
 
 def collision_buffer_layer(c_h: float, l_s_um: float) -> float:
@@ -73,7 +78,7 @@ def insert_node(tree: Tree, point: np.ndarray, parent: int) -> int:
 class Sampler:
     """Sample(k): the k-th random node of the obstacle-free space (outside the buffer), seeded.
 
-    The first ``len(hint)`` samples are the points of a hint (the previous cycle's path), so the tree regrows
+    The first ``len(hint)`` samples are the points of a hint (such as an earlier path), so the tree regrows
     along it; otherwise the goal is returned with probability ``goal_bias`` and a uniform free point else.
     Free points are drawn and validated in vectorised batches.
     """
@@ -138,6 +143,34 @@ def collision_check_partial(ws: Workspace, x_near: np.ndarray, x_new: np.ndarray
     return ends[int(np.argmax(ok))] if ok.any() else None
 
 
+def nearest_many(tree: Tree, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest for a batch of samples at once: for each, the index :func:`nearest` returns, and the squared
+    distance to it."""
+    nodes = tree.nodes[:tree.n]
+    d2 = ((samples[:, None, :] - nodes[None, :, :]) ** 2).sum(axis=2)
+    i = d2.argmin(axis=1)
+    return i, d2[np.arange(len(samples)), i]
+
+
+def steer_many(x_rand: np.ndarray, x_near: np.ndarray, step_um: float) -> np.ndarray:
+    """Steer for a batch of (sample, nearest node) pairs, row by row equal to :func:`steer`."""
+    d = x_rand - x_near
+    dist = np.hypot(d[:, 0], d[:, 1])
+    scale = step_um / np.where(dist > step_um, dist, 1.0)
+    return np.where((dist <= step_um)[:, None], x_rand, x_near + d * scale[:, None])
+
+
+def collision_check_partial_many(ws: Workspace, x_near: np.ndarray, x_new: np.ndarray,
+                                 sigma_um: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`collision_check_partial` for a batch of Steer steps in one exact check: the kept end of each
+    step and whether any part of it was collision-free."""
+    ends = x_near[:, None, :] + (x_new - x_near)[:, None, :] * STEER_FRACTIONS[None, :, None]
+    starts = np.broadcast_to(x_near[:, None, :], ends.shape)
+    ok = ws.segments_valid(starts.reshape(-1, 2), ends.reshape(-1, 2), sigma_um).reshape(len(x_near), -1)
+    first = np.argmax(ok, axis=1)
+    return ends[np.arange(len(x_near)), first], ok.any(axis=1)
+
+
 def near_area(tree: Tree, x_new: np.ndarray, r_um: float) -> np.ndarray:
     """NearArea: indices of the tree nodes within radius ``r_um`` of ``x_new``."""
     d2 = ((tree.nodes[:tree.n] - x_new) ** 2).sum(axis=1)
@@ -148,16 +181,24 @@ def choose_parent(tree: Tree, ws: Workspace, near_idx: np.ndarray, near_index: i
                   sigma_um: float) -> tuple[int, np.ndarray, np.ndarray]:
     """ChooseParent: the near node through which ``x_new`` is reached at the least cost.
 
-    Returns the best parent, whether each near node sees ``x_new`` (one batched exact check, reused by
-    :func:`rewire`; 1 visible, 0 blocked) and the distances from each near node to ``x_new``.
+    Returns the best parent, the visibility of each near node from ``x_new`` (1 visible, 0 blocked, -1 not
+    checked) and the distances from each near node to ``x_new``. The nearest node is known to be visible
+    (CollisionCheck), so the cost through it bounds the new node's cost from above, the cheapest cost through
+    any near node from below: only nodes that could be a cheaper parent or that :func:`rewire` could improve
+    are checked, in one batched exact check; the others cannot change either result.
     """
     dist = np.linalg.norm(tree.nodes[near_idx] - x_new, axis=1)
-    others = near_idx != near_index  # the nearest node was already checked by CollisionCheck
-    visible = np.ones(len(near_idx), np.int8)
-    if others.any():
-        ends = np.broadcast_to(x_new, (int(others.sum()), 2))
-        visible[others] = ws.segments_valid(tree.nodes[near_idx[others]], ends, sigma_um)
-    total = np.where(visible == 1, tree.cost[near_idx] + dist, np.inf)
+    cost = tree.cost[near_idx]
+    is_nearest = near_idx == near_index
+    through = cost + dist
+    bound, lowest = float(through[is_nearest][0]), float(through.min())  # the new node's cost lies between
+    check = ((through < bound) | (lowest + dist < cost - 1e-9)) & ~is_nearest
+    visible = np.full(len(near_idx), -1, np.int8)
+    visible[is_nearest] = 1
+    if check.any():
+        ends = np.broadcast_to(x_new, (int(check.sum()), 2))
+        visible[check] = ws.segments_valid(tree.nodes[near_idx[check]], ends, sigma_um)
+    total = np.where(visible == 1, through, np.inf)
     return int(near_idx[int(np.argmin(total))]), visible, dist
 
 
@@ -205,13 +246,30 @@ def _is_ancestor(tree: Tree, a: int, b: int) -> bool:
     return False
 
 
+#: Batches of at least this many node pairs are first screened by :func:`blocked_by_points`.
+SCREEN_MIN = 64
+
+
 def shortest_over_nodes(ws: Workspace, nodes: np.ndarray, pairs: np.ndarray, sigma_um: float,
-                        src: int, dst: int) -> np.ndarray | None:
+                        src: int, dst: int, blockers: np.ndarray | None = None) -> np.ndarray | None:
     """The shortest polyline from ``nodes[src]`` to ``nodes[dst]`` over the collision-free ``pairs`` of nodes
-    (one batched exact check, then Dijkstra); None when they are not connected."""
+    (one batched exact check, then Dijkstra); None when they are not connected. Pairs passing within the
+    buffer of one of ``blockers`` (wall corners) nearest their ends are dropped first without the exact
+    check."""
     if len(pairs) == 0:
         return None
-    ok = ws.segments_valid(nodes[pairs[:, 0]], nodes[pairs[:, 1]], sigma_um)
+    a, b = nodes[pairs[:, 0]], nodes[pairs[:, 1]]
+    if blockers is not None and len(blockers) and len(pairs) >= SCREEN_MIN:
+        # a side that cuts a corner's buffer mostly cuts one of the corners nearest its two ends
+        k = min(2, len(blockers))
+        d2 = ((nodes[:, None, :] - blockers[None, :, :]) ** 2).sum(axis=2)
+        near = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        own = blockers[np.concatenate([near[pairs[:, 0]], near[pairs[:, 1]]], axis=1)]
+        ok = ~blocked_by_points(a, b, own, sigma_um)
+        idx = np.flatnonzero(ok)
+        ok[idx] = ws.segments_valid(a[idx], b[idx], sigma_um)
+    else:
+        ok = ws.segments_valid(a, b, sigma_um)
     e = pairs[ok]
     w = np.linalg.norm(nodes[e[:, 0]] - nodes[e[:, 1]], axis=1) + 1e-12
     n = len(nodes)
@@ -225,26 +283,30 @@ def shortest_over_nodes(ws: Workspace, nodes: np.ndarray, pairs: np.ndarray, sig
     return nodes[order[::-1]]
 
 
-def triangle_inequality(ws: Workspace, points: np.ndarray, sigma_um: float, window: int = 48) -> np.ndarray:
+def triangle_inequality(ws: Workspace, points: np.ndarray, sigma_um: float, window: int = 48,
+                        greedy_above: int = 128) -> np.ndarray:
     """TriangleInequality (eqs. 2-3): replace two sides xi_1-xi_2-xi_3 by the third side xi_1-xi_3 wherever it
-    is collision-free. A greedy pass jumps from each node to the farthest visible node among the next
-    ``window`` (one batched check per jump); the shortest path over every visible pair of the remaining
-    nodes then gives the shortest path through a subsequence of them."""
+    is collision-free. A path of more than ``greedy_above`` nodes is first thinned by a greedy pass that jumps
+    from each node to the farthest visible node among the next ``window`` (one batched check per jump); the
+    shortest path over every visible pair of the remaining nodes then gives the shortest path through a
+    subsequence of them."""
     pts = np.asarray(points, float)
     if len(pts) <= 2:
         return pts
-    keep, i = [0], 0
-    while i < len(pts) - 1:
-        j = np.arange(i + 1, min(i + window, len(pts) - 1) + 1)
-        ok = ws.segments_valid(np.broadcast_to(pts[i], (len(j), 2)), pts[j], sigma_um)
-        ok[0] = True  # consecutive path nodes see each other
-        i = int(j[np.flatnonzero(ok)[-1]])
-        keep.append(i)
-    pts = pts[keep]
-    if len(pts) <= 2:
-        return pts
+    if len(pts) > greedy_above:
+        keep, i = [0], 0
+        while i < len(pts) - 1:
+            j = np.arange(i + 1, min(i + window, len(pts) - 1) + 1)
+            ok = ws.segments_valid(np.broadcast_to(pts[i], (len(j), 2)), pts[j], sigma_um)
+            ok[0] = True  # consecutive path nodes see each other
+            i = int(j[np.flatnonzero(ok)[-1]])
+            keep.append(i)
+        pts = pts[keep]
+        if len(pts) <= 2:
+            return pts
     i, j = np.triu_indices(len(pts), k=1)
-    out = shortest_over_nodes(ws, pts, np.column_stack([i, j]), sigma_um, 0, len(pts) - 1)
+    blockers = ws.corners_near(pts, 1.5 * sigma_um)
+    out = shortest_over_nodes(ws, pts, np.column_stack([i, j]), sigma_um, 0, len(pts) - 1, blockers)
     return pts if out is None else out
 
 
@@ -269,36 +331,72 @@ def biased_sampling(ws: Workspace, points: np.ndarray, sigma_um: float, radius_u
     """
     pts = np.asarray(points, float)
     corners = ws.convex_corners
+    inner = pts[1:-1]
+    chosen: list[list[int]] = [[] for _ in inner]
+    if len(corners) and len(inner) and max_corners > 0:
+        d = np.linalg.norm(inner[:, None, :] - corners[None, :, :2], axis=2)
+        for k, row in enumerate(d):
+            close = np.flatnonzero(row <= sigma_um + radius_um)
+            chosen[k] = [int(c) for c in close[np.argsort(row[close], kind="stable")][:max_corners]]
+    used = sorted({c for cs in chosen for c in cs})
+    arcs = {c: corner_arc(corners[c], sigma_um, gap_um) for c in used}
+    if used:  # one exact check for the points of every arc
+        flat = np.concatenate([arcs[c] for c in used])
+        ok = np.split(ws.points_valid(flat, sigma_um), np.cumsum([len(arcs[c]) for c in used])[:-1])
+        arcs = {c: arcs[c][m] for c, m in zip(used, ok, strict=True)}
     layers = [pts[:1]]
-    for v in pts[1:-1]:
-        layer = [v[None, :]]
-        if len(corners):
-            d = np.linalg.norm(corners[:, :2] - v, axis=1)
-            close = np.flatnonzero(d <= sigma_um + radius_um)
-            for c in close[np.argsort(d[close])][:max_corners]:
-                arc = corner_arc(corners[c], sigma_um, gap_um)
-                layer.append(arc[ws.points_valid(arc, sigma_um)])
-        layers.append(np.concatenate(layer))
+    for v, cs in zip(inner, chosen, strict=True):
+        layers.append(np.concatenate([v[None, :], *(arcs[c] for c in cs)]))
     layers.append(pts[-1:])
     return layers
+
+
+def layer_pairs(sizes: Sequence[int], window: int, end_window: int = 0) -> np.ndarray:
+    """The node pairs (i < j) of :func:`shortest_through_layers` over layers of the given sizes, numbered
+    consecutively: each node with the later nodes of its own and the next ``window`` layers, the first and
+    the last node with every node of the ``end_window`` layers after or before them."""
+    bounds = np.cumsum([0, *sizes])
+    last = len(sizes) - 1
+    layer = np.repeat(np.arange(len(sizes)), sizes)
+    i = np.arange(bounds[-1])
+    hi = bounds[np.minimum(layer + window, last) + 1]  # exclusive end of each node's partners
+    counts = hi - i - 1
+    ia = np.repeat(i, counts)
+    ib = ia + 1 + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    pairs = [np.column_stack([ia, ib])]
+    if end_window > window:
+        first_far = np.arange(bounds[min(window + 1, last)], bounds[min(end_window, last) + 1])
+        last_far = np.arange(bounds[max(last - end_window, 0)], bounds[max(last - window, 0)])
+        pairs.append(np.column_stack([np.zeros(len(first_far), int), first_far]))
+        pairs.append(np.column_stack([last_far, np.full(len(last_far), bounds[-1] - 1)]))
+    return np.concatenate(pairs)
+
+
+def shortest_through_layers(ws: Workspace, layers: list[np.ndarray], sigma_um: float, window: int = 2,
+                            end_window: int = 0) -> np.ndarray | None:
+    """The shortest collision-free path from the first layer's node to the last layer's node, where a node
+    may connect to any node of its own layer and of the next ``window`` layers, and the first and last node
+    to any node of the ``end_window`` layers after or before them (:func:`layer_pairs`); None when there is
+    none. A node listed in several layers (the arc of a corner near two path nodes) is one node with the
+    connections of all its copies, and each distinct pair is checked once."""
+    nodes = np.concatenate(layers)
+    pairs = layer_pairs([len(layer) for layer in layers], window, end_window)
+    uniq, inverse = np.unique(nodes, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    src, dst = int(inverse[0]), int(inverse[-1])
+    p = np.sort(inverse[pairs], axis=1)
+    n = len(uniq)
+    code = np.unique(p[p[:, 0] != p[:, 1]] @ np.array([n, 1]))
+    return shortest_over_nodes(ws, uniq, np.column_stack([code // n, code % n]), sigma_um, src, dst,
+                               ws.corners_near(uniq, 1.5 * sigma_um))
 
 
 def triangle_inequality_layers(ws: Workspace, layers: list[np.ndarray], sigma_um: float,
                                window: int = 2) -> np.ndarray:
     """TriangleInequality over the biased nodes: the shortest path through the layers of
-    :func:`biased_sampling`, where a node may connect to any node of its own layer and of the next
-    ``window`` layers (the path's own sides are among these, so the result is never longer)."""
-    nodes = np.concatenate(layers)
-    bounds = np.cumsum([0] + [len(layer) for layer in layers])
-    pairs = []
-    for li in range(len(layers)):
-        a = np.arange(bounds[li], bounds[li + 1])
-        hi = bounds[min(li + window, len(layers) - 1) + 1]
-        b = np.arange(bounds[li], hi)
-        ia, ib = np.meshgrid(a, b, indexing="ij")
-        keep = ib > ia
-        pairs.append(np.column_stack([ia[keep], ib[keep]]))
-    out = shortest_over_nodes(ws, nodes, np.concatenate(pairs), sigma_um, 0, len(nodes) - 1)
+    :func:`biased_sampling` (:func:`shortest_through_layers`; the path's own sides are among the pairs, so
+    the result is never longer than the path)."""
+    out = shortest_through_layers(ws, layers, sigma_um, window)
     return np.concatenate([layer[:1] for layer in layers]) if out is None else out
 
 
@@ -342,55 +440,118 @@ class ORRTResult:
     postprocess_time_s: float = 0.0
 
 
+def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, rng: np.random.Generator, *,
+              K: int, K_max: int, r: float, step_um: float, goal_bias: float, hint: np.ndarray | None = None,
+              lookahead: int = 16, min_spacing_um: float = 0.0) -> tuple[Tree, int]:
+    """Algorithm 1's loop: Sample, Nearest, Steer, CollisionCheck, NearArea, ChooseParent, InsertNode and
+    Rewire for ``K`` iterations (and on up to ``K_max`` while the goal is not in the tree); returns the tree
+    and the number of iterations.
+
+    A sample closer than ``min_spacing_um`` to its nearest node (other than the goal) is dropped: it would
+    only thicken the tree where it already is. Samples do not depend on the tree, so ``lookahead`` of them
+    are drawn at once and their Nearest, Steer and CollisionCheck run as one batch against the tree as it
+    was; a sample whose nearest node changed because of a node inserted since is redone alone. The tree is
+    therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
+    the geometry.
+    """
+    tree = init_tree(start, K + 2)
+    sampler = Sampler(ws, sigma_um, goal, rng, goal_bias, hint)
+    k = 0
+    lookahead = max(1, int(lookahead))
+    spacing2 = float(min_spacing_um) ** 2
+    while k < K or (tree.goal_index < 0 and k < K_max):
+        limit = K if tree.goal_index >= 0 or k < K else K_max
+        count = min(lookahead, max(limit - k, 1))
+        samples = np.array([sampler(k + 1 + j) for j in range(count)])
+        n0 = tree.n
+        i_near, d2_near = nearest_many(tree, samples)
+        steps = steer_many(samples, tree.nodes[i_near], step_um)
+        ends, free = collision_check_partial_many(ws, tree.nodes[i_near], steps, sigma_um)
+        for j in range(count):
+            if k >= K and tree.goal_index >= 0:
+                break
+            k += 1
+            x_rand, i_j, d2 = samples[j], int(i_near[j]), float(d2_near[j])
+            step, x_new, ok = steps[j], ends[j], bool(free[j])
+            changed = False
+            if tree.n > n0:  # nodes inserted since the batch: Nearest may have changed
+                d_new = ((tree.nodes[n0:tree.n] - x_rand) ** 2).sum(axis=1)
+                if d_new.min() < d2:
+                    i_j, d2, changed = n0 + int(np.argmin(d_new)), float(d_new.min()), True
+            if d2 < spacing2 and not np.array_equal(x_rand, goal):
+                continue
+            if changed:
+                step = steer(x_rand, tree.nodes[i_j], step_um)
+                part = collision_check_partial(ws, tree.nodes[i_j], step, sigma_um)
+                ok, x_new = part is not None, part
+            if not ok or np.array_equal(step, tree.nodes[i_j]):
+                continue
+            extend(tree, ws, goal, i_j, x_new, sigma_um, r)
+    return tree, k
+
+
+def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.ndarray, sigma_um: float,
+           r: float) -> int:
+    """One successful iteration after CollisionCheck: NearArea, ChooseParent, InsertNode, Rewire, and the
+    goal joins the tree when ``x_new`` is the goal or sees it within ``r``; returns the new node's index."""
+    near_idx = near_area(tree, x_new, r)
+    if i_near not in near_idx:
+        near_idx = np.append(near_idx, i_near)
+    best, visible, dist = choose_parent(tree, ws, near_idx, i_near, x_new, sigma_um)
+    i_new = insert_node(tree, x_new, best)
+    rewire(tree, near_idx, visible, dist, i_new, ws, sigma_um)
+    if tree.goal_index < 0:
+        if np.array_equal(x_new, goal):
+            tree.goal_index = i_new
+        elif np.linalg.norm(goal - x_new) <= r and collision_check(ws, x_new, goal, sigma_um):
+            tree.goal_index = insert_node(tree, goal, i_new)
+    return i_new
+
+
 def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, rng: np.random.Generator,
               *, K: int, r: float, step_um: float, goal_bias: float = 0.05, K_max: int | None = None,
               triangle: bool = True, biased: bool = True, smooth: bool = True, bias_radius_um: float = 0.0,
               bias_gap_um: float = 0.0, bias_window: int = 2, smooth_iterations: int = 2,
-              smooth_max_cut_um: float = 20.0, hint: np.ndarray | None = None) -> ORRTResult:
+              smooth_max_cut_um: float = 20.0, hint: np.ndarray | None = None, lookahead: int = 16,
+              min_spacing_um: float = 0.0) -> ORRTResult:
     """Algorithm 1 from ``start`` to ``goal`` (both valid points) in the buffered space of ``sigma_um``.
 
     The tree grows for ``K`` iterations (and on up to ``K_max`` while no path is found); the post-processing
     then runs on the tree's path to the goal. See :class:`swarmbus_plugins.planners.plugins.ORRTStar` for
     the parameters.
     """
-    import time
-
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     K_max = max(K, K_max or K)
     if collision_check(ws, start, goal, sigma_um):  # the straight line is optimal: nothing to grow
         pts = np.stack([start, goal])
         length = path_length(pts)
         return ORRTResult(pts, True, 2, 0, {"rrt": length})
-    tree = init_tree(start, K + 2)
-    sampler = Sampler(ws, sigma_um, goal, rng, goal_bias, hint)
-    k = 0
-    while k < K or (tree.goal_index < 0 and k < K_max):
-        k += 1
-        x_rand = sampler(k)
-        i_near = nearest(tree, x_rand)
-        x_new = steer(x_rand, tree.nodes[i_near], step_um)
-        if np.array_equal(x_new, tree.nodes[i_near]):
-            continue
-        x_new = collision_check_partial(ws, tree.nodes[i_near], x_new, sigma_um)
-        if x_new is None:
-            continue
-        near_idx = near_area(tree, x_new, r)
-        if i_near not in near_idx:
-            near_idx = np.append(near_idx, i_near)
-        best, visible, dist = choose_parent(tree, ws, near_idx, i_near, x_new, sigma_um)
-        i_new = insert_node(tree, x_new, best)
-        rewire(tree, near_idx, visible, dist, i_new, ws, sigma_um)
-        if tree.goal_index < 0:
-            if np.array_equal(x_new, goal):
-                tree.goal_index = i_new
-            elif np.linalg.norm(goal - x_new) <= r and collision_check(ws, x_new, goal, sigma_um):
-                tree.goal_index = insert_node(tree, goal, i_new)
+    tree, k = grow_tree(ws, start, goal, sigma_um, rng, K=K, K_max=K_max, r=r, step_um=step_um,
+                        goal_bias=goal_bias, hint=hint, lookahead=lookahead, min_spacing_um=min_spacing_um)
     if tree.goal_index < 0:
         return ORRTResult(np.stack([start]), False, tree.n, k, {})
     t0 = time.perf_counter()
-    pts = tree.path_to(tree.goal_index)
+    pts, stages = postprocess(ws, tree.path_to(tree.goal_index), sigma_um, r=r, triangle=triangle, biased=biased,
+                              smooth=smooth, bias_radius_um=bias_radius_um, bias_gap_um=bias_gap_um,
+                              bias_window=bias_window, smooth_iterations=smooth_iterations,
+                              smooth_max_cut_um=smooth_max_cut_um)
+    return ORRTResult(pts, True, tree.n, k, stages, time.perf_counter() - t0)
+
+
+def bias_gap(sigma_um: float, bias_gap_um: float = 0.0) -> float:
+    """The distance of biased nodes outside the buffer: ``bias_gap_um``, or 1 % of sigma_h (>= 0.5 um)."""
+    return bias_gap_um if bias_gap_um > 0 else max(0.01 * sigma_um, 0.5)
+
+
+def postprocess(ws: Workspace, points: np.ndarray, sigma_um: float, *, r: float, triangle: bool = True,
+                biased: bool = True, smooth: bool = True, bias_radius_um: float = 0.0, bias_gap_um: float = 0.0,
+                bias_window: int = 2, smooth_iterations: int = 2,
+                smooth_max_cut_um: float = 20.0) -> tuple[np.ndarray, dict[str, float]]:
+    """Algorithm 1 after the tree reached the goal: TriangleInequality, BiasedSampling with TriangleInequality
+    again, Smoothing and its final collision check; returns the path and its length after each stage."""
+    pts = np.asarray(points, float)
     stages = {"rrt": path_length(pts)}
-    gap = bias_gap_um if bias_gap_um > 0 else max(0.01 * sigma_um, 0.5)
+    gap = bias_gap(sigma_um, bias_gap_um)
     radius = bias_radius_um if bias_radius_um > 0 else r
     if triangle:
         pts = triangle_inequality(ws, pts, sigma_um)
@@ -407,4 +568,73 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         if not ws.path_valid(pts, sigma_um):  # the final re-check; never expected to fail
             pts = checked
         stages["smoothing"] = path_length(pts)
-    return ORRTResult(pts, True, tree.n, k, stages, time.perf_counter() - t0)
+    return pts, stages
+
+
+def corner_vertices(ws: Workspace, points: np.ndarray, sigma_um: float, tol_um: float) -> np.ndarray:
+    """A path simplified to its corner vertices: of each run of consecutive interior vertices within
+    sigma_h + ``tol_um`` of the same convex wall corner, the one closest to that corner (a dense path of
+    arcs and smoothing cuts becomes one vertex per corner it bends around)."""
+    pts = np.asarray(points, float)[1:-1]
+    corners = ws.convex_corners[:, :2]
+    if len(pts) == 0 or len(corners) == 0:
+        return np.zeros((0, 2))
+    d = np.linalg.norm(pts[:, None, :] - corners[None, :, :], axis=2)
+    which = d.argmin(axis=1)
+    close = d[np.arange(len(pts)), which] <= sigma_um + tol_um
+    out: list[np.ndarray] = []
+    run_corner, run_best, best_d = -1, -1, np.inf
+    for i in range(len(pts)):
+        c = int(which[i]) if close[i] else -1
+        if c != run_corner:
+            if run_corner >= 0:
+                out.append(pts[run_best])
+            run_corner, run_best, best_d = c, i, np.inf
+        if c >= 0 and d[i, c] < best_d:
+            run_best, best_d = i, d[i, c]
+    if run_corner >= 0:
+        out.append(pts[run_best])
+    return np.array(out).reshape(-1, 2)
+
+
+def orrt_star_warm(ws: Workspace, previous: np.ndarray, start: np.ndarray, goal: np.ndarray, sigma_um: float,
+                   *, r: float, biased: bool = True, smooth: bool = True,
+                   bias_radius_um: float = 0.0, bias_gap_um: float = 0.0, bias_window: int = 2,
+                   smooth_iterations: int = 2, smooth_max_cut_um: float = 20.0,
+                   slack: float = 0.02) -> ORRTResult | None:
+    """A replan from the previous cycle's path instead of a new tree (the warm start).
+
+    The previous path is simplified to its :func:`corner_vertices`, framed by the new start and goal;
+    BiasedSampling places nodes on the buffer's edge around each of these corners, and the shortest
+    collision-free path through them (:func:`shortest_through_layers`: each node sees the nodes of its own
+    and the next corner, and the new start and goal those of the ``bias_window + 1`` nearest corners, so the
+    start joins the first corner it sees and corners already passed drop out) is this TriangleInequality
+    over the biased nodes; Smoothing follows as after a tree. (A second TriangleInequality pass, which after
+    a tree removes the tree's detours, finds nothing to shorten here and is skipped.) Every side of the result is checked exactly. None
+    (plan cold instead) when no such path exists or when it is longer than the previous path plus the
+    moves of start and goal by more than ``slack`` (a sign that the route no longer fits).
+    """
+    t0 = time.perf_counter()
+    prev = np.asarray(previous, float)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    if collision_check(ws, start, goal, sigma_um):
+        pts = np.stack([start, goal])
+        return ORRTResult(pts, True, 2, 0, {"rrt": path_length(pts)})
+    gap = bias_gap(sigma_um, bias_gap_um)
+    verts = corner_vertices(ws, prev, sigma_um, max(0.1 * sigma_um, 4.0 * gap) + smooth_max_cut_um)
+    skeleton = np.concatenate([start[None, :], verts, goal[None, :]])
+    radius = bias_radius_um if bias_radius_um > 0 else r
+    layers = biased_sampling(ws, skeleton, sigma_um, radius, gap, max_corners=1 if biased else 0)
+    pts = shortest_through_layers(ws, layers, sigma_um, 1, bias_window + 1)
+    if pts is None:
+        return None
+    stages = {"skeleton": path_length(skeleton), "biased": path_length(pts)}
+    if smooth:
+        smoothed = smoothing(ws, pts, sigma_um, smooth_iterations, smooth_max_cut_um)
+        if ws.path_valid(smoothed, sigma_um):
+            pts = smoothed
+        stages["smoothing"] = path_length(pts)
+    bound = path_length(prev) + float(np.linalg.norm(start - prev[0]) + np.linalg.norm(goal - prev[-1]))
+    if path_length(pts) > bound * (1.0 + slack):
+        return None
+    return ORRTResult(pts, True, len(skeleton), 0, stages, time.perf_counter() - t0)

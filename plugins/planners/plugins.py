@@ -11,41 +11,45 @@ import numpy as np
 from swarmbus.plugin import param
 
 from .base import PlannerPlugin, Solution
-from .geometry import Workspace
+from .geometry import Workspace, path_length
 from .ompl_backend import PLANNERS, SIMPLIFY, plan_ompl
-from .orrt import orrt_star
+from .orrt import orrt_star, orrt_star_warm
 from .visgraph import cached_graph
 
 
-def _resample(points: np.ndarray, spacing_um: float) -> np.ndarray:
-    """A polyline's vertices plus points every ``spacing_um`` of arclength, in order, without its first point;
-    consecutive points then lie on one segment of the polyline, so they see each other when it is valid."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if cum[-1] <= 0:
-        return np.zeros((0, 2))
-    s = np.unique(np.concatenate([np.arange(spacing_um, cum[-1], spacing_um), cum[1:]]))
-    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
-
-
 class ORRTStar(PlannerPlugin):
-    """ORRT*, the paper's optimised RRT* (Section II-A, Algorithm 1), with exact collision checks.
+    """ORRT*, the paper's optimised RRT* (Section II-A, Algorithm 1), with exact collision checks, and warm
+    replanning from the previous cycle's path for live replanning against moving targets.
 
-    Algorithm 1 step by step: CollisionBufferLayer sets sigma_h = c_h * l_s / 2 (eq. 1) around every wall
-    and the border. The tree grows from the swarm for ``K`` iterations: Sample draws a free point (the goal
-    with probability ``goal_bias``; with ``reuse_previous`` the first samples follow the previous cycle's
-    path to this target), Nearest finds the closest node, Steer moves at most ``step_um`` towards the sample,
-    CollisionCheck tests the segment exactly against the buffered walls (keeping the longest free part of
-    the step), NearArea gathers the nodes within ``r``, ChooseParent picks the cheapest collision-free parent
-    and Rewire reparents neighbours that become cheaper. The goal joins the tree when a new node sees it
-    within ``r``; if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the
-    path is found: TriangleInequality (eqs. 2-3) replaces two sides of a triangle by the third wherever that
-    side is collision-free, over all pairs of path nodes; BiasedSampling places nodes on the edge of the
-    buffer around the wall corners the path bends at (as close to the walls as the buffer allows);
+    Algorithm 1 step by step (every plan from scratch, a "cold" plan): CollisionBufferLayer sets
+    sigma_h = c_h * l_s / 2 (eq. 1) around every wall and the border. The tree grows from the swarm for
+    ``K`` iterations: Sample draws a free point (the goal with probability ``goal_bias``; a point closer than
+    ``min_spacing_um`` to the tree is dropped, as it would only thicken the tree where it already is),
+    Nearest finds the closest node, Steer moves at most ``step_um`` towards the sample, CollisionCheck tests
+    the segment exactly against the buffered walls (keeping the longest free part of the step), NearArea
+    gathers the nodes within ``r``, ChooseParent picks the cheapest collision-free parent and Rewire
+    reparents neighbours that become cheaper. The goal joins the tree when a new node sees it within ``r``;
+    if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the path is found:
+    TriangleInequality (eqs. 2-3) replaces two sides of a triangle by the third wherever that side is
+    collision-free, over all pairs of path nodes; BiasedSampling places nodes on the edge of the buffer
+    around the wall corners the path bends at (as close to the walls as the buffer allows);
     TriangleInequality runs again over these nodes; Smoothing cuts the remaining corners (Chaikin) where the
     cut keeps the buffer; the smoothed path is checked again and replaced by the unsmoothed one if it
     collides. Each post-processing step can be switched off to study it alone. The iteration budget makes a
-    query reproducible for a seed, whatever the machine's speed.
+    query reproducible for a seed, whatever the machine's speed; ``lookahead`` batches the geometry of
+    several samples without changing the tree.
+
+    Warm replanning (``reuse_previous``): the node keeps each target's last path. After small moves of
+    swarm and target the route around the walls is usually the same, so instead of a new tree the previous
+    path is reduced to the wall corners it bends around, framed by the new swarm position and target, and
+    BiasedSampling, TriangleInequality over the biased nodes and Smoothing rebuild the path through them (a
+    few ms instead of a tree). The new start joins the first of these corners it sees (corners already
+    passed drop out; the goal likewise), every side is checked exactly, and when no such path exists or it
+    is longer than the previous path plus the moves of swarm and target by more than ``warm_slack``, the
+    target is planned cold. So that the route can switch when a shorter corridor opens, after
+    ``cold_every`` warm replans a target is also planned cold (one target per cycle) and the shorter of the
+    two paths is kept; a new target gets this second opinion already after its first warm replan, since a
+    cold plan occasionally takes a longer corridor than the best.
     """
 
     name = "orrt_star"
@@ -59,6 +63,8 @@ class ORRTStar(PlannerPlugin):
         r: float = param(600.0, "radius r of NearArea in um (also the goal connection radius)", ge=1.0)
         step_um: float = param(400.0, "maximum Steer step in um", ge=1.0)
         goal_bias: float = param(0.1, "probability that Sample returns the goal", ge=0.0, le=1.0)
+        min_spacing_um: float = param(50.0, "Sample drops points closer than this to the tree (0: keep all)",
+                                      ge=0.0)
         triangle_inequality: bool = param(True, "run TriangleInequality (eqs. 2-3) on the tree's path")
         biased_sampling: bool = param(True, "run BiasedSampling near the walls and TriangleInequality again")
         smoothing: bool = param(True, "run Smoothing (corner cutting that keeps the buffer)")
@@ -70,21 +76,40 @@ class ORRTStar(PlannerPlugin):
                                  ge=1)
         smooth_iterations: int = param(2, "Smoothing passes", ge=0)
         smooth_max_cut_um: float = param(20.0, "Smoothing moves a corner by at most this much", ge=0.0)
-        reuse_previous: bool = param(False, "seed the first samples with the previous cycle's path (slower so far)")
+        reuse_previous: bool = param(True, "warm-start each replan from the previous cycle's path to the same "
+                                           "target (see above); false plans every cycle from scratch")
+        cold_every: int = param(20, "with reuse_previous, also plan a target from scratch after its first and "
+                                    "after this many warm replans, keeping the shorter path (at most one "
+                                    "such plan per cycle; 0: only when the warm start fails)", ge=0)
+        warm_slack: float = param(0.02, "a warm replan longer than the previous path plus the moves of start "
+                                         "and goal by more than this fraction falls back to a cold plan",
+                                  ge=0.0)
+        lookahead: int = param(16, "samples whose Nearest, Steer and CollisionCheck are batched (the tree "
+                                   "is the same for every value; only the speed changes)", ge=1, le=1024)
+
+    @classmethod
+    def hint_interval(cls, params: Any) -> int | None:
+        return int(params.cold_every) if params.reuse_previous else None
 
     @classmethod
     def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
-              hint: np.ndarray | None) -> Solution:
-        hint_pts = None
+              hint: np.ndarray | None, fresh: bool = False) -> Solution:
+        post = dict(r=params.r, triangle=params.triangle_inequality, biased=params.biased_sampling,
+                    smooth=params.smoothing, bias_radius_um=params.bias_radius_um, bias_gap_um=params.bias_gap_um,
+                    bias_window=params.bias_window, smooth_iterations=params.smooth_iterations,
+                    smooth_max_cut_um=params.smooth_max_cut_um)
+        warm = None
         if params.reuse_previous and hint is not None and len(hint) >= 2:
-            hint_pts = _resample(np.asarray(hint, float), params.step_um)
+            warm_post = {k: v for k, v in post.items() if k != "triangle"}
+            warm = orrt_star_warm(ws, hint, start, goal, sigma_um, slack=params.warm_slack, **warm_post)
+            if warm is not None and not fresh:
+                return Solution(warm.points, True, warm.tree_size, 0, warm.postprocess_time_s, warm.stage_lengths,
+                                warm=True)
         res = orrt_star(ws, start, goal, sigma_um, np.random.default_rng(seed), K=params.K, K_max=params.K_max,
-                        r=params.r, step_um=params.step_um, goal_bias=params.goal_bias,
-                        triangle=params.triangle_inequality, biased=params.biased_sampling,
-                        smooth=params.smoothing, bias_radius_um=params.bias_radius_um,
-                        bias_gap_um=params.bias_gap_um, bias_window=params.bias_window,
-                        smooth_iterations=params.smooth_iterations, smooth_max_cut_um=params.smooth_max_cut_um,
-                        hint=hint_pts)
+                        step_um=params.step_um, goal_bias=params.goal_bias, lookahead=params.lookahead,
+                        min_spacing_um=params.min_spacing_um, **post)
+        if warm is not None and (not res.success or path_length(warm.points) < path_length(res.points)):
+            res = warm  # the fresh plan found no shorter route than the previous one
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.postprocess_time_s,
                         res.stage_lengths)
 
@@ -116,7 +141,7 @@ class RRTStar(PlannerPlugin):
 
     @classmethod
     def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
-              hint: np.ndarray | None) -> Solution:
+              hint: np.ndarray | None, fresh: bool = False) -> Solution:
         res = plan_ompl(ws, start, goal, sigma_um, getattr(params, "planner", cls.planner), seed,
                         iterations=params.iterations, time_budget_s=params.time_budget_s,
                         range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
@@ -168,7 +193,7 @@ class VisGraph(PlannerPlugin):
 
     @classmethod
     def solve(cls, params: Any, ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, seed: int,
-              hint: np.ndarray | None) -> Solution:
+              hint: np.ndarray | None, fresh: bool = False) -> Solution:
         graph = cached_graph(ws, float(sigma_um), int(params.quad_segs))
         pts = graph.shortest_path(start, goal)
         if pts is None:
