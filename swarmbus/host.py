@@ -38,6 +38,8 @@ from swarmbus.tls import resolve_tls_paths
 #: Seconds a node group gets to finish after the end message, and again after SIGTERM; two groups stay < 2 s.
 STOP_GRACE_S = 0.5
 TERM_GRACE_S = 0.3
+#: Longest wait for the recorder to write what is still arriving when a run ends normally.
+RECORDER_DRAIN_MAX_S = 60.0
 READY_TIMEOUT_S = 60.0
 
 
@@ -404,7 +406,12 @@ class Host:
                 live.stop()
 
     def _shutdown(self) -> None:
-        """End every node within the grace time: ask, then SIGTERM, then SIGKILL; the recorder last."""
+        """End every node: ask, then SIGTERM, then SIGKILL; the recorder last.
+
+        On Ctrl-C or SIGTERM each group gets ``STOP_GRACE_S``, so everything ends within 2 s. On a normal end
+        the recorder may take as long as messages still reach it (it stops itself half a second after the
+        last one), so a run never loses the tail of its recording.
+        """
         with self._lock:
             expect = dict(self.topic_counts)
         if self.clock is not None:
@@ -412,7 +419,9 @@ class Host:
         self.bus.put(sys_key(self.profile.rig, "end"), json.dumps({"expect": expect, "host": self.host or "local"}).encode())
         others = [p for n, p in self.nodes.items() if n != "recorder"]
         recorder = [p for n, p in self.nodes.items() if n == "recorder"]
-        for group, grace in ((others, STOP_GRACE_S), (recorder, STOP_GRACE_S)):
+        interrupted = self.stop_reason == "interrupted"
+        recorder_grace = STOP_GRACE_S if interrupted else RECORDER_DRAIN_MAX_S
+        for group, grace in ((others, STOP_GRACE_S), (recorder, recorder_grace)):
             _wait_exit(group, grace)
             for np_ in group:
                 if np_.alive:

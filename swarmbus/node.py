@@ -32,6 +32,10 @@ from swarmbus.profile import build_params
 from swarmbus.registry import registry
 
 
+#: A raw node (the recorder) ending its drain gives up after this long without a new message.
+RAW_DRAIN_IDLE_S = 0.5
+
+
 class NodeStopped(Exception):
     """Raised inside the node loop when the host asks the node to stop."""
 
@@ -212,14 +216,17 @@ class NodeRuntime:
                     next_tick = time.monotonic() + period
 
     def _run_raw(self) -> None:
-        """Hand every data message to the plugin; at the end, drain until all that was sent has arrived."""
+        """Hand every data message to the plugin; at the end, drain until all that was sent has arrived.
+
+        The drain goes on as long as messages keep arriving (a recorder behind a burst must not lose its
+        tail) and gives up after ``RAW_DRAIN_IDLE_S`` without one; the host's SIGTERM still ends it at once.
+        """
         received: Counter[str] = Counter()
-        deadline: float | None = None
+        last_arrival = time.monotonic()
         while True:
             if self._stop.is_set():
-                deadline = deadline or time.monotonic() + 0.4
-                drained = all(received[t] >= n for t, n in self._end_expect.items()) or time.monotonic() > deadline
-                if drained and self._queue.empty():
+                complete = all(received[t] >= n for t, n in self._end_expect.items())
+                if (complete or time.monotonic() - last_arrival > RAW_DRAIN_IDLE_S) and self._queue.empty():
                     return
             try:
                 topic, payload, receipt_ns = self._queue.get(timeout=0.05)
@@ -228,6 +235,7 @@ class NodeRuntime:
             if not topic.startswith("@"):
                 self.plugin.on_raw(topic, payload, receipt_ns)
                 received[topic] += 1
+                last_arrival = time.monotonic()
 
     def _run_sim(self) -> None:
         pending: list[tuple[str, bytes]] = []

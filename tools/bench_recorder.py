@@ -32,7 +32,9 @@ def sender(port: int, count: int) -> None:
             msg = Swarm(stamp_ns=i * 1_000_000, source="flood", seq=i + 1, x_um=i * 0.5, y_um=1000.0 - i * 0.25,
                         heading_rad=0.1, length_um=200.0, confidence=0.9)
             bus.put(f"swarmbus/{RIG}/swarm", encode(msg))
-        time.sleep(0.2)
+        # Closing a session drops what its transmission queue still holds, so stay until it has drained
+        # (the runtime's nodes only close after the end of the run, long after their last message).
+        time.sleep(5.0)
 
 
 def main() -> None:
