@@ -181,7 +181,7 @@ class Host:
     def _spawn(self, np_: NodeProcess) -> None:
         np_.log_path.parent.mkdir(parents=True, exist_ok=True)
         if np_.log_file is None:
-            np_.log_file = open(np_.log_path, "ab")  # noqa: SIM115 - closed at the end of the run
+            np_.log_file = open(np_.log_path, "wb")  # noqa: SIM115 - one per run, kept across restarts
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "NB_LEAK_WARNINGS": "0"}
         np_.proc = subprocess.Popen([sys.executable, "-m", "swarmbus.node"], stdin=subprocess.PIPE,
                                     stdout=np_.log_file, stderr=np_.log_file, env=env, start_new_session=True)

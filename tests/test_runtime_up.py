@@ -235,3 +235,12 @@ def test_sim_clock_refuses_to_split_across_hosts(tmp_path, port):
     out = run_cli("up", str(profile(tmp_path, text)), "--host", "a", "--duration", "1", "--port", str(port))
     assert out.returncode == 2
     assert "the sim clock steps every node from one host" in " ".join(out.stderr.split())
+
+
+def test_logs_show_a_crashed_nodes_traceback(walker_dist, tmp_path, port):
+    host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="crash_after = 2"), port)
+    host.communicate(timeout=60)
+    out = run_cli("logs", str(tmp_path / "run.mcap"), "--node", "walk", check=True)
+    assert "ZeroDivisionError: walker crashed on purpose" in out.stdout and "home" not in out.stdout
+    bad = run_cli("logs", str(tmp_path / "run.mcap"), "--node", "nope")
+    assert bad.returncode == 2 and "nodes with logs: home, recorder, walk" in " ".join(bad.stderr.split())
