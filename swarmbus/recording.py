@@ -181,8 +181,13 @@ def read_recording(path: str | Path, decode: bool = True, topics: set[str] | Non
     return Recording(path, messages, metadata, schema_names, truncated)
 
 
-def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
-    """Copy every readable message and metadata record of ``src`` into a valid MCAP file ``dst``."""
+def recover(src: str | Path, dst: str | Path, drop_topics: set[str] | frozenset[str] = frozenset()
+            ) -> tuple[int, bool]:
+    """Copy every readable message and metadata record of ``src`` into a valid MCAP file ``dst``.
+
+    Messages of ``drop_topics`` are left out (studies keep their recordings without camera frames).
+    Returns the number of messages written and whether ``src`` was truncated.
+    """
     src, dst = Path(src), Path(dst)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -202,6 +207,8 @@ def recover(src: str | Path, dst: str | Path) -> tuple[int, bool]:
                 writer.add_metadata(record.name, dict(record.metadata))
             elif isinstance(record, Message):
                 ch = channels[record.channel_id]
+                if ch.topic in drop_topics:
+                    continue
                 if ch.schema_id not in new_schema:
                     s = schemas[ch.schema_id]
                     new_schema[ch.schema_id] = writer.register_schema(s.name, s.encoding, s.data)

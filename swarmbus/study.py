@@ -181,38 +181,10 @@ def _run_in_this_process(job: dict[str, Any]) -> None:
 
 def strip_topics(path: Path, drop: set[str]) -> None:
     """Rewrite a recording without the given topics (in place, through a temporary file)."""
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.writer import CompressionType, Writer
-
-    from swarmbus.recording import iter_records
+    from swarmbus.recording import recover
 
     tmp = path.with_suffix(".tmp.mcap")
-    channels: dict[int, Channel] = {}
-    schemas: dict[int, Schema] = {}
-    new_schema: dict[int, int] = {}
-    new_channel: dict[int, int] = {}
-    with open(tmp, "wb") as f:
-        w = Writer(f, compression=CompressionType.ZSTD)
-        w.start(profile="", library="swarmbus study")
-        for r in iter_records(path):
-            if isinstance(r, Schema):
-                schemas[r.id] = r
-            elif isinstance(r, Channel):
-                channels[r.id] = r
-            elif isinstance(r, Metadata):
-                w.add_metadata(r.name, dict(r.metadata))
-            elif isinstance(r, Message):
-                ch = channels[r.channel_id]
-                if ch.topic in drop:
-                    continue
-                if ch.schema_id not in new_schema:
-                    s = schemas[ch.schema_id]
-                    new_schema[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                if ch.id not in new_channel:
-                    new_channel[ch.id] = w.register_channel(ch.topic, ch.message_encoding, new_schema[ch.schema_id],
-                                                            dict(ch.metadata))
-                w.add_message(new_channel[ch.id], r.log_time, r.data, r.publish_time, r.sequence)
-        w.finish()
+    recover(path, tmp, drop_topics=drop)
     tmp.replace(path)
 
 
