@@ -31,7 +31,6 @@ from swarmbus.presence import declare_node
 from swarmbus.profile import build_params
 from swarmbus.registry import registry
 
-
 #: A raw node (the recorder) ending its drain gives up after this long without a new message.
 RAW_DRAIN_IDLE_S = 0.5
 

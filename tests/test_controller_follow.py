@@ -50,6 +50,16 @@ def test_locate_picks_the_nearest_segment_and_the_earlier_of_ties() -> None:
     assert geometry.distance_to_path(pts, 0.0, 0.0) == pytest.approx(100.0 * math.cos(math.pi / 8))
 
 
+@pytest.mark.parametrize("dx", [-8.0, -3.0, 0.0, 3.0])
+def test_a_swarm_seen_just_off_the_start_of_a_closed_path_starts_at_its_beginning(dx: float) -> None:
+    pts = circle((0.0, 0.0), 500.0, 72, start_rad=-math.pi / 2)  # starts and ends at (0, -500)
+    f = PathFollower(SlidingMode(), Shaping())
+    f.set_path(pts, dx, -500.0 + 2.0)  # detection noise: a little behind the start, i.e. on the last segment
+    assert f.segment == 0
+    assert f.step(dx, -498.0, 0).enabled
+    assert geometry.locate(pts, -8.0, -498.0) == len(pts) - 2  # without the tolerance: the end of the path
+
+
 def test_a_new_path_is_entered_where_the_swarm_is_without_a_jump() -> None:
     old = circle((0.0, 0.0), 500.0, 72)
     new = circle((0.0, 0.0), 500.0, 100)  # the same circle, replanned with other key points

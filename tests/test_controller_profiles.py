@@ -46,3 +46,44 @@ def test_the_tuner_simulates_the_base_profile_and_spends_the_same_budget() -> No
         assert res.score.cost == min(c for _, c in res.history)
         assert math.isfinite(res.score.cost)
         assert set(res.gains) == {g.name for g in tuning.SPACES[plugin]}
+
+
+def test_the_tuner_loop_gives_the_errors_the_profile_nodes_give() -> None:
+    """The nodes of circle-sm.toml, chained as the sim clock runs them, and the tuner's loop: the same run."""
+    from swarmbus_plugins.controllers import loop
+    from swarmbus_plugins.controllers.nodes import SMController, law_of
+    from swarmbus_plugins.detectors.truth import TruthDetector
+    from swarmbus_plugins.paths.fixed import FixedPath
+    from swarmbus_plugins.simulator.node import Simulator
+
+    from swarmbus.testing import make_plugin
+
+    prof = load_profile(AB / "circle-sm.toml")
+    study = study_from_profile(AB / "circle-base.toml", duration_s=20.0, max_weight=0.25)
+    assert study.rig.latency_s == prof.nodes["sim"].params["command_latency_s"] > 0
+    assert study.rig.detect_noise_um == prof.nodes["detector"].params["noise_um"] > 0
+    seed, world = 7, study.world
+    sim, sim_node = make_plugin(Simulator, {**prof.nodes["sim"].params, "camera_fps": 0.0}, world=world, seed=seed)
+    det, det_node = make_plugin(TruthDetector, prof.nodes["detector"].params, seed=seed)
+    path, path_node = make_plugin(FixedPath, prof.nodes["path"].params, world=world, seed=seed)
+    ctl, ctl_node = make_plugin(SMController, prof.nodes["controller"].params, seed=seed)
+    true_xy, command = [], None
+    for k in range(201):
+        now = k * 100_000_000
+        for node in (sim_node, det_node, path_node, ctl_node):
+            node.time_ns = now
+        if command is not None:  # the actuator hears a command at its next tick, before it integrates
+            sim.on_message("command", command)
+        sim.on_tick(now)
+        if k % 10 == 0:
+            path.on_tick(now)
+            ctl.on_message("path", path_node.last("path"))
+        truth = sim_node.last("truth")
+        true_xy.append((truth.swarm.x_um, truth.swarm.y_um))
+        det.on_message("truth", truth)
+        ctl.on_message("swarm", det_node.last("swarm"))
+        command = ctl_node.last("command")
+    law, shaping, tau = law_of("sm", prof.nodes["controller"].params)
+    r = loop.run(law, shaping, study.path_um, seed=seed, duration_s=20.0, rig=study.rig, world=world,
+                 derivative_tau_s=tau, start_um=study.start_um, start_heading_rad=study.start_heading_rad)
+    assert np.array_equal(r.xy_um, np.array(true_xy))

@@ -4,10 +4,21 @@ from __future__ import annotations
 
 import json
 
-from swarmbus.messages import Candidates, Path, PlannedPath, Swarm, Target, Targets, encode, json_schema, schema_name
+from swarmbus_plugins.scene import Scene
+
+from swarmbus.messages import (
+    Candidates,
+    Path,
+    PlannedPath,
+    Swarm,
+    Target,
+    Targets,
+    encode,
+    json_schema,
+    schema_name,
+)
 from swarmbus.registry import registry
 from swarmbus.testing import make_plugin
-from swarmbus_plugins.scene import Scene
 
 
 def test_scene_draws_maze_paths_targets_and_swarm_in_millimetres():

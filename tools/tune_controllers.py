@@ -1,13 +1,18 @@
 """Tune the ``sm`` and ``pid`` controllers by the same procedure and budget, and store the gains in profiles.
 
-Reads the study's base profile (default profiles/ab/circle-base.toml: simulator params, clock step, world,
-the fixed_path circle and the controllers' shared params), so every evaluation simulates exactly the
-profile's conditions, in-process over the simulator's physics (:mod:`swarmbus_plugins.controllers.loop`).
+Reads the study's base profile (default profiles/ab/circle-base.toml: simulator params including
+command_latency_s, clock step, world, the truth detector's noise, the fixed_path circle and the controllers'
+shared params), so every evaluation simulates exactly the profile's conditions, in-process over the simulator's physics (:mod:`swarmbus_plugins.controllers.loop`).
 Both controllers get ``--global`` Sobol points and ``--local`` compass-search evaluations over the same
 ``--tune-seeds``; then both are scored on ``--eval-seeds`` (disjoint from the tuning seeds) and, with
-``--write``, the gains go into circle-sm.toml and circle-pid.toml next to the base.
+``--write``, the gains go into gains/sm.toml and gains/pid.toml next to the base, which circle-*.toml,
+fig8-*.toml and planner-base.toml extend.
 
-    .venv/bin/python tools/tune_controllers.py --global 64 --local 32 --tune-seeds 3 --eval-seeds 10 --write
+    .venv/bin/python tools/tune_controllers.py --global 128 --local 64 --tune-seeds 4 --eval-seeds 10 --write
+
+(about 4.5 min of CPU for both controllers on this machine). The base's detector must be ``truth``: its
+noise is simulated in-process with the node's own noise stream; tools/verify_fig7.py then checks the tuned
+pair with real ``swarmbus up`` runs.
 """
 
 from __future__ import annotations
@@ -22,10 +27,12 @@ from typing import Any
 
 import numpy as np
 from swarmbus_plugins.controllers import loop, tuning
+from swarmbus_plugins.detectors.truth import TruthDetector
 from swarmbus_plugins.paths.fixed import FixedPath, build_points, path_length
 from swarmbus_plugins.simulator.node import Simulator
 from swarmbus_plugins.simulator.physics import SwarmModel
 
+from swarmbus.errors import SwarmbusError
 from swarmbus.profile import build_params, load_raw
 from swarmbus.world import resolve_world
 
@@ -47,9 +54,17 @@ def study_from_profile(base: Path, duration_s: float, max_weight: float) -> tuni
                        drift_um_s=(sp.drift_um_s[0], sp.drift_um_s[1]), swirl_um_s=sp.swirl_um_s,
                        swirl_cell_um=sp.swirl_cell_um,
                        contact_radius_um=sp.contact_radius_um or sp.swarm_length_um / 2.0)
+    det_spec = next((n for n in nodes.values() if n.get("plugin") in ("truth", "blob")), {})
+    if det_spec.get("plugin") != "truth":
+        raise SwarmbusError(f"{base}: the tuner simulates the 'truth' detector (with its noise_um and "
+                            f"heading_noise_rad) in-process; the profile's detector is "
+                            f"{det_spec.get('plugin')!r}. Use plugin = \"truth\" in the base profile.")
+    dp = build_params(TruthDetector, det_spec.get("params", {}), where=f"{base}: detector.params")
     step_s = float(data.get("clock", {}).get("step_s", 0.1))
     sim_rate = float(sim_spec.get("rate_hz", Simulator.default_rate_hz))
-    rig = loop.Rig(step_s=step_s, fps=sim_rate, model=model, substep_s=sp.substep_s)
+    rig = loop.Rig(step_s=step_s, fps=sim_rate, detect_noise_um=dp.noise_um,
+                   detect_heading_noise_rad=dp.heading_noise_rad, latency_s=sp.command_latency_s, model=model,
+                   substep_s=sp.substep_s)
     world = resolve_world(data["world"], Path(data.get("_world_dir", base.parent)), where=f"{base}: [world]")
     pts = build_points(build_params(FixedPath, path_spec.get("params", {}), where=f"{base}: fixed_path.params"),
                        world)
@@ -63,15 +78,14 @@ def study_from_profile(base: Path, duration_s: float, max_weight: float) -> tuni
 
 def profile_text(plugin: str, base_name: str, gains: dict[str, float], tuned: tuning.TuneResult,
                  evaluated: tuning.Score, command: str, eval_seeds: list[int]) -> str:
-    """The A/B profile that extends the base with this controller and its tuned gains."""
+    """The gains file (profiles/ab/gains/PLUGIN.toml) that every study using this controller extends."""
     lines = [
-        f"# Fig. 7 path following with the {plugin.upper()} controller; everything else is in {base_name}.",
+        f"# The {plugin.upper()} controller with its gains tuned for the Fig. 7 circle ({base_name}); every study that",
+        "# uses this controller extends this file, so the gains live in one place. Written by tools/tune_controllers.py.",
         f"# Gains tuned by: {command}",
         f"# Tuning cost {tuned.score.cost:.3f} over {len(tuned.score.mean_um)} seeds after "
         f"{len(tuned.history)} evaluations; over seeds {eval_seeds[0]}..{eval_seeds[-1]}: mean distance error "
         f"{np.mean(evaluated.mean_um):.2f} um, max {np.max(evaluated.max_um):.2f} um.",
-        f'extends = "{base_name}"',
-        f'description = "Fig. 7: circle following with the {plugin} controller (tuned gains)"',
         "",
         "[nodes.controller]",
         f'plugin = "{plugin}"',
@@ -121,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         report[plugin] = {"gains": res.gains, "tuning_cost": res.score.cost, "evaluations": len(res.history),
                           "eval": s, "history": res.history}
         if args.write:
-            out = args.base.parent / f"circle-{plugin}.toml"
+            out = args.base.parent / "gains" / f"{plugin}.toml"
             out.write_text(profile_text(plugin, args.base.name, res.gains, res, scored, command, eval_seeds))
             print(f"      wrote {out}")
     if "sm" in report and "pid" in report:

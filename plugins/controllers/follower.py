@@ -22,6 +22,7 @@ class Shaping:
 
     lambda_um: float = 5.0
     switch_on_pass: bool = True
+    locate_tol_um: float = 20.0
     e_far_um: float = 150.0
     e_on_um: float = 1.0
     c_d: float = 0.02
@@ -109,6 +110,10 @@ class PathFollower:
     def set_path(self, points_um: object, x: float | None = None, y: float | None = None) -> None:
         """Take up a (new) path: the same points keep the segment; new ones are entered at the nearest segment.
 
+        Nearest means the earliest segment at most ``locate_tol_um`` farther than the nearest, moved on past
+        the segments that eq. 7 (and ``switch_on_pass``) count as done, so noise at the start of a closed path
+        does not put the swarm at its end.
+
         The integral is kept (the law continues without a jump); the derivative memory restarts on the new
         path's error so a changed geometry gives no derivative kick.
         """
@@ -120,7 +125,13 @@ class PathFollower:
         if len(pts) < 2:
             self.segment = 0
             return
-        self.segment = geometry.locate(pts, x, y) if x is not None and y is not None else 0
+        if x is None or y is None:
+            self.segment = 0
+            return
+        sh = self.shaping
+        # The earliest nearly-nearest segment, then on past the segments eq. 7 says are done (as step would).
+        self.segment = geometry.advance(pts, geometry.locate(pts, x, y, sh.locate_tol_um), x, y, sh.lambda_um,
+                                        sh.switch_on_pass)
 
     def clear(self) -> None:
         """Forget the path and the law's memory (no path, swarm lost)."""

@@ -63,12 +63,16 @@ def distance_to_path(points: np.ndarray, x: float, y: float) -> float:
     return float(distance_to_segments(points, x, y).min())
 
 
-def locate(points: np.ndarray, x: float, y: float) -> int:
-    """Index of the segment nearest to (x, y); the first of equally near segments (progress is not skipped)."""
+def locate(points: np.ndarray, x: float, y: float, tol_um: float = 0.0) -> int:
+    """Index of the segment nearest to (x, y); the first of the segments at most ``tol_um`` farther.
+
+    Taking the earliest of nearly equal segments never skips progress: at the start of a closed path a
+    swarm seen slightly off the start point (detection noise) starts at the beginning, not at the end.
+    """
     if len(points) < 2:
         return 0
     dist = distance_to_segments(points, x, y)
-    return int(np.flatnonzero(dist <= dist.min() + 1e-9)[0])
+    return int(np.flatnonzero(dist <= dist.min() + max(tol_um, 0.0) + 1e-9)[0])
 
 
 def advance(points: np.ndarray, segment: int, x: float, y: float, lambda_um: float,

@@ -1,20 +1,25 @@
-"""An in-process closed loop: the simulator's physics, a sampled camera, detection noise, latency, a follower.
+"""An in-process closed loop: the simulator's physics, the truth detector's noise, latency and a follower.
 
-It reproduces the sim-clock timeline of a profile run (the swarm seen at time t is controlled at t and the
-command acts from t on, held for a clock step) without a bus, so that tests and the gain tuner can run many
-simulated runs quickly. The physics are the simulator plugin's own (:mod:`swarmbus_plugins.simulator.physics`).
+It reproduces the sim-clock timeline of a profile run (the swarm seen at time t is detected and controlled
+at t; the command takes effect at t + the simulator's command_latency_s and is held until the next one)
+without a bus, so that tests and the gain tuner can run many simulated runs quickly. It uses the very code
+of the nodes it stands for: the simulator's physics (:mod:`swarmbus_plugins.simulator.physics`) and command
+timing, the ``truth`` detector's :class:`~swarmbus_plugins.detectors.truth.DetectionNoise` with the same
+seed, and the controllers' :class:`PathFollower`; so for one seed a run gives the very errors that
+``swarmbus up`` records for a profile with the same conditions (a ``fixed_path``, a ``truth`` detector).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import Law, PathFollower, Shaping
+from swarmbus_plugins.detectors.truth import DetectionNoise
+from swarmbus_plugins.simulator.node import command_effect_ns
 from swarmbus_plugins.simulator.physics import FIELD_OFF, Drive, Setup, Simulation, SwarmModel
 
 from swarmbus.world import World
@@ -22,14 +27,16 @@ from swarmbus.world import World
 
 @dataclass(frozen=True)
 class Rig:
-    """What lies between the controller and the swarm: clock step, camera, detection noise and latency."""
+    """What lies between the controller and the swarm: clock step, detection rate, noise and latency."""
 
     step_s: float = 0.1
-    #: Camera frame rate (fps); the controller sees the swarm only at frame times.
+    #: Detection rate (Hz): the simulator node's rate, at which it publishes the truth the detector sees.
     fps: float = 10.0
-    #: Standard deviation of the detected centre (um per axis), the detector's error.
+    #: The truth detector's noise_um: std of the detected centre, per axis (um).
     detect_noise_um: float = 0.0
-    #: Delay from a frame to the field acting on the swarm (s), on top of the sample-and-hold; whole steps.
+    #: The truth detector's heading_noise_rad (the follower does not use the heading; drawn all the same).
+    detect_heading_noise_rad: float = 0.0
+    #: The simulator's command_latency_s: a command stamped t takes effect at t + this (s).
     latency_s: float = 0.0
     model: SwarmModel = field(default_factory=SwarmModel)
     substep_s: float = 0.01
@@ -78,17 +85,13 @@ def run(law: Law, shaping: Shaping, path_um: object, *, seed: int, duration_s: f
                                                                                  pts[1, 0] - pts[0, 0])
     sim = Simulation(world, rig.model, Setup(start_um=(x0, y0), start_heading_rad=heading, n_targets=0,
                                              substep_s=rig.substep_s), seed=seed)
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    noise = DetectionNoise(rig.detect_noise_um, rig.detect_heading_noise_rad, seed)
     follower = PathFollower(law, shaping, derivative_tau_s)
-    follower.set_path(pts, x0, y0)
     step_ns = int(round(rig.step_s * 1e9))
     frame_ns = int(round(1e9 / rig.fps))
-    delay_steps = int(round(rig.latency_s / rig.step_s))
-    pending: deque[Drive] = deque([FIELD_OFF] * delay_steps)
     n_steps = int(round(duration_s / rig.step_s))
     xs, ys, ts, cmds = [], [], [], []
     next_frame_ns = 0
-    drive = FIELD_OFF
     finished, finish_s = False, math.nan
     for i in range(n_steps + 1):
         now = i * step_ns
@@ -98,16 +101,16 @@ def run(law: Law, shaping: Shaping, path_um: object, *, seed: int, duration_s: f
         ts.append(now * 1e-9)
         if now >= next_frame_ns:
             next_frame_ns += frame_ns
-            nx, ny = (rng.normal(0.0, rig.detect_noise_um, 2) if rig.detect_noise_um > 0 else (0.0, 0.0))
-            out = follower.step(sw.x_um + nx, sw.y_um + ny, now)
+            x, y, _ = noise.swarm(sw.x_um, sw.y_um, sw.heading_rad)
+            follower.set_path(pts, x, y)
+            out = follower.step(x, y, now)
             if keep_commands:
                 cmds.append(out)
-            drive = Drive(out.alpha_d_rad, out.gamma_v_rad, out.enabled)
+            drive = Drive(out.alpha_d_rad, out.gamma_v_rad, True) if out.enabled else FIELD_OFF
+            sim.schedule(command_effect_ns(now, rig.latency_s), drive)
             if not out.enabled:
                 finished, finish_s = True, now * 1e-9
                 break
-        pending.append(drive)
-        sim.set_drive(pending.popleft())
         sim.advance(now + step_ns)
     xy = np.stack([xs, ys], axis=1)
     err = np.array([geometry.distance_to_path(pts, x, y) for x, y in xy])

@@ -32,7 +32,8 @@ _READING = """
       once its projection has passed P_{m+1}, so a swarm that misses the small lambda disc does not turn back.
       At the end of the last segment the path is finished and the field is switched off (with stop_at_end
       the node then asks the host to end the run).
-    - A new path is entered at its segment nearest to the swarm (ties: the earlier one), the integral is kept
+    - A new path is entered at its segment nearest to the swarm (ties, up to locate_tol_um: the earliest, so
+      a swarm seen a little off the start of a closed path starts there, not at its end), the integral is kept
       and the derivative memory restarts, so replanning at 2 Hz or more gives no jump in the command.
     - Time is the swarm messages' stamps: the integral is a left Riemann sum over stamp differences, each
       interval capped at max_dt_s; nothing is integrated while the swarm is lost or in Case I (anti-windup,
@@ -50,6 +51,8 @@ class SharedParams:
     lambda_um: float = param(5.0, "eq. 7: switch to the next segment within this distance of its end point (um)",
                              ge=0.0)
     switch_on_pass: bool = param(True, "also switch once the swarm's projection has passed the segment's end")
+    locate_tol_um: float = param(20.0, "a new path is entered at the earliest segment at most this farther from "
+                                 "the swarm than the nearest one (um)", ge=0.0)
     e_far_um: float = param(150.0, "Case I (alpha_c = pi/2 toward the segment) when |e| exceeds this (um)", ge=0.0)
     e_on_um: float = param(1.0, "Case III (alpha_c = 0, on the segment) when |e| is at most this (um)", ge=0.0)
     c_d: float = param(0.02, "eq. 17: compensation angle per unit of u, alpha_c = c_d * u (rad)", ge=0.0)

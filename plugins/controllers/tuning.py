@@ -32,8 +32,8 @@ class Gain:
 
 #: The tuned gains of each controller: the same number of dimensions, boxes of comparable effective gain.
 SPACES: dict[str, tuple[Gain, ...]] = {
-    "sm": (Gain("k", 0.05, 20.0), Gain("c_i", 0.005, 5.0), Gain("eps", 0.1, 200.0),
-           Gain("boundary_um", 0.5, 100.0), Gain("c_v", 1e-4, 0.1)),
+    "sm": (Gain("k", 0.05, 20.0), Gain("c_i", 1e-4, 5.0), Gain("eps", 0.1, 200.0),
+           Gain("boundary_um", 0.5, 500.0), Gain("c_v", 1e-4, 0.1)),
     "pid": (Gain("kp", 0.05, 20.0), Gain("ki", 0.001, 10.0), Gain("kd", 0.01, 20.0),
             Gain("derivative_tau_s", 0.01, 1.0), Gain("c_v", 1e-4, 0.1)),
 }

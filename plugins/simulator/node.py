@@ -54,6 +54,9 @@ class SimulatorParams:
     substep_s: float = param(0.01, "physics substep (s)", ge=1e-4, le=1.0)
     physics_um_per_px: float = param(2.0, "resolution of the clearance raster the physics uses (um/px)",
                                      ge=0.1, le=50.0)
+    command_latency_s: float = param(0.0, "actuation latency: a command takes effect this long after its stamp "
+                                     "(the stamp of the swarm detection it answers); one heard later acts from the next substep (s)",
+                                     ge=0.0, le=10.0)
     watchdog_s: float = param(1.0, "switch the field off when no command arrived for this long (s); 0 = never",
                               ge=0.0)
     stop_when_done: bool = param(True, "ask the host to stop the run once every target is tracked")
@@ -102,7 +105,14 @@ class Simulator(Plugin):
     ``camera_fps`` it renders and publishes a ``frame``: the whole arena at ``um_per_px``, brightfield look
     (see :mod:`swarmbus_plugins.simulator.render`) with ``blur_px``, ``noise_std`` and ``illumination``,
     encoded as ``frame_format`` (JPEG at ``jpeg_quality``, or PNG). A command received at time t drives the
-    integration after t. Everything random is drawn from the node's seed.
+    integration from its ``stamp_ns`` + ``command_latency_s`` on: from the first substep that starts then or
+    later and is not integrated yet (under the sim clock a command answering the truth of tick t drives the
+    interval after t, or from t + command_latency_s on). The stamp is the time of the detection the command
+    answers, so this is the loop's latency from exposure to field, on top of the sample-and-hold of the
+    clock step. On the paper's rig (10 fps camera, 10 Hz rotating field) it is about 0.1-0.2 s (see
+    profiles/ab/circle-base.toml); the default 0 keeps the ideal rig. A disabled command (field off) is
+    delayed alike; the watchdog judges the times commands arrive.
+    Everything random is drawn from the node's seed.
     """
 
     name: ClassVar[str] = "simulator"
@@ -148,14 +158,11 @@ class Simulator(Plugin):
         if topic == "command":
             self._command = msg
             self._command_ns = self.node.now_ns()
+            self.sim.schedule(command_effect_ns(msg.stamp_ns, self.params.command_latency_s), command_drive(msg))
 
-    def _drive(self, now_ns: int) -> Drive:
-        cmd = self._command
-        if cmd is None or not cmd.enabled:
-            return FIELD_OFF
-        if self.params.watchdog_s > 0 and now_ns - self._command_ns > self.params.watchdog_s * 1e9:
-            return FIELD_OFF
-        return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True)
+    def _watchdog_expired(self, now_ns: int) -> bool:
+        return (self._command is not None and self.params.watchdog_s > 0
+                and now_ns - self._command_ns > self.params.watchdog_s * 1e9)
 
     def on_tick(self, now_ns: int) -> None:
         sim = self.sim
@@ -164,7 +171,9 @@ class Simulator(Plugin):
             self._started = True
         else:
             # The watchdog is judged at the start of the interval: a command heard by then drives all of it.
-            sim.set_drive(self._drive(sim.time_ns))
+            if self._watchdog_expired(sim.time_ns):
+                sim.cancel_scheduled()
+                sim.set_drive(FIELD_OFF)
             sim.advance(now_ns)
         parents = [self._command] if self._command is not None else []
         self.node.publish("truth", truth_message(now_ns, sim.swarm, sim.targets, sim.model.length_um), parents)
@@ -186,6 +195,17 @@ class Simulator(Plugin):
         image = self.camera.render(pose, [target_message(t) for t in sim.targets])
         data = encode_frame(image, self.params.frame_format, self.params.jpeg_quality)
         self.node.publish("frame", Frame.from_bytes(now_ns, data, self.params.frame_format), parents)
+
+
+def command_drive(cmd: Command) -> Drive:
+    """The field a command asks for."""
+    return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True) if cmd.enabled else FIELD_OFF
+
+
+def command_effect_ns(stamp_ns: int, latency_s: float) -> int:
+    """When a command stamped ``stamp_ns`` takes effect with ``latency_s`` (the physics starts it at the first
+    substep from then on that is not integrated yet)."""
+    return int(stamp_ns) + int(round(latency_s * 1e9))
 
 
 def target_message(t: TargetState) -> Target:

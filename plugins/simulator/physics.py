@@ -7,6 +7,7 @@ clearance field (:class:`Walls`), sampled at the nearest pixel of a fine raster.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field, replace
 
@@ -251,6 +252,9 @@ class Simulation:
         self.substep_ns = int(round(self.setup.substep_s * 1e9))
         self.time_ns = 0
         self.drive = FIELD_OFF
+        #: Drives waiting for their time (ns), sorted: see :meth:`schedule`.
+        self.pending: list[tuple[int, int, Drive]] = []
+        self._scheduled = 0
         x, y = self._valid_start()
         self.swarm = SwarmState(x, y, heading_rad=self.setup.start_heading_rad)
         self.targets = self._initial_targets(init_rng)
@@ -292,11 +296,26 @@ class Simulation:
         return targets
 
     def set_drive(self, drive: Drive) -> None:
-        """The field from now on (applied from the next substep)."""
+        """The field from now on (applied from the next substep); drives scheduled for later still follow."""
         self.drive = drive
+
+    def schedule(self, at_ns: int, drive: Drive) -> None:
+        """The field from time ``at_ns`` on: it drives every substep that starts at or after ``at_ns``.
+
+        This is how actuation latency enters: a command stamped t takes effect at t + latency. Drives
+        scheduled for the same time apply in the order they were scheduled (the last one wins).
+        """
+        self._scheduled += 1
+        bisect.insort(self.pending, (int(at_ns), self._scheduled, drive))
+
+    def cancel_scheduled(self) -> None:
+        """Forget every drive that has not taken effect yet."""
+        self.pending.clear()
 
     def step(self) -> list[TargetState]:
         """One substep of swarm and targets, then tracking; returns the targets tracked in it."""
+        while self.pending and self.pending[0][0] <= self.time_ns:
+            self.drive = self.pending.pop(0)[2]
         dt = self.substep_ns / 1e9
         noise = tuple(self.motion_rng.standard_normal(3).tolist()) if self.drive.enabled else (0.0, 0.0, 0.0)
         step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise)
