@@ -158,13 +158,21 @@ class Bus:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[zenoh.Subscriber] = []
 
-    def put(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
+    def declare(self, key: str) -> zenoh.Publisher:
+        """The publisher of ``key`` (reliable, blocking, express), declared on first use.
+
+        Nodes declare every output before they say ready, so the router knows the publisher and its
+        subscribers long before the first message, also on a loaded machine.
+        """
         pub = self._publishers.get(key)
         if pub is None:
             pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
                                                  reliability=zenoh.Reliability.RELIABLE, express=True)
             self._publishers[key] = pub
-        pub.put(payload, attachment=attachment)
+        return pub
+
+    def put(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
+        self.declare(key).put(payload, attachment=attachment)
 
     def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> zenoh.Subscriber:
         sub = self.session.declare_subscriber(key, callback)

@@ -127,6 +127,10 @@ class NodeRuntime:
                                lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
             self.bus.subscribe(sys_key(self.rig, "end"), self._on_end)
             self.bus.subscribe(sys_key(self.rig, "go"), self._on_go)
+            for topic in self.cls.outputs:
+                self.bus.declare(data_key(self.rig, topic))
+            for name in ("done", "ready", "crash", "stop"):
+                self.bus.declare(sys_key(self.rig, name))
             self.plugin = self.cls(self.params, self)
             try:
                 self.plugin.start()

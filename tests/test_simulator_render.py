@@ -92,3 +92,19 @@ def test_patch_rendering_equals_a_whole_frame_pass():
                Target(id=2, x_um=20, y_um=2990, radius_um=104)]
     img = cam.render(_swarm(1050.0, 1100.0, 0.7), targets)
     assert np.array_equal(img, cam._finish(cam._canvas))
+
+
+def test_noise_is_the_saturated_sum_of_the_clean_frame_and_a_signed_noise_field():
+    """The noise adds a zero-mean field of ``noise_std`` grey levels, clipped to 0..255 like a sensor."""
+    w = World("w", (1000.0, 500.0), (rect(0, 0, 200, 500),))
+    clean = render_frame(w, None, options=RenderOptions(noise_std=0, blur_px=0, illumination=0)).astype(int)
+    clean[:10, -10:] = 255  # a saturated patch: noise can only darken it
+    clean[-10:, :10] = 0  # a black one: noise can only brighten it
+    cam = Camera(w, RenderOptions(noise_std=8.0, blur_px=0, illumination=0), seed=1)
+    cam._sharp[:] = clean.astype(np.uint8)
+    cam._lit = cam._finish(cam._sharp)
+    diff = cam.render(None).astype(int) - clean
+    free = diff[20:-20, 60:-20]
+    assert abs(free.mean()) < 0.3 and free.std() == pytest.approx(8.0, rel=0.05)
+    assert diff[:10, -10:].max() == 0 and diff[:10, -10:].min() < -10
+    assert diff[-10:, :10].min() == 0 and diff[-10:, :10].max() > 10

@@ -4,7 +4,9 @@
 
 Targets (issue 3): >= 5,000 physics steps/s on one core without rendering; >= 200 rendered 1024 x 1024
 frames/s (encoding measured separately). Also prints the frame cost of a 240 s run at 10 fps with the
-default camera (whole arena at 5 um/px, JPEG quality 90).
+default camera (whole arena at 5 um/px, JPEG quality 90), and (issue 7, target <= 1.5 ms) the simulator
+node's whole frame path per frame in CPU time: render, JPEG 90, base64 into a ``Frame`` and its JSON
+encoding for the bus (the bus's own put is measured by tools/bench_bus.py).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import time
 from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
-from swarmbus.messages import Swarm, Target
+from swarmbus.messages import Frame, Swarm, Target, encode
 from swarmbus.registry import registry
 
 
@@ -73,6 +75,17 @@ def main() -> None:
             per_frame = 1 / fps + 1 / jpeg
             print(f"240 s run at 10 fps with the default camera: 2400 frames, {2400 * per_frame:.1f} s of "
                   f"rendering + JPEG 90 and {24000 / steps:.2f} s of physics")
+
+            def frame_path(cam: Camera = cam) -> None:
+                swarm.x_um = 300.0 + (swarm.x_um + 1.0) % 100.0
+                encode(Frame.from_bytes(0, encode_frame(cam.render(swarm, targets), "jpeg", 90), "jpeg"))
+
+            frame_path()
+            n, c0 = 0, time.process_time()
+            while (cpu := time.process_time() - c0) < args.seconds:
+                frame_path()
+                n += 1
+            print(f"frame path (render + JPEG 90 + Frame + JSON), default camera: {1000 * cpu / n:.2f} ms CPU per frame")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,15 @@ import cv2
 import numpy as np
 from swarmbus_plugins.detectors.calibration import FLIPS, Calibration
 from swarmbus_plugins.detectors.tracking import TargetTracker, resolve_heading
-from swarmbus_plugins.detectors.vision import VisionConfig, analyse, background, ratio_image
+from swarmbus_plugins.detectors.vision import (
+    Box,
+    FrameAnalysis,
+    VisionConfig,
+    analyse,
+    analyse_rois,
+    background,
+    ratio_image,
+)
 
 from swarmbus.errors import SwarmbusError
 from swarmbus.messages import Frame, Swarm, Target, Targets
@@ -48,6 +56,10 @@ class BlobParams:
     reference_image: str = param("", "Image of the empty arena for walls = 'reference' (same scale as frames)")
     wall_ratio: float = param(0.45, "A reference pixel darker than this fraction of background is wall", ge=0, le=1)
     wall_margin_um: float = param(10.0, "Margin around ignored walls", ge=0)
+    search_every: int = param(10, "Frames between whole-frame searches (which also re-estimate the background); "
+                              "in between only windows around the last detections are analysed; 0 or 1 = every "
+                              "frame is searched whole", ge=0)
+    window_margin_um: float = param(60.0, "Margin of those windows: the largest move between two frames", ge=0)
 
 
 class BlobDetector(Plugin):
@@ -77,6 +89,14 @@ class BlobDetector(Plugin):
     ``target_coast_frames`` frames keeps its id and its predicted position); once seen tracked a target stays
     inactive. Velocities are estimated from the track.
 
+    Speed: a whole frame is searched, and the background estimated, every ``search_every`` frames; the frames
+    in between analyse only windows around the last swarm and the known targets (grown by
+    ``window_margin_um``) with the last background, as the walls and the illumination are static. A frame
+    falls back to the whole-frame search when the swarm is not in its window, when something found reaches a
+    window's edge, or when a target seen in the last frame is missing, so windows change the cost, not the
+    result; new targets appear at the next whole-frame search. In window frames the confidence's halving for
+    several blobs counts the blobs in the windows.
+
     Calibration: pixel (col, row) centre maps to x = (col + 0.5) * um_per_px, y = H - (row + 0.5) *
     um_per_px, H the frame height in um, after the optional ``flip`` of the image and before adding
     ``origin_um``. ``walls = "world"`` or ``"reference"`` masks walls (grown by ``wall_margin_um``) out of
@@ -99,6 +119,9 @@ class BlobDetector(Plugin):
         self._exclude: np.ndarray | None = None
         self._last: Swarm | None = None
         self._last_px: tuple[float, float] | None = None
+        self._last_size_px = (0.0, 0.0)
+        self._bg: np.ndarray | None = None
+        self._since_search = 0
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic != "frame":
@@ -119,7 +142,9 @@ class BlobDetector(Plugin):
             self._configure(gray.shape)
         cal, cfg = self.calibration, self._config
         assert cal is not None and cfg is not None
-        found = analyse(gray, cfg, self._exclude, prefer=self._last_px)
+        found = self._analyse(gray, cal, cfg, stamp_ns)
+        if found.swarm is not None:
+            self._last_size_px = (found.swarm.length_px, found.swarm.width_px)
         swarm = self._swarm_message(found.swarm, found.swarm_candidates, cal, stamp_ns)
         circles = []
         for c in found.circles:
@@ -130,6 +155,46 @@ class BlobDetector(Plugin):
             Target(id=t.id, x_um=t.x_um, y_um=t.y_um, radius_um=t.radius_um, active=t.active,
                    vx_um_s=t.vx_um_s, vy_um_s=t.vy_um_s) for t in tracks])
         return swarm, targets
+
+    def _analyse(self, gray: np.ndarray, cal: Calibration, cfg: VisionConfig, stamp_ns: int) -> FrameAnalysis:
+        """Windows around the last detections when they suffice, else the whole frame."""
+        p = self.params
+        self._since_search += 1
+        if self._bg is not None and self._last_px is not None and self._since_search < p.search_every:
+            swarm_box, target_boxes = self._windows(cal, stamp_ns)
+            found = analyse_rois(gray, self._bg, cfg, swarm_box, target_boxes, self._exclude, self._last_px)
+            if found is not None and found.swarm is not None and not self._target_missing(found, cal, stamp_ns):
+                return found
+        self._since_search = 0
+        found = analyse(gray, cfg, self._exclude, prefer=self._last_px)
+        self._bg = found.background
+        return found
+
+    def _windows(self, cal: Calibration, stamp_ns: int) -> tuple[Box, list[Box]]:
+        """The window around the last swarm and those around the known targets' predicted positions."""
+        margin = self.params.window_margin_um / cal.um_per_px
+        assert self._last_px is not None
+        col, row = self._last_px
+        length, width = self._last_size_px
+        h = 0.5 * length + width + 6.0 + margin
+        swarm_box = (int(col - h), int(row - h), int(col + h) + 2, int(row + h) + 2)
+        boxes = []
+        for t, x, y in self.tracker.predicted(stamp_ns):
+            c, r = cal.to_px(x, y)
+            h = 1.6 * t.radius_um / cal.um_per_px + 2.0 + margin
+            boxes.append((int(c - h), int(r - h), int(c + h) + 2, int(r + h) + 2))
+        return swarm_box, boxes
+
+    def _target_missing(self, found: FrameAnalysis, cal: Calibration, stamp_ns: int) -> bool:
+        """Whether a target seen in the last frame has no circle near its prediction."""
+        gate = self.params.target_gate_um / cal.um_per_px
+        for t, x, y in self.tracker.predicted(stamp_ns):
+            if t.missed:
+                continue
+            c, r = cal.to_px(x, y)
+            if not any(math.hypot(f.col - c, f.row - r) <= gate for f in found.circles):
+                return True
+        return False
 
     def _swarm_message(self, blob: Any, n_cand: int, cal: Calibration, stamp_ns: int) -> Swarm:
         p = self.params
@@ -203,5 +268,6 @@ class BlobDetector(Plugin):
                                     f"pixels but frames are {cols}x{rows}; use a reference from the same camera.")
             ratio = ratio_image(ref, background(ref, p.background_um / cal.um_per_px))
             mask = np.where(ratio < p.wall_ratio * 255, 255, 0).astype(np.uint8)
+        mask = np.where(mask > 0, 255, 0).astype(np.uint8)
         k = 2 * int(math.ceil(p.wall_margin_um / cal.um_per_px)) + 1
         return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))) if k > 1 else mask

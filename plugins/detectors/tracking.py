@@ -69,6 +69,10 @@ class TargetTracker:
         self.tracks = sorted(kept, key=lambda t: t.id)
         return [self._reported(t, stamp_ns) for t in self.tracks]
 
+    def predicted(self, stamp_ns: int) -> list[tuple[Track, float, float]]:
+        """Every kept track with its position predicted at ``stamp_ns``."""
+        return [(t, *self._predict(t, stamp_ns)) for t in self.tracks]
+
     def _predict(self, t: Track, stamp_ns: int) -> tuple[float, float]:
         dt = (stamp_ns - t.stamp_ns) * 1e-9
         return t.x_um + t.vx_um_s * dt, t.y_um + t.vy_um_s * dt

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 BG_SCALE = 16
+_POLAR_ANGLES = 96
 
 
 @dataclass(frozen=True)
@@ -79,43 +80,152 @@ class FrameAnalysis:
     circles: list[Circle] = field(default_factory=list)
     #: Every dark blob that passed the swarm's area test, largest first (for diagnostics).
     swarm_candidates: int = 0
+    #: The background estimate the analysis used (reusable for the next frames of a static scene).
+    background: np.ndarray | None = None
 
 
 def background(gray: np.ndarray, background_px: float) -> np.ndarray:
-    """The local background brightness: a grey-level closing over about ``background_px`` of a 1/16 copy."""
+    """The local background brightness: a grey-level closing over about ``background_px`` of a 1/16 copy.
+
+    The copy averages whole 16 x 16 cells (the frame's last rows and columns short of a cell join the border,
+    which the upscaled estimate extends); its values are at least 1, so it can divide.
+    """
     rows, cols = gray.shape
-    small = cv2.resize(gray, (max(1, cols // BG_SCALE), max(1, rows // BG_SCALE)), interpolation=cv2.INTER_AREA)
+    n_r, n_c = max(1, rows // BG_SCALE), max(1, cols // BG_SCALE)
+    r_used, c_used = min(rows, n_r * BG_SCALE), min(cols, n_c * BG_SCALE)
+    small = cv2.resize(gray[:r_used, :c_used], (n_c, n_r), interpolation=cv2.INTER_AREA)
     k = max(1, int(round(background_px / BG_SCALE))) | 1
     # A closing fills dark things narrower than the kernel and, unlike a plain maximum, keeps gradients unbiased.
     small = cv2.morphologyEx(small, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)),
                              borderType=cv2.BORDER_REPLICATE)
-    small = cv2.blur(small, (3, 3))
-    return cv2.resize(small, (cols, rows), interpolation=cv2.INTER_LINEAR)
+    small = cv2.max(cv2.blur(small, (3, 3)), 1)
+    bg = cv2.resize(small, (c_used, r_used), interpolation=cv2.INTER_LINEAR)
+    if (r_used, c_used) != (rows, cols):
+        bg = cv2.copyMakeBorder(bg, 0, rows - r_used, 0, cols - c_used, cv2.BORDER_REPLICATE)
+    return bg
 
 
 def ratio_image(gray: np.ndarray, bg: np.ndarray) -> np.ndarray:
-    """``gray / bg`` scaled to 0..255 (uint8), saturating above the background."""
-    return cv2.divide(gray, np.maximum(bg, 1), scale=255.0)
+    """``gray / bg`` scaled to 0..255 (uint8), saturating above the background; ``bg`` >= 1 (as from
+    :func:`background`)."""
+    return cv2.divide(gray, bg, scale=255.0)
 
 
 def analyse(gray: np.ndarray, cfg: VisionConfig, exclude: np.ndarray | None = None,
-            prefer: tuple[float, float] | None = None) -> FrameAnalysis:
+            prefer: tuple[float, float] | None = None, bg: np.ndarray | None = None) -> FrameAnalysis:
     """Find the swarm and the targets in a grayscale frame.
 
-    ``exclude`` is an optional uint8 mask (non-zero: wall, ignore); ``prefer`` the swarm's previous pixel
-    position, which picks among several dark blobs of swarm size the nearest one instead of the largest.
+    ``exclude`` is an optional uint8 mask (255: wall, ignore; 0: analyse); ``prefer`` the swarm's previous pixel
+    position, which picks among several dark blobs of swarm size the nearest one instead of the largest; ``bg``
+    a background estimate to reuse (else it is estimated from this frame and returned in the analysis).
     """
     g = cv2.blur(gray, (3, 3)) if cfg.smooth else gray
-    bg = background(g, cfg.background_px)
+    if bg is None:
+        bg = background(g, cfg.background_px)
     ratio = ratio_image(g, bg)
     if exclude is not None:
-        ratio = ratio.copy()
-        ratio[exclude > 0] = 255
+        ratio = cv2.max(ratio, exclude)
     swarm, n_cand = _find_swarm(g, bg, ratio, cfg, prefer)
     circles = _find_targets(gray, bg, ratio, cfg)
     if cfg.detect_tracked:
         circles += _find_rings(gray, bg, ratio, cfg, circles)
-    return FrameAnalysis(swarm, circles, n_cand)
+    return FrameAnalysis(swarm, circles, n_cand, bg)
+
+
+Box = tuple[int, int, int, int]  # c0, r0, c1, r1 (ends exclusive)
+
+
+def merge_boxes(boxes: list[Box], kinds: list[int] | None = None) -> list[tuple[Box, int]]:
+    """Overlapping or touching boxes merged into their bounding boxes until none overlap, each with the bitwise
+    or of the ``kinds`` (default 0) of the boxes it holds."""
+    out = list(zip(boxes, kinds if kinds is not None else [0] * len(boxes), strict=True))
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                (a, ka), (b, kb) = out[i], out[j]
+                if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
+                    out[i] = ((min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])), ka | kb)
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
+_SWARM, _TARGETS = 1, 2
+
+
+def analyse_rois(gray: np.ndarray, bg: np.ndarray, cfg: VisionConfig, swarm_box: Box, target_boxes: list[Box],
+                 exclude: np.ndarray | None = None, prefer: tuple[float, float] | None = None
+                 ) -> FrameAnalysis | None:
+    """:func:`analyse` restricted to boxes, with the background ``bg``: the swarm is looked for in ``swarm_box``,
+    targets in ``target_boxes`` (boxes that overlap are merged and searched for both).
+
+    Pixels inside a box are analysed as in the whole frame (the smoothing reads one pixel beyond). Returns
+    None when an object found reaches within its measuring reach of a box's edge inside the frame, so it may be
+    cut off, or when no swarm is in the boxes: the caller then analyses the whole frame. ``swarm_candidates``
+    counts the boxes' candidates only.
+    """
+    rows, cols = gray.shape
+    blobs: list[SwarmBlob] = []
+    crops = []
+    n_cand = 0
+    kinds = [_SWARM] + [_TARGETS] * len(target_boxes)
+    for (c0, r0, c1, r1), kind in merge_boxes([swarm_box, *target_boxes], kinds):
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, cols), min(r1, rows)
+        if c1 - c0 < 4 or r1 - r0 < 4:
+            continue
+        p0, q0, p1, q1 = max(c0 - 1, 0), max(r0 - 1, 0), min(c1 + 1, cols), min(r1 + 1, rows)
+        g = (cv2.blur(gray[q0:q1, p0:p1], (3, 3))[r0 - q0:r1 - q0, c0 - p0:c1 - p0] if cfg.smooth
+             else gray[r0:r1, c0:c1])
+        bg_c = bg[r0:r1, c0:c1]
+        ratio = ratio_image(g, bg_c)
+        if exclude is not None:
+            ratio = cv2.max(ratio, exclude[r0:r1, c0:c1])
+        edges = (0 if c0 == 0 else None, 0 if r0 == 0 else None,
+                 c1 - c0 if c1 == cols else None, r1 - r0 if r1 == rows else None)
+        if kind & _TARGETS:
+            crops.append((c0, r0, c1, r1, bg_c, ratio, edges))
+        if not kind & _SWARM:
+            continue
+        local = None if prefer is None else (prefer[0] - c0, prefer[1] - r0)
+        blob, n = _find_swarm(g, bg_c, ratio, cfg, local)
+        if blob is not None:
+            reach = 6.0 + 0.5 * blob.width_px + 0.5 * blob.length_px
+            if not _inside(blob.col, blob.row, reach, c1 - c0, r1 - r0, edges):
+                return None
+            blob.col += c0
+            blob.row += r0
+            blobs.append(blob)
+        n_cand += n
+    if not blobs:
+        return None  # the swarm left its window (or is gone): no use looking for the targets here
+    circles: list[Circle] = []
+    for c0, r0, c1, r1, bg_c, ratio, edges in crops:
+        gray_c = gray[r0:r1, c0:c1]
+        found = _find_targets(gray_c, bg_c, ratio, cfg)
+        if cfg.detect_tracked:
+            found += _find_rings(gray_c, bg_c, ratio, cfg, found)
+        for c in found:
+            if not _inside(c.col, c.row, 1.5 * c.radius_px + 2.0, c1 - c0, r1 - r0, edges):
+                return None
+            c.col += c0
+            c.row += r0
+            circles.append(c)
+    swarm = (min(blobs, key=lambda b: math.hypot(b.col - prefer[0], b.row - prefer[1])) if prefer is not None
+             else max(blobs, key=lambda b: b.area_px))
+    return FrameAnalysis(swarm, circles, n_cand, bg)
+
+
+def _inside(col: float, row: float, reach: float, w: int, h: int, frame_edges: tuple) -> bool:
+    """Whether the square of half-size ``reach`` at (col, row) stays inside a w x h box, where an edge of the box
+    that is also the frame's edge (not None in ``frame_edges``: left, top, right, bottom) does not count."""
+    left, top, right, bottom = frame_edges
+    return ((left is not None or col - reach >= 0) and (top is not None or row - reach >= 0)
+            and (right is not None or col + reach <= w - 1) and (bottom is not None or row + reach <= h - 1))
 
 
 def _find_swarm(g: np.ndarray, bg: np.ndarray, ratio: np.ndarray, cfg: VisionConfig,
@@ -155,25 +265,28 @@ def _find_swarm(g: np.ndarray, bg: np.ndarray, ratio: np.ndarray, cfg: VisionCon
                      1.0 - min(inner, level_in)), len(cands)
 
 
-def _bilinear(img: np.ndarray, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``img`` (edge-clamped) at fractional pixel coordinates."""
-    h, w = img.shape
+def _ratio_at(g: np.ndarray, bg: np.ndarray, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``g`` over bilinear samples of ``bg`` (edge-clamped) at fractional pixel coordinates."""
+    h, w = g.shape
     c = np.clip(cols, 0, w - 1.001)
     r = np.clip(rows, 0, h - 1.001)
-    c0, r0 = c.astype(int), r.astype(int)
+    c0, r0 = c.astype(np.intp), r.astype(np.intp)
     fc, fr = c - c0, r - r0
-    top = img[r0, c0] * (1 - fc) + img[r0, c0 + 1] * fc
-    bot = img[r0 + 1, c0] * (1 - fc) + img[r0 + 1, c0 + 1] * fc
-    return top * (1 - fr) + bot * fr
+    i00 = r0 * w + c0
+    i10 = i00 + w
+    wts = ((1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr)
+    out = []
+    for img in (g, bg):
+        flat = img.ravel()
+        out.append(flat[i00] * wts[0] + flat[i00 + 1] * wts[1] + flat[i10] * wts[2] + flat[i10 + 1] * wts[3])
+    return out[0] / out[1]
 
 
 def _swarm_level(g: np.ndarray, bg: np.ndarray, col: float, row: float, d: np.ndarray, lo: float,
                  hi: float) -> float:
     """The swarm's own ratio level: the median along the inner part of its axis."""
     s = np.linspace(0.6 * lo, 0.6 * hi, 9)
-    cs, rs = col + s * d[0], row + s * d[1]
-    vals = _bilinear(g, cs, rs) / np.maximum(_bilinear(bg, cs, rs), 1.0)
-    return float(np.median(vals))
+    return float(np.median(_ratio_at(g, bg, col + s * d[0], row + s * d[1])))
 
 
 def _profile_ends(g: np.ndarray, bg: np.ndarray, col: float, row: float, d: np.ndarray, n: np.ndarray,
@@ -181,15 +294,14 @@ def _profile_ends(g: np.ndarray, bg: np.ndarray, col: float, row: float, d: np.n
     """Axis positions where the ratio profile crosses half way from the swarm level to the background."""
     level = 0.5 * (inner + 1.0)
     margin = 3.0 + 0.5 * width
+    axes = [np.arange(0.5 * lo, lo - margin, -0.25), np.arange(0.5 * hi, hi + margin, 0.25)]
+    s = np.concatenate(axes)
+    offsets = np.array([-0.2, 0.0, 0.2]) * width
+    cs = col + s[None, :] * d[0] + offsets[:, None] * n[0]
+    rs = row + s[None, :] * d[1] + offsets[:, None] * n[1]
+    profs = _ratio_at(g, bg, cs.ravel(), rs.ravel()).reshape(cs.shape).mean(axis=0)
     ends = []
-    for start, stop in ((lo, lo - margin), (hi, hi + margin)):
-        step = 0.25 if stop > start else -0.25
-        s = np.arange(0.5 * start, stop, step)
-        offsets = np.array([-0.2, 0.0, 0.2]) * width
-        cs = col + s[None, :] * d[0] + offsets[:, None] * n[0]
-        rs = row + s[None, :] * d[1] + offsets[:, None] * n[1]
-        prof = (_bilinear(g, cs.ravel(), rs.ravel()) / np.maximum(_bilinear(bg, cs.ravel(), rs.ravel()), 1.0))
-        prof = prof.reshape(cs.shape).mean(axis=0)
+    for s, prof in zip(axes, np.split(profs, [len(axes[0])]), strict=True):
         above = np.nonzero(prof >= level)[0]
         if len(above) == 0 or above[0] == 0:
             ends.append(None)
@@ -254,16 +366,21 @@ def edge_radius(gray: np.ndarray, bg: np.ndarray, col: float, row: float, r_gues
     ``r_guess`` bounds the search from below.
     """
     h, w = gray.shape
-    c0, c1 = max(int(col - r_max), 0), min(int(col + r_max) + 2, w)
-    r0, r1 = max(int(row - r_max), 0), min(int(row + r_max) + 2, h)
-    roi = gray[r0:r1, c0:c1].astype(np.float32) / np.maximum(bg[r0:r1, c0:c1].astype(np.float32), 1.0)
-    yy, xx = np.mgrid[r0:r1, c0:c1]
-    bins = (np.hypot(xx - col, yy - row) * 2.0).astype(np.int32).ravel()
+    c0, c1 = int(col - r_max) - 1, int(col + r_max) + 3
+    r0, r1 = int(row - r_max) - 1, int(row + r_max) + 3
+    whole = c0 >= 0 and r0 >= 0 and c1 <= w and r1 <= h
+    c0, c1, r0, r1 = max(c0, 0), min(c1, w), max(r0, 0), min(r1, h)
+    roi = cv2.divide(gray[r0:r1, c0:c1], bg[r0:r1, c0:c1], dtype=cv2.CV_32F)
     n_bins = int(r_max * 2.0)
-    keep = bins < n_bins
-    counts = np.bincount(bins[keep], minlength=n_bins)
-    sums = np.bincount(bins[keep], weights=roi.ravel()[keep], minlength=n_bins)
-    prof = sums / np.maximum(counts, 1)
+    # Samples every half pixel of radius on _POLAR_ANGLES rays; parts of rays outside the frame do not count.
+    size, centre = (n_bins, _POLAR_ANGLES), (col - c0, row - r0)
+    flags = cv2.INTER_LINEAR + cv2.WARP_POLAR_LINEAR + cv2.WARP_FILL_OUTLIERS
+    sums = cv2.warpPolar(roi, size, centre, n_bins / 2.0, flags).sum(axis=0)
+    if whole:
+        prof = sums / _POLAR_ANGLES
+    else:
+        counts = cv2.warpPolar(np.ones_like(roi), size, centre, n_bins / 2.0, flags).sum(axis=0)
+        prof = sums / np.maximum(counts, 1e-3)
     lo = max(int(2.0 * r_guess), 1)
     if lo >= n_bins - 1:
         return r_guess
@@ -271,7 +388,7 @@ def edge_radius(gray: np.ndarray, bg: np.ndarray, col: float, row: float, r_gues
     a, b, c = prof[i - 1], prof[i], prof[i + 1]
     denom = a - 2 * b + c
     frac = 0.5 * (a - c) / denom if denom > 1e-9 else 0.0
-    r_mid = (i + 0.5 + float(np.clip(frac, -0.5, 0.5))) / 2.0
+    r_mid = (i + float(np.clip(frac, -0.5, 0.5))) / 2.0
     return r_mid / (1.0 - 0.5 * rim_fraction)
 
 
@@ -289,11 +406,17 @@ def _fit_ring(band: np.ndarray, col: float, row: float, r: float) -> tuple[float
         xs, ys = xs[keep], ys[keep]
         if len(xs) < 12:
             return None
-        sectors = np.unique(((np.arctan2(ys, xs) + math.pi) / (2 * math.pi) * 20).astype(int) % 20)
-        if len(sectors) < 12:
+        sectors = ((np.arctan2(ys, xs) + math.pi) * (20 / (2 * math.pi))).astype(np.intp) % 20
+        if np.count_nonzero(np.bincount(sectors, minlength=20)) < 12:
             return None
-        a = np.stack([xs, ys, np.ones_like(xs)], axis=1)
-        sol, *_ = np.linalg.lstsq(a, xs * xs + ys * ys, rcond=None)
+        zs = xs * xs + ys * ys
+        sx, sy = xs.sum(), ys.sum()
+        sxy = float(xs @ ys)
+        normal = np.array([[float(xs @ xs), sxy, sx], [sxy, float(ys @ ys), sy], [sx, sy, float(len(xs))]])
+        try:
+            sol = np.linalg.solve(normal, np.array([float(xs @ zs), float(ys @ zs), zs.sum()]))
+        except np.linalg.LinAlgError:
+            return None
         col, row = col + sol[0] / 2, row + sol[1] / 2
     return col, row
 

@@ -94,9 +94,13 @@ class Camera:
         self._illum = _illumination(self.shape, self.options.illumination)
         self._lit = self._finish(self._sharp)
         self._margin = int(math.ceil(4 * self.options.blur_px)) + 2
-        self._noise = (None if self.options.noise_std <= 0 else
-                       np.rint(self.rng.standard_normal((self.shape[0] + _NOISE_MARGIN, self.shape[1] + _NOISE_MARGIN))
-                               * self.options.noise_std).astype(np.int16))
+        self._noise: tuple[np.ndarray, np.ndarray] | None = None
+        if self.options.noise_std > 0:
+            bank = np.rint(self.rng.standard_normal((self.shape[0] + _NOISE_MARGIN, self.shape[1] + _NOISE_MARGIN))
+                           * self.options.noise_std)
+            # Its positive and negative parts, each uint8: adding one and subtracting the other (never both at a
+            # pixel) is the saturated sum with the signed noise, in two fast uint8 passes.
+            self._noise = (np.clip(bank, 0, 255).astype(np.uint8), np.clip(-bank, 0, 255).astype(np.uint8))
 
     def _finish(self, sharp: np.ndarray, illum: np.ndarray | None = None) -> np.ndarray:
         """Blur and light a sharp image (or patch, with its patch of the illumination)."""
@@ -128,7 +132,9 @@ class Camera:
             img[h0:h1, w0:w1] = patch[h0 - q0:h1 - q0, w0 - p0:w1 - p0]
         if self._noise is not None:
             dy, dx = self.rng.integers(0, _NOISE_MARGIN + 1, size=2)
-            img = cv2.add(img, self._noise[dy:dy + rows, dx:dx + cols], dtype=cv2.CV_8U)
+            up, down = self._noise
+            cv2.add(img, up[dy:dy + rows, dx:dx + cols], dst=img)
+            cv2.subtract(img, down[dy:dy + rows, dx:dx + cols], dst=img)
         return img
 
 
