@@ -174,7 +174,7 @@ class Host:
             self._world_data = self.profile.world().to_dict()
         return {"name": spec.name, "plugin": spec.plugin, "entry_point": registry().plugins[spec.plugin].entry_point,
                 "params": spec.params, "rate_hz": spec.rate_hz, "rig": self.profile.rig, "seed": self.profile.seed,
-                "clock": self.clock_cfg, "hub": hub, "world": self._world_data, "debug": self.debug,
+                "clock": self.clock_cfg, "hub": hub, "world": self._world_data, "debug": self.debug, "nice": spec.nice,
                 "host": self.host or "local"}
 
     # --- process management -------------------------------------------------------------------------------

@@ -198,6 +198,7 @@ watchdog_s = {watchdog_s}
 [nodes.planner]
 plugin = "orrt_star"
 host = "planner"
+nice = 10
 
 [nodes.selector]
 plugin = "shortest_path"

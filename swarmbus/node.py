@@ -288,6 +288,8 @@ def main() -> None:
     """Entry point of a node process: read the spec from stdin and run until stopped."""
     _die_with_parent()
     spec = json.loads(sys.stdin.read())
+    if spec.get("nice"):
+        os.nice(int(spec["nice"]))
     logging.basicConfig(level=logging.DEBUG if spec.get("debug") else logging.INFO,
                         format=f"%(asctime)s {spec['name']} %(levelname)s %(message)s")
     stop_requested = threading.Event()

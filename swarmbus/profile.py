@@ -21,7 +21,7 @@ from swarmbus.plugin import Plugin
 
 TOP_KEYS = {"extends", "rig", "seed", "description", "clock", "world", "zenoh", "nodes", "hosts", "policy",
             "record", "study"}
-NODE_KEYS = {"plugin", "params", "rate_hz", "host", "enabled"}
+NODE_KEYS = {"plugin", "params", "rate_hz", "host", "enabled", "nice"}
 CLOCK_KEYS = {"mode", "step_s", "node_timeout_s", "duration_s"}
 POLICY_KEYS = {"on_crash", "max_restarts", "backoff_s"}
 RECORD_KEYS = {"path", "enabled", "chunk_size", "compression"}
@@ -37,6 +37,8 @@ class NodeSpec:
     params: dict[str, Any]
     rate_hz: float | None
     host: str
+    #: Scheduling niceness of the node's process (higher yields the CPU to the others; < 0 needs root).
+    nice: int = 0
 
 
 @dataclass
@@ -185,7 +187,12 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
             raise SwarmbusError(f"{where}: key '{key}.rate_hz' must be a number >= 0 (0: react to messages only).")
         host = spec.get("host", "local")
         _check_type(where, f"{key}.host", host, str)
-        profile.nodes[name] = NodeSpec(name, spec["plugin"], params, None if rate is None else float(rate), host)
+        nice = spec.get("nice", 0)
+        if not (isinstance(nice, int) and -20 <= nice <= 19):
+            raise SwarmbusError(f"{where}: key '{key}.nice' must be an integer from -20 to 19 (a planner that may "
+                                f"hog a core runs well at 10; below 0 needs root).")
+        profile.nodes[name] = NodeSpec(name, spec["plugin"], params, None if rate is None else float(rate), host,
+                                       nice)
     hosts = data.get("hosts", {})
     _check_type(where, "hosts", hosts, dict)
     for name, table in hosts.items():

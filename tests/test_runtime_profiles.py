@@ -60,6 +60,7 @@ def test_extends_cycle_is_refused(tmp_path):
     (BASE.replace("n_targets = 2", 'n_targets = "two"'),
      ["nodes.sim.params.n_targets", "Expected `int`, got `str`"]),
     (BASE.replace('mode = "sim"', 'mode = "fast"'), ["clock.mode", "'wall'", "'sim'"]),
+    (BASE.replace('plugin = "truth"', 'plugin = "truth"\nnice = 30'), ["nodes.det.nice", "from -20 to 19"]),
     (BASE + "\n[polcy]\non_crash = 'stop'\n", ["unknown key 'polcy'", 'Did you mean "policy"']),
     (BASE.replace('name = "open"', 'name = "mazee-default"'), ['unknown world "mazee-default"', "maze-default"]),
 ])
