@@ -357,6 +357,9 @@ def paired_test(a: dict[int, float], b: dict[int, float]) -> Paired:
     d = np.array([b[s] - a[s] for s in seeds], dtype=float)
     if len(d) == 0:
         return Paired(0, math.nan, math.nan)
+    # Differences at floating-point noise (the same path length summed in another order) are ties, not effects.
+    scale = max((abs(v) for v in (*a.values(), *b.values()) if math.isfinite(v)), default=0.0)
+    d[np.abs(d) <= 1e-9 * max(scale, 1.0)] = 0.0
     if np.all(d == 0):
         return Paired(len(d), 0.0, 1.0)
     return Paired(len(d), float(np.median(d)), float(wilcoxon(d).pvalue))

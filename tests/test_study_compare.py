@@ -92,3 +92,12 @@ def test_parse_vary() -> None:
     for bad in ("novalue", "a=1:2", "a=2:1:1", "a=1:2:0"):
         with pytest.raises(SwarmbusError, match="--vary"):
             parse_vary(bad)
+
+
+def test_paired_test_treats_floating_point_noise_as_ties():
+    from swarmbus.study import paired_test
+
+    same = paired_test({s: 3141.0 for s in range(20)}, {s: 3141.0 + 4.5e-13 * (s % 2) for s in range(20)})
+    assert same.p == 1.0 and same.median_diff == 0.0
+    shifted = paired_test({s: 1.0 + s for s in range(20)}, {s: 2.0 + s for s in range(20)})
+    assert shifted.median_diff == 1.0 and shifted.p < 1e-4
