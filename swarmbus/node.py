@@ -31,6 +31,8 @@ from swarmbus.presence import declare_node
 from swarmbus.profile import build_params
 from swarmbus.registry import registry
 
+#: After SIGTERM a node exits by force if its cleanup has not finished within this many seconds.
+TERM_EXIT_S = 1.5
 #: A raw node (the recorder) ending its drain gives up after this long without a new message.
 RAW_DRAIN_IDLE_S = 0.5
 
@@ -296,6 +298,11 @@ def main() -> None:
 
     def on_term(signum: int, frame: Any) -> None:
         stop_requested.set()
+        # Cleanup (closing the plugin, the recording, the session) gets a bounded time: a session whose
+        # host died must not keep the process alive, so the node leaves no orphan whatever hangs.
+        deadline = threading.Timer(TERM_EXIT_S, os._exit, args=(143,))
+        deadline.daemon = True  # a clean exit does not wait for it
+        deadline.start()
         raise NodeStopped
 
     signal.signal(signal.SIGTERM, on_term)
