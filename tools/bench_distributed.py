@@ -57,8 +57,11 @@ def run(cuts: int, workdir: Path) -> dict[str, Any]:
         if not rig.wait_log("microscope", "pre-flight passed", 60):
             raise SystemExit("the rig did not pass its pre-flight:\n" + rig.log("microscope")[-2000:])
         rig.start_watcher()
-        steady = (time.time_ns() + int(1e9), 0)
-        time.sleep(9.0)  # closed-loop tracking for the latency figures, before any cut
+        # Steady state: from 2 s after the first command (the first messages through fresh routes and the
+        # first calls of each node are warm-up, reported with all_commands_incl_outages) until the first cut.
+        first = rig.wait_event(lambda e: e["topic"] == "command", 30, after_ns=0)
+        steady = ((first["t"] if first else time.time_ns()) + int(2e9), 0)
+        time.sleep(10.0)  # closed-loop tracking for the latency figures, before any cut
         steady = (steady[0], time.time_ns())
         for i in range(cuts):
             on = rig.wait_event(lambda e: e["topic"] == "coil" and e["msg"]["enabled"], 20, after_ns=time.time_ns())

@@ -112,6 +112,10 @@ class BlobDetector(Plugin):
 
     def __init__(self, params: BlobParams, node: Any) -> None:
         super().__init__(params, node)
+        # The target association's solver takes 0.3 s to import: do it at start, not on the first frame
+        # with targets, where it would stall the loop once.
+        import scipy.optimize  # noqa: F401
+
         self.tracker = TargetTracker(params.target_gate_um, params.target_coast_frames)
         self._shape: tuple[int, int] | None = None
         self.calibration: Calibration | None = None

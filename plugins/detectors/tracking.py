@@ -47,7 +47,8 @@ class TargetTracker:
         matched_circles: set[int] = set()
         if self.tracks and circles:
             cost = np.array([[math.hypot(c[0] - p[0], c[1] - p[1]) for c in circles] for p in pred])
-            from scipy.optimize import linear_sum_assignment  # 0.3 s to import: only when targets are seen
+            # scipy loads when a detector starts, not when the registry imports this module.
+            from scipy.optimize import linear_sum_assignment
 
             rows, cols = linear_sum_assignment(cost)
             for ti, ci in zip(rows, cols, strict=True):
