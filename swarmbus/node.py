@@ -10,6 +10,7 @@ every message the tick says was sent on its inputs, hands them to the plugin in 
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import json
 import logging
 import os
@@ -32,7 +33,7 @@ from swarmbus.profile import build_params
 from swarmbus.registry import registry
 
 #: After SIGTERM a node exits by force if its cleanup has not finished within this many seconds.
-TERM_EXIT_S = 1.5
+TERM_EXIT_S = 1
 #: A raw node (the recorder) ending its drain gives up after this long without a new message.
 RAW_DRAIN_IDLE_S = 0.5
 
@@ -289,6 +290,7 @@ class NodeRuntime:
 def main() -> None:
     """Entry point of a node process: read the spec from stdin and run until stopped."""
     _die_with_parent()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID` logs where a node is stuck
     spec = json.loads(sys.stdin.read())
     if spec.get("nice"):
         os.nice(int(spec["nice"]))
@@ -297,12 +299,14 @@ def main() -> None:
     stop_requested = threading.Event()
 
     def on_term(signum: int, frame: Any) -> None:
+        if stop_requested.is_set():
+            return  # stopping already; a second SIGTERM (from the host, or an init reaping orphans) waits
         stop_requested.set()
         # Cleanup (closing the plugin, the recording, the session) gets a bounded time: a session whose
-        # host died must not keep the process alive, so the node leaves no orphan whatever hangs.
-        deadline = threading.Timer(TERM_EXIT_S, os._exit, args=(143,))
-        deadline.daemon = True  # a clean exit does not wait for it
-        deadline.start()
+        # host died can block inside Zenoh with the GIL held, so the deadline is the kernel's SIGALRM, whose
+        # default action ends the process whatever Python is doing. No orphan is left behind.
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(TERM_EXIT_S)
         raise NodeStopped
 
     signal.signal(signal.SIGTERM, on_term)
