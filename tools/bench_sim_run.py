@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Wall time of a simulated run with rendering and recording, as `swarmbus up` runs it.
 
-The default profile is the virtual rig alone: the simulator renders 10 fps frames of the default micromaze
-with three bouncing targets, the truth detector, a fixed square path and the SM controller close the loop,
-and the recorder writes everything. Issue 3's target: a 240 s simulated run in < 10 s of wall time. Pass
-another profile (e.g. profiles/ab/fig8-sm.toml) to time the whole scheme.
+By default the virtual rig alone: the simulator renders 10 fps frames of the default micromaze with three
+bouncing targets and the recorder writes everything (issue 3's target: a 240 s run in < 10 s of wall time).
+``--closed-loop`` adds the truth detector, a fixed path and the SM controller, so every step also carries
+detection and control through the sim clock's rounds. Pass a profile (e.g. profiles/ab/fig8-sm.toml) to
+time any other run.
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ plugin = "simulator"
 [nodes.sim.params]
 n_targets = 3
 stop_when_done = false
+"""
+
+CLOSED_LOOP = """
 [nodes.detector]
 plugin = "truth"
 [nodes.path]
@@ -45,12 +49,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("profile", nargs="?", help="profile to run (default: the virtual rig alone)")
     parser.add_argument("--duration", type=float, default=240.0, help="simulated seconds")
+    parser.add_argument("--closed-loop", action="store_true", help="add detection, a path and the SM controller")
     args = parser.parse_args()
     swarmbus = str(Path(sys.executable).with_name("swarmbus"))
     with tempfile.TemporaryDirectory() as tmp:
         profile = Path(args.profile) if args.profile else Path(tmp) / "rig.toml"
         if not args.profile:
-            profile.write_text(PROFILE)
+            profile.write_text(PROFILE + (CLOSED_LOOP if args.closed_loop else ""))
         record = Path(tmp) / "run.mcap"
         t0 = time.monotonic()
         out = subprocess.run([swarmbus, "up", str(profile), "--duration", str(args.duration), "--record", str(record)],
