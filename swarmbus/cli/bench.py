@@ -18,28 +18,47 @@ def planners(
     swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", min=0.0, help="Swarm length l_s in um."),
     c_h: float = typer.Option(1.75, "--c-h", min=0.0, help="Buffer factor c_h (eq. 1) for every planner."),
     budget: list[float] = typer.Option([0.05, 0.1, 0.25], "--budget", help="OMPL wall-clock budgets in s."),
+    standard: bool = typer.Option(True, "--standard/--no-standard", help="Run the standard table."),
+    orrt_only: bool = typer.Option(False, "--orrt-only", help="Standard table: ORRT* and the reference only."),
+    moving_cycles: int = typer.Option(20, "--moving-cycles", min=0,
+                                      help="Cycles of the moving-target sequence (0: skip it)."),
+    moving_seeds: int = typer.Option(3, "--moving-seeds", min=1, help="Seeds of the moving-target sequence."),
+    moving_targets: int = typer.Option(3, "--moving-targets", min=1, help="Targets replanned every cycle."),
     out: Path = typer.Option(Path("bench-planners"), "--out", help="Directory for CSV, JSON and the plot."),
 ) -> None:
-    """Run mazes x queries x seeds x planners; print a table, eta = l_RRT* / l_ORRT*, and save a plot."""
+    """Mazes x queries x seeds x planners against the exact optimum (with eta = l_RRT* / l_ORRT*), and ORRT*
+    replanning against moving targets (cold and warm plan times); print both tables and save them."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
     from swarmbus_plugins.planners import bench
 
-    console = Console(width=max(Console().width, 150))
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console, transient=True) as bar:
-        task = bar.add_task("planning", total=None)
+    console = Console(width=max(Console().width, 170))
+    if standard:
+        configs = bench.default_configs(budget, c_h)
+        if orrt_only:
+            configs = [c for c in configs if c.label in ("orrt_star", "visgraph")]
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      console=console, transient=True) as bar:
+            task = bar.add_task("planning", total=None)
 
-        def report(done: int, total: int, label: str) -> None:
-            bar.update(task, completed=done, total=total, description=label[:48].ljust(48))
+            def report(done: int, total: int, label: str) -> None:
+                bar.update(task, completed=done, total=total, description=label[:48].ljust(48))
 
-        runs = bench.bench_planners(world, seeds, queries, swarm_length_um, c_h, budget, progress=report)
-    console.print(bench.table(bench.summarize(runs)))
-    for row in bench.eta(runs):
-        console.print(f"eta = l_RRT*/l_ORRT* ({row['planner']}, {row['budget']}): median {row['eta_median']:.3f}, "
-                      f"range {row['eta_min']:.3f}-{row['eta_max']:.3f} over {row['n']} (paper: 1.24-2.42)")
-    paths = bench.save(runs, out)
-    console.print(f"wrote {paths['runs']}, {paths['summary']} and {paths['plot']}")
+            runs = bench.bench_planners(world, seeds, queries, swarm_length_um, c_h, budget, configs,
+                                        progress=report)
+        console.print(bench.table(bench.summarize(runs)))
+        for row in bench.eta(runs):
+            console.print(f"eta = l_RRT*/l_ORRT* ({row['planner']}, {row['budget']}): median "
+                          f"{row['eta_median']:.3f}, range {row['eta_min']:.3f}-{row['eta_max']:.3f} over "
+                          f"{row['n']} (paper: 1.24-2.42)")
+        paths = bench.save(runs, out)
+        console.print(f"wrote {paths['runs']}, {paths['summary']} and {paths['plot']}")
+    if moving_cycles:
+        replans = bench.bench_moving(world, moving_seeds, 1, moving_cycles, moving_targets,
+                                     swarm_length_um=swarm_length_um, params={"c_h": c_h})
+        console.print(bench.moving_table(bench.summarize_moving(replans)))
+        paths = bench.save_moving(replans, out)
+        console.print(f"wrote {paths['runs']} and {paths['summary']}")
 
 
 def register(app: typer.Typer) -> None:
