@@ -88,3 +88,10 @@ def test_debug_shows_the_traceback(tmp_path):
 def test_check_accepts_a_good_profile(tmp_path):
     out = run_cli("check", str(write(tmp_path / "good.toml", BASE)))
     assert out.returncode == 0 and "ok" in out.stderr and "open" in out.stderr
+
+
+def test_usage_errors_name_the_problem_and_exit_2():
+    out = run_cli("up")
+    assert out.returncode == 2 and "Missing argument 'profile'" in out.stderr and "Traceback" not in out.stderr
+    out = run_cli("frobnicate")
+    assert out.returncode == 2 and "No such command 'frobnicate'" in out.stderr
