@@ -230,7 +230,7 @@ def build_params(cls: type[Plugin], values: dict[str, Any], where: str) -> Any:
     where = where.rstrip("'")
     for key in values:
         if key not in fields:
-            msg = unknown_name_message(f"parameter of plugin {cls.name!r}", key, sorted(fields))
+            msg = unknown_name_message("parameter", key, sorted(fields), of=f"of plugin {cls.name!r}")
             raise SwarmbusError(f"{where}.{key}': {msg}")
     try:
         params = msgspec.convert(values, cls.Params, strict=False)

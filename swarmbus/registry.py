@@ -117,11 +117,12 @@ class Registry:
             raise SwarmbusError(unknown_name_message("plugin", name, sorted(self.plugins))) from None
 
 
-def unknown_name_message(what: str, name: str, known: list[str]) -> str:
-    """'unknown X "name"; did you mean ...? Known: ...' in one sentence."""
+def unknown_name_message(what: str, name: str, known: list[str], of: str = "") -> str:
+    """'unknown X "name" [of ...]. Did you mean ...? Known Xs [of ...]: ...' in one paragraph."""
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
     hint = f' Did you mean "{close[0]}"?' if close else ""
-    return f'unknown {what} "{name}".{hint} Known {what}s: {", ".join(known) or "(none)"}.'
+    owner = f" {of}" if of else ""
+    return f'unknown {what} "{name}"{owner}.{hint} Known {what}s{owner}: {", ".join(known) or "(none)"}.'
 
 
 @functools.cache

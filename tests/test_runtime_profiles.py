@@ -56,7 +56,7 @@ def test_extends_cycle_is_refused(tmp_path):
     (BASE.replace('plugin = "truth"', 'plugin = "truht"'),
      ["nodes.det.plugin", 'unknown plugin "truht"', 'Did you mean "truth"', "Known plugins:", "orrt_star"]),
     (BASE.replace("n_targets = 2", "n_target = 2"),
-     ["nodes.sim.params.n_target", 'Did you mean "n_targets"', "Known parameter of plugin 'simulator's:"]),
+     ["nodes.sim.params.n_target", 'Did you mean "n_targets"', "Known parameters of plugin 'simulator':"]),
     (BASE.replace("n_targets = 2", 'n_targets = "two"'),
      ["nodes.sim.params.n_targets", "Expected `int`, got `str`"]),
     (BASE.replace('mode = "sim"', 'mode = "fast"'), ["clock.mode", "'wall'", "'sim'"]),
