@@ -126,9 +126,29 @@ def test_same_seed_gives_the_same_messages(tmp_path, port):
     assert sorted(comparable(other)) != sorted(runs[0])
 
 
+_hosts: list[subprocess.Popen[str]] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_host_outlives_its_test():
+    """A test that fails half-way still stops the host it started (which stops its nodes)."""
+    yield
+    while _hosts:
+        host = _hosts.pop()
+        if host.poll() is None:
+            host.send_signal(signal.SIGINT)
+            try:
+                host.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                host.kill()
+                host.wait()
+
+
 def start_up(tmp_path: Path, text: str, port: int, *extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([SWARMBUS, "up", str(profile(tmp_path, text)), "--record", str(tmp_path / "run.mcap"),
+    host = subprocess.Popen([SWARMBUS, "up", str(profile(tmp_path, text)), "--record", str(tmp_path / "run.mcap"),
                              "--port", str(port), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _hosts.append(host)
+    return host
 
 
 def wait_for_messages(path: Path, timeout: float = 30.0) -> None:
