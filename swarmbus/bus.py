@@ -34,18 +34,6 @@ def sys_key(rig: str, *parts: str) -> str:
     return "/".join(("swarmbus", rig, SYS, *parts))
 
 
-def flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested TOML tables as Zenoh config paths (``{"a": {"b": 1}}`` -> ``{"a/b": 1}``); lists stay values."""
-    out: dict[str, Any] = {}
-    for key, value in table.items():
-        path = f"{prefix}/{key}" if prefix else key
-        if isinstance(value, dict):
-            out.update(flatten(value, path))
-        else:
-            out[path] = value
-    return out
-
-
 def make_config(settings: dict[str, Any], where: str = "[zenoh]") -> zenoh.Config:
     """A Zenoh config from nested settings; each leaf is inserted at its path, so every Zenoh key is reachable."""
     conf = zenoh.Config()
