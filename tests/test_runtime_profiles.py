@@ -33,7 +33,8 @@ def write(path: Path, text: str) -> Path:
 
 
 def test_extends_deep_merges_relative_to_the_naming_file(tmp_path):
-    write(tmp_path / "base" / "base.toml", BASE) if (tmp_path / "base").mkdir() is None else None
+    (tmp_path / "base").mkdir()
+    write(tmp_path / "base" / "base.toml", BASE)
     child = write(tmp_path / "child.toml", """
         extends = "base/base.toml"
         [nodes.sim.params]
