@@ -5,6 +5,10 @@ makes its subscribers due in the next round, at the same simulated time, so a fr
 and controlled before time moves on. A tick tells each node how many messages have been sent on every topic
 so far; the node waits for all of them before it acts, and hands them to its plugin in a fixed order. So the
 same seed gives the same messages, however the operating system schedules the processes.
+
+A node with ``latency_s`` (a whole number of steps) answers its tick at once and works in the background;
+what it makes is published at round 0 of the step ``latency_s`` later, where the clock ticks it again. So a
+detector or a planner that takes simulated time also takes its wall time alongside the other nodes.
 """
 
 from __future__ import annotations
@@ -46,6 +50,8 @@ class SimClock:
         self.participants: dict[str, Participant] = {}
         self.sent: Counter[str] = Counter()
         self.step = 0
+        #: Step -> nodes that publish, at its round 0, what they made at an earlier tick.
+        self._releases: dict[int, set[str]] = {}
         self._done: queue.Queue[dict] = queue.Queue()
         bus.subscribe(sys_key(bus.rig, "done"), lambda s: self._done.put(json.loads(s.payload.to_bytes())))
 
@@ -64,8 +70,9 @@ class SimClock:
             self.step += 1
 
     def _run_step(self, alive: Callable[[str], bool]) -> None:
-        due = [n for n, p in self.participants.items() if rate_due(self.step, self.step_s, p.rate_hz)]
-        rate_due_now = set(due)
+        releasing = self._releases.pop(self.step, set())
+        due = [n for n, p in self.participants.items() if rate_due(self.step, self.step_s, p.rate_hz) or n in releasing]
+        rate_due_now = {n for n in due if rate_due(self.step, self.step_s, self.participants[n].rate_hz)}
         for rnd in range(MAX_ROUNDS):
             if not due:
                 return
@@ -99,4 +106,6 @@ class SimClock:
             if done["step"] == self.step and done["round"] == rnd and done["node"] in waiting:
                 waiting.discard(done["node"])
                 published.update(done["published"])
+                if done.get("release_step") is not None:
+                    self._releases.setdefault(int(done["release_step"]), set()).add(done["node"])
         return published

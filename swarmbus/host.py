@@ -85,6 +85,13 @@ class RunResult:
     ready_after_s: float | None = None
 
 
+#: Every node is a process of its own and the nodes run side by side, so the libraries' own thread pools
+#: (OpenCV, OpenMP, BLAS) get one thread each: more would only contend for the same cores (and spin while
+#: idle). A variable already set in the environment wins.
+NODE_THREAD_LIMITS = {"OPENCV_FOR_THREADS_NUM": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                      "MKL_NUM_THREADS": "1"}
+
+
 class Host:
     """Runs and supervises the nodes of one host of a profile."""
 
@@ -175,14 +182,14 @@ class Host:
         return {"name": spec.name, "plugin": spec.plugin, "entry_point": registry().plugins[spec.plugin].entry_point,
                 "params": spec.params, "rate_hz": spec.rate_hz, "rig": self.profile.rig, "seed": self.profile.seed,
                 "clock": self.clock_cfg, "hub": hub, "world": self._world_data, "debug": self.debug, "nice": spec.nice,
-                "host": self.host or "local"}
+                "latency_s": spec.latency_s, "host": self.host or "local"}
 
     # --- process management -------------------------------------------------------------------------------
     def _spawn(self, np_: NodeProcess) -> None:
         np_.log_path.parent.mkdir(parents=True, exist_ok=True)
         if np_.log_file is None:
             np_.log_file = open(np_.log_path, "wb")  # noqa: SIM115 - one per run, kept across restarts
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "NB_LEAK_WARNINGS": "0"}
+        env = {**NODE_THREAD_LIMITS, **os.environ, "PYTHONUNBUFFERED": "1", "NB_LEAK_WARNINGS": "0"}
         np_.proc = subprocess.Popen([sys.executable, "-m", "swarmbus.node"], stdin=subprocess.PIPE,
                                     stdout=np_.log_file, stderr=np_.log_file, env=env, start_new_session=True)
         assert np_.proc.stdin is not None
@@ -333,6 +340,9 @@ class Host:
             self.nodes["recorder"] = NodeProcess(spec, rs, self.log_dir / "recorder.log")
         for spec in self.specs:
             self.nodes[spec.name] = NodeProcess(spec, self._runtime_spec(spec, hub), self.log_dir / f"{spec.name}.log")
+            if spec.latency_s and self.clock is None:
+                self.console.print(f"[yellow]nodes.{spec.name}.latency_s applies under the sim clock only; on the "
+                                   f"wall clock the node's real processing time is its latency.[/yellow]")
 
     def _wait_ready(self) -> None:
         deadline = time.monotonic() + READY_TIMEOUT_S

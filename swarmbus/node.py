@@ -22,6 +22,7 @@ import time
 import traceback
 from collections import Counter
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import msgspec
@@ -51,6 +52,15 @@ def _die_with_parent() -> None:
         pass
 
 
+def _name_process(name: str) -> None:
+    """Name the process after its node (``top`` and ``ps -o comm`` show ``sb:planner``); 15 bytes at most."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(15, f"sb:{name}".encode()[:15])  # PR_SET_NAME
+    except OSError:
+        pass
+
+
 def rate_due(step: int, step_s: float, rate_hz: float) -> bool:
     """Whether a node of ``rate_hz`` ticks at clock step ``step`` (always at step 0; never at rate 0)."""
     if rate_hz <= 0:
@@ -75,6 +85,9 @@ class NodeRuntime:
         self._seq = 0
         self._world: Any = None
         self._published: Counter[str] = Counter()
+        #: A node with latency_s: messages made in the background, as (release step, topic, payload, attachment).
+        self._outbox: list[tuple[int, str, bytes, bytes]] = []
+        self._outbox_step: int | None = None
         self._queue: queue.Queue[tuple[str, Any, int]] = queue.Queue()
         self._stop = threading.Event()
         self._end_expect: dict[str, int] = {}
@@ -111,7 +124,11 @@ class NodeRuntime:
             if self.clock_mode == "wall":
                 msg.wall_ns = time.time_ns()
         assert self.bus is not None
-        self.bus.put(data_key(self.rig, topic), encode(msg), attachment=f"{self.name}:{self._seq}".encode())
+        payload, attachment = encode(msg), f"{self.name}:{self._seq}".encode()
+        if self._outbox_step is not None:  # background work of a node with latency_s: published at that step
+            self._outbox.append((self._outbox_step, topic, payload, attachment))
+            return
+        self.bus.put(data_key(self.rig, topic), payload, attachment=attachment)
         self._published[topic] += 1
 
     def request_stop(self, reason: str) -> None:
@@ -244,47 +261,108 @@ class NodeRuntime:
                 last_arrival = time.monotonic()
 
     def _run_sim(self) -> None:
+        """Answer the clock's ticks; with ``latency_s``, work in the background and publish later (see clock)."""
         pending: list[tuple[str, bytes]] = []
         received: Counter[str] = Counter()
+        delivered: Counter[str] = Counter()
         timeout_s = float(self.spec["clock"].get("node_timeout_s", 30.0))
-        while not self._stop.is_set():
-            try:
-                topic, payload, _ = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if topic != "@tick":
-                if not topic.startswith("@"):
-                    pending.append((topic, payload))
-                    received[topic] += 1
-                continue
-            tick = json.loads(payload)
-            expect = tick["expect"]
-            deadline = time.monotonic() + timeout_s
-            while any(received[t] < expect.get(t, 0) for t in self.inputs):
-                left = deadline - time.monotonic()
-                if left <= 0 or self._stop.is_set():
-                    missing = {t: expect.get(t, 0) - received[t] for t in self.inputs if received[t] < expect.get(t, 0)}
-                    raise RuntimeError(f"node {self.name}: messages sent at step {tick['step']} never arrived: {missing}")
+        step_s = float(self.spec["clock"].get("step_s", 0.1))
+        lag_steps = round(float(self.spec.get("latency_s", 0.0)) / step_s)
+        worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="work") if lag_steps else None
+        work: Future[None] | None = None
+        try:
+            while not self._stop.is_set():
                 try:
-                    topic, payload, _ = self._queue.get(timeout=min(left, 0.1))
+                    topic, payload, _ = self._queue.get(timeout=0.1)
                 except queue.Empty:
                     continue
-                if not topic.startswith("@"):
-                    pending.append((topic, payload))
-                    received[topic] += 1
-            self._now_ns = int(tick["now_ns"])
-            self._published = Counter()
-            msgs = [(topic, self._decode(topic, p)) for topic, p in pending]
-            pending = []
-            msgs.sort(key=lambda tm: (getattr(tm[1], "stamp_ns", 0), tm[0], getattr(tm[1], "source", ""),
-                                      getattr(tm[1], "seq", 0)))
-            for topic, msg in msgs:
-                self.plugin.on_message(topic, msg)
-            if tick["rate_due"]:
-                self.plugin.on_tick(self._now_ns)
-            assert self.bus is not None
-            done = {"node": self.name, "step": tick["step"], "round": tick["round"], "published": self._published}
-            self.bus.put(sys_key(self.rig, "done"), json.dumps(done).encode())
+                if topic != "@tick":
+                    if not topic.startswith("@"):
+                        pending.append((topic, payload))
+                        received[topic] += 1
+                    continue
+                tick = json.loads(payload)
+                expect = tick["expect"]
+                deadline = time.monotonic() + timeout_s
+                while any(received[t] < expect.get(t, 0) for t in self.inputs):
+                    left = deadline - time.monotonic()
+                    if left <= 0 or self._stop.is_set():
+                        missing = {t: expect.get(t, 0) - received[t] for t in self.inputs
+                                   if received[t] < expect.get(t, 0)}
+                        raise RuntimeError(f"node {self.name}: messages sent at step {tick['step']} never arrived: "
+                                           f"{missing}")
+                    try:
+                        topic, payload, _ = self._queue.get(timeout=min(left, 0.1))
+                    except queue.Empty:
+                        continue
+                    if not topic.startswith("@"):
+                        pending.append((topic, payload))
+                        received[topic] += 1
+                # Exactly the messages the tick counts; any that arrived early belong to a later tick.
+                batch, pending = take_expected(pending, expect, delivered)
+                if work is not None:
+                    work.result()  # the background work of the last tick ends first (and raises what it raised)
+                    work = None
+                self._published = Counter()
+                self._release(tick["step"])
+                self._now_ns = int(tick["now_ns"])
+                # A node that publishes only on its tick (reactive = False) takes in messages at once.
+                background = worker is not None and (tick["rate_due"] or (batch and self.cls.reactive))
+                if not background:
+                    self._outbox_step = None
+                    self._deliver(batch, tick["rate_due"])
+                release_step = tick["step"] + lag_steps if background else None
+                assert self.bus is not None
+                done = {"node": self.name, "step": tick["step"], "round": tick["round"],
+                        "published": self._published, "release_step": release_step}
+                self.bus.put(sys_key(self.rig, "done"), json.dumps(done).encode())
+                if background:  # after the answer: the work holds the GIL, the clock need not wait for it
+                    assert worker is not None
+                    self._outbox_step = release_step
+                    work = worker.submit(self._deliver, batch, tick["rate_due"])
+        finally:
+            if worker is not None:
+                if work is not None and work.done() and work.exception() is not None:
+                    self.log.error("background work failed as the run ended: %r", work.exception())
+                worker.shutdown(wait=False, cancel_futures=True)
+
+    def _deliver(self, batch: list[tuple[str, bytes]], rate_due: bool) -> None:
+        """Hand a tick's messages to the plugin in a fixed order, then tick it if its rate is due."""
+        msgs = [(topic, self._decode(topic, p)) for topic, p in batch]
+        msgs.sort(key=lambda tm: (getattr(tm[1], "stamp_ns", 0), tm[0], getattr(tm[1], "source", ""),
+                                  getattr(tm[1], "seq", 0)))
+        for topic, msg in msgs:
+            self.plugin.on_message(topic, msg)
+        if rate_due:
+            self.plugin.on_tick(self._now_ns)
+
+    def _release(self, step: int) -> None:
+        """Publish what background work made for this step or earlier (a node with ``latency_s``)."""
+        assert self.bus is not None
+        keep = []
+        for due_step, topic, payload, attachment in self._outbox:
+            if due_step <= step:
+                self.bus.put(data_key(self.rig, topic), payload, attachment=attachment)
+                self._published[topic] += 1
+            else:
+                keep.append((due_step, topic, payload, attachment))
+        self._outbox = keep
+
+
+def take_expected(pending: list[tuple[str, bytes]], expect: dict[str, int],
+                  delivered: Counter[str]) -> tuple[list[tuple[str, bytes]], list[tuple[str, bytes]]]:
+    """Split arrived messages into those a tick counts (up to ``expect`` per topic) and those it does not.
+
+    ``delivered`` (messages handed over so far, per topic) is updated; the rest stays pending in arrival order.
+    """
+    batch, rest = [], []
+    for topic, payload in pending:
+        if delivered[topic] < expect.get(topic, 0):
+            delivered[topic] += 1
+            batch.append((topic, payload))
+        else:
+            rest.append((topic, payload))
+    return batch, rest
 
 
 def main() -> None:
@@ -292,6 +370,7 @@ def main() -> None:
     _die_with_parent()
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID` logs where a node is stuck
     spec = json.loads(sys.stdin.read())
+    _name_process(spec["name"])
     if spec.get("nice"):
         os.nice(int(spec["nice"]))
     logging.basicConfig(level=logging.DEBUG if spec.get("debug") else logging.INFO,

@@ -21,7 +21,7 @@ from swarmbus.plugin import Plugin
 
 TOP_KEYS = {"extends", "rig", "seed", "description", "clock", "world", "zenoh", "nodes", "hosts", "policy",
             "record", "study"}
-NODE_KEYS = {"plugin", "params", "rate_hz", "host", "enabled", "nice"}
+NODE_KEYS = {"plugin", "params", "rate_hz", "host", "enabled", "nice", "latency_s"}
 CLOCK_KEYS = {"mode", "step_s", "node_timeout_s", "duration_s"}
 POLICY_KEYS = {"on_crash", "max_restarts", "backoff_s"}
 RECORD_KEYS = {"path", "enabled", "chunk_size", "compression"}
@@ -39,6 +39,8 @@ class NodeSpec:
     host: str
     #: Scheduling niceness of the node's process (higher yields the CPU to the others; < 0 needs root).
     nice: int = 0
+    #: Sim clock only: simulated time the node's work takes; what a tick makes is published this much later.
+    latency_s: float = 0.0
 
 
 @dataclass
@@ -191,8 +193,9 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
         if not (isinstance(nice, int) and -20 <= nice <= 19):
             raise SwarmbusError(f"{where}: key '{key}.nice' must be an integer from -20 to 19 (a planner that may "
                                 f"hog a core runs well at 10; below 0 needs root).")
+        latency = _latency_s(where, key, spec.get("latency_s", 0.0), profile.clock["step_s"])
         profile.nodes[name] = NodeSpec(name, spec["plugin"], params, None if rate is None else float(rate), host,
-                                       nice)
+                                       nice, latency)
     hosts = data.get("hosts", {})
     _check_type(where, "hosts", hosts, dict)
     for name, table in hosts.items():
@@ -202,6 +205,17 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
             raise SwarmbusError(f"{where}: key 'nodes.{n.name}.host' is {n.host!r}, which no [hosts.NAME] table "
                                 f"defines; defined hosts: {', '.join(sorted(hosts))}.")
     return profile
+
+
+def _latency_s(where: str, key: str, value: Any, step_s: float) -> float:
+    """A node's ``latency_s``: a whole number of clock steps, so the sim clock can publish at a step."""
+    steps = value / step_s if isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0 else -1
+    if steps < 0 or abs(steps - round(steps)) > 1e-6:
+        raise SwarmbusError(f"{where}: key '{key}.latency_s' is {value!r}; it must be a whole number of clock steps "
+                            f"(clock.step_s = {step_s:g} s): 0, {step_s:g}, {2 * step_s:g}, ... Under the sim clock "
+                            f"the node's messages are published that much simulated time after the tick that made "
+                            f"them, while the other nodes go on; the wall clock ignores it.")
+    return round(steps) * step_s
 
 
 def _check_hosts_table(where: str, name: str, table: Any) -> None:

@@ -5,13 +5,17 @@ By default the virtual rig alone: the simulator renders 10 fps frames of the def
 bouncing targets and the recorder writes everything (issue 3's target: a 240 s run in < 10 s of wall time).
 ``--closed-loop`` adds the truth detector, a fixed path and the SM controller, so every step also carries
 detection and control through the sim clock's rounds. Pass a profile (e.g. profiles/ab/fig8-sm.toml) to
-time any other run.
+time any other run; ``--full`` keeps its simulator going after every target is tracked, so the run lasts
+the whole ``--duration`` (issue 7's target: a 240 s Fig. 8 run in < 20 s of wall time):
+
+    .venv/bin/python tools/bench_sim_run.py profiles/ab/fig8-sm.toml --full --runs 3
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -50,12 +54,25 @@ def main() -> None:
     parser.add_argument("profile", nargs="?", help="profile to run (default: the virtual rig alone)")
     parser.add_argument("--duration", type=float, default=240.0, help="simulated seconds")
     parser.add_argument("--closed-loop", action="store_true", help="add detection, a path and the SM controller")
+    parser.add_argument("--full", action="store_true",
+                        help="with a profile: its node 'sim' does not stop the run when every target is tracked")
+    parser.add_argument("--runs", type=int, default=1, help="repeat the run and report each and the median")
     args = parser.parse_args()
+    walls = [run_once(args) for _ in range(args.runs)]
+    if args.runs > 1:
+        print(f"median of {args.runs} runs: {statistics.median(walls):.1f} s wall")
+
+
+def run_once(args: argparse.Namespace) -> float:
+    """One run as the options say; prints its line and returns its wall time (s)."""
     swarmbus = str(Path(sys.executable).with_name("swarmbus"))
     with tempfile.TemporaryDirectory() as tmp:
         profile = Path(args.profile) if args.profile else Path(tmp) / "rig.toml"
         if not args.profile:
             profile.write_text(PROFILE + (CLOSED_LOOP if args.closed_loop else ""))
+        elif args.full:
+            profile = Path(tmp) / profile.name
+            profile.write_text(f'extends = "{Path(args.profile).resolve()}"\n[nodes.sim.params]\nstop_when_done = false\n')
         record = Path(tmp) / "run.mcap"
         t0 = time.monotonic()
         out = subprocess.run([swarmbus, "up", str(profile), "--duration", str(args.duration), "--record", str(record)],
@@ -68,7 +85,8 @@ def main() -> None:
     sim = re.search(r"([0-9.]+) s simulated", text)
     ready = re.search(r"nodes ready after ([0-9.]+) s", text)
     print(f"{profile.name}: {sim.group(1) if sim else '?'} s simulated in {wall:.1f} s wall "
-          f"(nodes ready after {ready.group(1) if ready else '?'} s), recording {size:.0f} MB")
+          f"(nodes ready after {ready.group(1) if ready else '?'} s), recording {size:.0f} MB", flush=True)
+    return wall
 
 
 if __name__ == "__main__":
