@@ -28,7 +28,7 @@ plugin = "simulator"
 [nodes.sim.params]
 n_targets = 0
 camera_fps = 0.0
-command_latency_s = 0.3
+command_latency_s = {command_latency}
 [nodes.detector]
 plugin = "truth"
 latency_s = {latency}
@@ -44,9 +44,9 @@ plugin = "sm"
 """
 
 
-def run(tmp_path: Path, port: int, latency: float, name: str) -> list:
+def run(tmp_path: Path, port: int, latency: float, name: str, command_latency: float = 0.3) -> list:
     prof = tmp_path / f"{name}.toml"
-    prof.write_text(textwrap.dedent(LOOP.format(latency=latency)))
+    prof.write_text(textwrap.dedent(LOOP.format(latency=latency, command_latency=command_latency)))
     rec = tmp_path / f"{name}.mcap"
     run_cli("up", str(prof), "--duration", "3", "--record", str(rec), "--port", str(port), check=True)
     return read_recording(rec).messages
@@ -75,6 +75,13 @@ def test_a_nodes_messages_are_published_latency_s_after_their_tick(tmp_path, por
     # The controller answers each detection when it arrives; its command keeps the detection's stamp.
     commands = truths_before(messages, "command")
     assert all(commands[s] >= before[s] for s in before if s in commands)
+    assert "arrived when the physics" not in (tmp_path / "run.logs" / "sim.log").read_text()
+
+
+def test_the_simulator_warns_when_commands_come_later_than_their_latency(tmp_path, port):
+    run(tmp_path, port, 0.2, "late", command_latency=0.1)
+    log = (tmp_path / "late.logs" / "sim.log").read_text()
+    assert log.count("arrived when the physics") == 1 and "command_latency_s" in log
 
 
 def test_latency_runs_are_deterministic_and_differ_from_the_ideal_rig(tmp_path, port):
@@ -88,7 +95,7 @@ def test_latency_runs_are_deterministic_and_differ_from_the_ideal_rig(tmp_path, 
 
 @pytest.mark.parametrize("value", [0.15, -0.1, "fast", True])
 def test_latency_must_be_whole_clock_steps(tmp_path, value):
-    text = LOOP.format(latency=json.dumps(value))
+    text = LOOP.format(latency=json.dumps(value), command_latency=0.3)
     prof = tmp_path / "bad.toml"
     prof.write_text(textwrap.dedent(text))
     with pytest.raises(SwarmbusError) as err:
@@ -101,7 +108,7 @@ def test_latency_must_be_whole_clock_steps(tmp_path, value):
 
 def test_latency_is_kept_as_whole_steps(tmp_path):
     prof = tmp_path / "ok.toml"
-    prof.write_text(textwrap.dedent(LOOP.format(latency=0.30000000001)))
+    prof.write_text(textwrap.dedent(LOOP.format(latency=0.30000000001, command_latency=0.3)))
     assert load_profile(prof).nodes["detector"].latency_s == pytest.approx(0.3)
 
 

@@ -192,3 +192,105 @@ def test_a_start_inside_a_wall_moves_to_the_nearest_free_place():
     sim = Simulation(w, setup=Setup(start_um=(1050.0, 1000.0), n_targets=0))
     assert w.distance_to_walls_um(np.array([sim.swarm.x_um, sim.swarm.y_um])) >= 100.0 - 1.5 * PX
     assert abs(sim.swarm.y_um - 1000.0) < 5.0
+
+
+# Plant effects that are off by default (SwarmModel.max_turn_rate_rad_s, turn_deadband_rad, mobility_std,
+# slip_max_um_s): each does what it says, the defaults leave the physics exactly as it was, seeds repeat.
+
+QUIET = SwarmModel(noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0)
+
+
+OPEN = World("open", (3000.0, 3000.0))
+
+
+def open_sim(model: SwarmModel, seed: int = 0) -> Simulation:
+    return Simulation(OPEN, model, Setup(start_um=(1500.0, 1500.0), n_targets=0, physics_um_per_px=10.0),
+                      seed=seed)
+
+
+def drive_for(sim: Simulation, alpha: float, gamma: float, seconds: float) -> None:
+    sim.set_drive(Drive(alpha, gamma, True))
+    sim.advance(sim.time_ns + int(seconds * 1e9))
+
+
+def test_the_new_effects_are_off_by_default_and_leave_the_trajectory_as_it_was():
+    # Recorded with the physics before these effects existed (same model, setup, seed and drives).
+    sim = Simulation(World("open", (3000.0, 3000.0)), SwarmModel(drift_um_s=(3.0, -2.0), swirl_um_s=4.0),
+                     Setup(start_um=(1500.0, 1500.0), n_targets=2), seed=7)
+    assert not sim.model.varies and sim.model.max_turn_rate_rad_s == 0 and sim.model.turn_deadband_rad == 0
+    for alpha, gamma, n in [(0.3, 0.8, 150), (2.0, 1.2, 100), (-1.0, 0.5, 120)]:
+        sim.set_drive(Drive(alpha, gamma, True))
+        for _ in range(n):
+            sim.step()
+    got = (sim.swarm.x_um, sim.swarm.y_um, sim.swarm.heading_rad, sim.targets[0].x_um)
+    assert got == pytest.approx((1577.7260743470715, 1516.3295500405275, -0.917997098918736, 2103.0636910195644),
+                                abs=1e-9)
+
+
+def test_turn_rate_limit_bounds_the_reorientation_but_not_small_turns():
+    limited = open_sim(replace(QUIET, max_turn_rate_rad_s=0.5))
+    free = open_sim(QUIET)
+    for sim in (limited, free):
+        drive_for(sim, math.pi / 2, 0.5, 1.0)
+    assert limited.swarm.heading_rad == pytest.approx(0.5, abs=1e-9)  # 1 s at 0.5 rad/s
+    assert free.swarm.heading_rad > 1.0  # the lag alone turns much faster
+    small_l, small_f = open_sim(replace(QUIET, max_turn_rate_rad_s=0.5)), open_sim(QUIET)
+    for sim in (small_l, small_f):
+        drive_for(sim, 0.05, 0.5, 2.0)  # a small turn never asks for more than 0.05 / 0.3 rad/s
+    assert small_l.swarm.heading_rad == small_f.swarm.heading_rad
+
+
+def test_turn_deadband_holds_the_heading_and_turns_short_by_it():
+    model = replace(QUIET, turn_deadband_rad=0.1)
+    sim = open_sim(model)
+    drive_for(sim, 0.08, 0.5, 5.0)
+    assert sim.swarm.heading_rad == 0.0
+    drive_for(sim, 0.6, 0.5, 5.0)
+    assert sim.swarm.heading_rad == pytest.approx(0.5, abs=1e-3)
+    drive_for(sim, 0.45, 0.5, 5.0)  # back within the band of the new heading: stays
+    assert sim.swarm.heading_rad == pytest.approx(0.5, abs=1e-3)
+
+
+def test_mobility_factor_differs_per_seed_varies_in_time_and_scales_the_speed():
+    model = replace(QUIET, mobility_std=0.3, mobility_tau_s=20.0)
+    starts = [model.mobility(open_sim(model, seed).swarm.mobility_z) for seed in range(200)]
+    assert np.std(starts) == pytest.approx(0.3, rel=0.2) and np.mean(starts) == pytest.approx(1.0, abs=0.06)
+    sim = open_sim(model, seed=3)
+    factors = []
+    for _ in range(200):
+        drive_for(sim, 0.0, 1.0, 1.0)
+        factors.append(model.mobility(sim.swarm.mobility_z))
+    assert 0.1 <= min(factors) < max(factors)
+    lags = np.corrcoef(factors[:-1], factors[1:])[0, 1]
+    assert lags > 0.8  # slowly varying: 1 s steps of a 20 s process (exp(-1/20) = 0.95)
+    one = open_sim(model, seed=5)
+    drive_for(one, 0.0, 1.0, 0.01)  # one substep, driven with the factor it ends with
+    f1 = model.mobility(one.swarm.mobility_z)
+    assert one.swarm.speed_um_s == pytest.approx(model.v_max_um_s * f1 * (1 - math.exp(-0.01 / 0.5)), rel=1e-9)
+
+
+def test_slip_is_lateral_bounded_and_only_with_the_field_on():
+    model = replace(QUIET, slip_max_um_s=10.0, slip_tau_s=1.0)
+    for seed in range(5):
+        sim = open_sim(model, seed)
+        drive_for(sim, 0.0, 0.0, 20.0)  # field on, no pitch: only the slip moves the swarm, across the heading
+        assert sim.swarm.x_um == pytest.approx(1500.0, abs=1e-9)
+        assert 0 < abs(sim.swarm.y_um - 1500.0) <= 10.0 * 20.0
+    off = open_sim(model)
+    off.advance(10**10)
+    assert (off.swarm.x_um, off.swarm.y_um) == (1500.0, 1500.0)
+
+
+@pytest.mark.parametrize("effects", [dict(mobility_std=0.3), dict(slip_max_um_s=8.0),
+                                     dict(max_turn_rate_rad_s=0.5, turn_deadband_rad=0.05)])
+def test_the_effects_repeat_per_seed(effects):
+    def run(seed: int) -> list[tuple[float, float, float]]:
+        sim = open_sim(replace(SwarmModel(), **effects), seed)
+        out = []
+        for alpha in (0.0, 1.5, -2.5, 0.7):
+            drive_for(sim, alpha, 0.8, 3.0)
+            out.append((sim.swarm.x_um, sim.swarm.y_um, sim.swarm.heading_rad))
+        return out
+
+    assert run(11) == run(11)
+    assert run(11) != run(12)

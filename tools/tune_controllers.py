@@ -29,8 +29,7 @@ import numpy as np
 from swarmbus_plugins.controllers import loop, tuning
 from swarmbus_plugins.detectors.truth import TruthDetector
 from swarmbus_plugins.paths.fixed import FixedPath, build_points, path_length
-from swarmbus_plugins.simulator.node import Simulator
-from swarmbus_plugins.simulator.physics import SwarmModel
+from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
 from swarmbus.errors import SwarmbusError
 from swarmbus.profile import build_params, load_raw
@@ -47,13 +46,7 @@ def study_from_profile(base: Path, duration_s: float, max_weight: float) -> tuni
     sim_spec = next(n for n in nodes.values() if n.get("plugin") == "simulator")
     path_spec = next(n for n in nodes.values() if n.get("plugin") == "fixed_path")
     sp = build_params(Simulator, sim_spec.get("params", {}), where=f"{base}: simulator.params")
-    model = SwarmModel(length_um=sp.swarm_length_um, v_max_um_s=sp.v_max_um_s, gamma_m_rad=sp.gamma_m_rad,
-                       gamma_decay_rad=sp.gamma_decay_rad, tau_heading_s=sp.tau_heading_s,
-                       tau_speed_s=sp.tau_speed_s, noise_um_sqrt_s=sp.noise_um_sqrt_s,
-                       heading_noise_rad_sqrt_s=sp.heading_noise_rad_sqrt_s,
-                       drift_um_s=(sp.drift_um_s[0], sp.drift_um_s[1]), swirl_um_s=sp.swirl_um_s,
-                       swirl_cell_um=sp.swirl_cell_um,
-                       contact_radius_um=sp.contact_radius_um or sp.swarm_length_um / 2.0)
+    model = swarm_model(sp)
     det_spec = next((n for n in nodes.values() if n.get("plugin") in ("truth", "blob")), {})
     if det_spec.get("plugin") != "truth":
         raise SwarmbusError(f"{base}: the tuner simulates the 'truth' detector (with its noise_um and "

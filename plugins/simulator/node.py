@@ -42,6 +42,17 @@ class SimulatorParams:
     swirl_cell_um: float = param(1000.0, "cell size of the vortex flow (um)", ge=1.0)
     contact_radius_um: float = param(0.0, "the swarm centre keeps this distance from walls (um); 0 = half the "
                                      "swarm length", ge=0.0)
+    max_turn_rate_rad_s: float = param(0.0, "largest reorientation rate of the ribbon, on top of tau_heading_s "
+                                       "(rad/s); 0 = unlimited", ge=0.0)
+    turn_deadband_rad: float = param(0.0, "stiction of the reorientation: the heading holds while the field is "
+                                     "within this angle of it, else turns toward the field less it (rad)", ge=0.0,
+                                     le=math.pi / 2)
+    mobility_std: float = param(0.0, "relative std of a slowly varying (Ornstein-Uhlenbeck) factor on v_max, "
+                                "different per seed; 0 = constant", ge=0.0, le=1.0)
+    mobility_tau_s: float = param(20.0, "correlation time of the mobility factor (s)", ge=1e-3)
+    slip_max_um_s: float = param(0.0, "bound of a lateral slip velocity perpendicular to the heading, "
+                                 "slip_max * tanh(unit Ornstein-Uhlenbeck) (um/s); 0 = none", ge=0.0)
+    slip_tau_s: float = param(1.0, "correlation time of the lateral slip (s)", ge=1e-3)
     start_um: list[float] = param([], "swarm start [x, y] (um); empty = the world's start_um, else the centre")
     start_heading_rad: float = param(0.0, "initial heading of the swarm (rad)")
     # targets
@@ -68,7 +79,7 @@ class SimulatorParams:
     illumination: float = param(0.2, "illumination falls by this fraction from top-left to bottom-right",
                                 ge=0.0, le=0.9)
     frame_format: str = param("jpeg", "frame encoding", choices=("jpeg", "png"))
-    jpeg_quality: int = param(90, "JPEG quality", ge=1, le=100)
+    jpeg_quality: int = param(75, "JPEG quality", ge=1, le=100)
 
 
 class Simulator(Plugin):
@@ -85,7 +96,10 @@ class Simulator(Plugin):
     flow, ``drift_um_s`` plus a cellular vortex flow of amplitude ``swirl_um_s`` and cell size
     ``swirl_cell_um``, moves the swarm at all times. With the field off (no command yet, ``enabled = false``,
     or no command for ``watchdog_s``) the speed decays with its lag and the swarm stays where it is, up to
-    the drift.
+    the drift. Plant effects, all off by default (see :class:`~.physics.SwarmModel`): a largest turn rate
+    ``max_turn_rate_rad_s`` and a stiction band ``turn_deadband_rad`` of the reorientation, a slowly varying
+    mobility factor on v_max (``mobility_std``, ``mobility_tau_s``) and a bounded lateral slip velocity
+    (``slip_max_um_s``, ``slip_tau_s``), drawn from a stream of their own.
 
     Walls: the swarm centre never comes within ``contact_radius_um`` (default half the swarm length, the
     ribbon's reach) of a wall or the arena border, up to one pixel of the clearance raster the physics
@@ -132,12 +146,7 @@ class Simulator(Plugin):
             raise ValueError(f"simulator.params.start_um must be [x, y], not {p.start_um}")
         if len(p.drift_um_s) != 2:
             raise ValueError(f"simulator.params.drift_um_s must be [vx, vy], not {p.drift_um_s}")
-        model = SwarmModel(
-            length_um=p.swarm_length_um, v_max_um_s=p.v_max_um_s, gamma_m_rad=p.gamma_m_rad,
-            gamma_decay_rad=p.gamma_decay_rad, tau_heading_s=p.tau_heading_s, tau_speed_s=p.tau_speed_s,
-            noise_um_sqrt_s=p.noise_um_sqrt_s, heading_noise_rad_sqrt_s=p.heading_noise_rad_sqrt_s,
-            drift_um_s=(p.drift_um_s[0], p.drift_um_s[1]), swirl_um_s=p.swirl_um_s, swirl_cell_um=p.swirl_cell_um,
-            contact_radius_um=p.contact_radius_um or p.swarm_length_um / 2.0)
+        model = swarm_model(p)
         setup = Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
                       start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
                       target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
@@ -151,6 +160,7 @@ class Simulator(Plugin):
         self._next_frame_ns: int | None = None
         self._started = False
         self._command: Command | None = None
+        self._warned_late = False
         self._command_ns = 0
         self._stop_requested = False
 
@@ -158,7 +168,15 @@ class Simulator(Plugin):
         if topic == "command":
             self._command = msg
             self._command_ns = self.node.now_ns()
-            self.sim.schedule(command_effect_ns(msg.stamp_ns, self.params.command_latency_s), command_drive(msg))
+            effect_ns = command_effect_ns(msg.stamp_ns, self.params.command_latency_s)
+            if effect_ns < self.sim.time_ns and not self._warned_late:
+                self._warned_late = True
+                self.node.log.warning(
+                    "a command stamped %.3f s arrived when the physics had reached %.3f s, after the %.3f s it was "
+                    "due to act at; late commands act from the next substep. Make command_latency_s at least the "
+                    "latency_s of the nodes between the camera and the controller.", msg.stamp_ns / 1e9,
+                    self.sim.time_ns / 1e9, effect_ns / 1e9)
+            self.sim.schedule(effect_ns, command_drive(msg))
 
     def _watchdog_expired(self, now_ns: int) -> bool:
         return (self._command is not None and self.params.watchdog_s > 0
@@ -200,6 +218,19 @@ class Simulator(Plugin):
 def command_drive(cmd: Command) -> Drive:
     """The field a command asks for."""
     return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True) if cmd.enabled else FIELD_OFF
+
+
+def swarm_model(p: SimulatorParams) -> SwarmModel:
+    """The swarm model a simulator's parameters describe (also what the gain tuner simulates)."""
+    return SwarmModel(
+        length_um=p.swarm_length_um, v_max_um_s=p.v_max_um_s, gamma_m_rad=p.gamma_m_rad,
+        gamma_decay_rad=p.gamma_decay_rad, tau_heading_s=p.tau_heading_s, tau_speed_s=p.tau_speed_s,
+        noise_um_sqrt_s=p.noise_um_sqrt_s, heading_noise_rad_sqrt_s=p.heading_noise_rad_sqrt_s,
+        drift_um_s=(p.drift_um_s[0], p.drift_um_s[1]), swirl_um_s=p.swirl_um_s, swirl_cell_um=p.swirl_cell_um,
+        contact_radius_um=p.contact_radius_um or p.swarm_length_um / 2.0,
+        max_turn_rate_rad_s=p.max_turn_rate_rad_s, turn_deadband_rad=p.turn_deadband_rad,
+        mobility_std=p.mobility_std, mobility_tau_s=p.mobility_tau_s, slip_max_um_s=p.slip_max_um_s,
+        slip_tau_s=p.slip_tau_s)
 
 
 def command_effect_ns(stamp_ns: int, latency_s: float) -> int:

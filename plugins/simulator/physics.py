@@ -40,6 +40,36 @@ class SwarmModel:
     contact_radius_um: float = 100.0
     #: Contact ends (and a new contact can be counted) once the clearance exceeds the contact radius by this.
     release_um: float = 5.0
+    #: Largest reorientation rate of the ribbon (rad/s) on top of the tau_heading_s lag; 0 = unlimited. The
+    #: ribbon turns as a whole only as fast as its ends can be moved through the fluid, by the same rolling that
+    #: moves the swarm and against a drag growing as l_s^3, so however far the field jumps it turns at most at
+    #: about 2 * v_max / l_s (0.45 rad/s for 45 um/s and 200 um): a rate limit, not a lag.
+    max_turn_rate_rad_s: float = 0.0
+    #: Stiction of the reorientation (rad); 0 = none. The ribbon keeps its heading while the field is within
+    #: this angle of its axis (the magnetic torque m * B * sin(angle) does not overcome its adhesion and friction
+    #: on the substrate) and otherwise turns toward the field less this angle: a backlash in the steering.
+    turn_deadband_rad: float = 0.0
+    #: Relative std of a slowly varying mobility factor on v_max (an Ornstein-Uhlenbeck process of correlation
+    #: time mobility_tau_s, started from its stationary law, so it also differs per seed); 0 = constant. The
+    #: swarm's speed at a given pitch depends on how many particles the ribbon holds, its contact with the
+    #: substrate and the fluid, which change during an experiment and from one swarm to the next.
+    mobility_std: float = 0.0
+    mobility_tau_s: float = 20.0
+    #: Bound (um/s) of a lateral slip velocity, perpendicular to the heading: slip_max * tanh(z) for a unit
+    #: Ornstein-Uhlenbeck z of correlation time slip_tau_s; 0 = none. A rolling ribbon that re-forms under the
+    #: rotating field (particles joining and leaving its ends) does not roll exactly along its axis; this is a
+    #: bounded, fast-varying disturbance entering exactly where the steering acts (matched).
+    slip_max_um_s: float = 0.0
+    slip_tau_s: float = 1.0
+
+    def mobility(self, z: float) -> float:
+        """The factor on v_max for the mobility process's unit value ``z`` (at least 0.1)."""
+        return max(0.1, 1.0 + self.mobility_std * z) if self.mobility_std > 0 else 1.0
+
+    @property
+    def varies(self) -> bool:
+        """True when a random plant variation (mobility or slip) is on, which draws from its own stream."""
+        return self.mobility_std > 0 or self.slip_max_um_s > 0
 
     def commanded_speed(self, gamma_v_rad: float) -> tuple[float, float]:
         """Speed (signed: a negative pitch drives backwards) and noise factor for a pitch angle."""
@@ -71,6 +101,9 @@ class SwarmState:
     speed_um_s: float = 0.0
     in_contact: bool = False
     collisions: int = 0
+    #: The unit processes behind the mobility factor and the slip (see SwarmModel.mobility_std, slip_max_um_s).
+    mobility_z: float = 0.0
+    slip_z: float = 0.0
 
 
 @dataclass
@@ -145,22 +178,47 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
 
     The heading turns toward alpha_d and the speed toward the pitch's speed with first-order lags; with the
     field off the commanded speed is 0, there is no motion noise, and only the drift moves a stopped swarm.
+    The model's optional effects enter here: the turn is cut by the stiction band and limited to the largest
+    turn rate, the speed scaled by the mobility factor, and the lateral slip added to the drift.
     A move that would bring the centre within the contact radius of a wall slides along the wall (its
     component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
     """
     if drive.enabled:
         v_cmd, factor = model.commanded_speed(drive.gamma_v_rad)
-        swarm.heading_rad = _wrap(swarm.heading_rad + _wrap(drive.alpha_d_rad - swarm.heading_rad)
-                                  * (1.0 - math.exp(-dt / model.tau_heading_s))
+        v_cmd *= model.mobility(swarm.mobility_z)
+        off = _wrap(drive.alpha_d_rad - swarm.heading_rad)
+        if model.turn_deadband_rad > 0:
+            off = math.copysign(max(abs(off) - model.turn_deadband_rad, 0.0), off)
+        turn = off * (1.0 - math.exp(-dt / model.tau_heading_s))
+        if model.max_turn_rate_rad_s > 0:
+            turn = max(-model.max_turn_rate_rad_s * dt, min(model.max_turn_rate_rad_s * dt, turn))
+        swarm.heading_rad = _wrap(swarm.heading_rad + turn
                                   + factor * model.heading_noise_rad_sqrt_s * math.sqrt(dt) * noise[2])
         sigma = factor * model.noise_um_sqrt_s * math.sqrt(dt)
     else:
         v_cmd, sigma = 0.0, 0.0
     swarm.speed_um_s += (v_cmd - swarm.speed_um_s) * (1.0 - math.exp(-dt / model.tau_speed_s))
     fx, fy = model.drift(swarm.x_um, swarm.y_um)
+    if drive.enabled and model.slip_max_um_s > 0:
+        slip = model.slip_max_um_s * math.tanh(swarm.slip_z)
+        fx, fy = fx - slip * math.sin(swarm.heading_rad), fy + slip * math.cos(swarm.heading_rad)
     dx = (swarm.speed_um_s * math.cos(swarm.heading_rad) + fx) * dt + sigma * noise[0]
     dy = (swarm.speed_um_s * math.sin(swarm.heading_rad) + fy) * dt + sigma * noise[1]
     _move_swarm(swarm, dx, dy, model, walls)
+
+
+def _ou(z: float, tau_s: float, dt: float, draw: float) -> float:
+    """One exact step of a unit-variance Ornstein-Uhlenbeck process of correlation time ``tau_s``."""
+    a = math.exp(-dt / tau_s)
+    return z * a + math.sqrt(1.0 - a * a) * draw
+
+
+def step_variation(swarm: SwarmState, model: SwarmModel, dt: float, draws: tuple[float, float]) -> None:
+    """Advance the swarm's mobility factor and slip process by ``dt``; ``draws`` are two standard normals."""
+    if model.mobility_std > 0:
+        swarm.mobility_z = _ou(swarm.mobility_z, model.mobility_tau_s, dt, draws[0])
+    if model.slip_max_um_s > 0:
+        swarm.slip_z = _ou(swarm.slip_z, model.slip_tau_s, dt, draws[1])
 
 
 def _move_swarm(swarm: SwarmState, dx: float, dy: float, model: SwarmModel, walls: Walls) -> None:
@@ -246,9 +304,11 @@ class Simulation:
 
     def __post_init__(self) -> None:
         self.walls = Walls(self.world, self.setup.physics_um_per_px)
-        init_seq, motion_seq = np.random.SeedSequence(self.seed).spawn(2)
+        # A third stream for the plant variations, so the others stay as they were when those are off.
+        init_seq, motion_seq, variation_seq = np.random.SeedSequence(self.seed).spawn(3)
         init_rng = np.random.default_rng(init_seq)
         self.motion_rng = np.random.default_rng(motion_seq)
+        self.variation_rng = np.random.default_rng(variation_seq)
         self.substep_ns = int(round(self.setup.substep_s * 1e9))
         self.time_ns = 0
         self.drive = FIELD_OFF
@@ -257,6 +317,8 @@ class Simulation:
         self._scheduled = 0
         x, y = self._valid_start()
         self.swarm = SwarmState(x, y, heading_rad=self.setup.start_heading_rad)
+        if self.model.varies:  # start the processes from their stationary laws: each seed a different swarm
+            self.swarm.mobility_z, self.swarm.slip_z = self.variation_rng.standard_normal(2).tolist()
         self.targets = self._initial_targets(init_rng)
 
     def _valid_start(self) -> tuple[float, float]:
@@ -318,6 +380,8 @@ class Simulation:
             self.drive = self.pending.pop(0)[2]
         dt = self.substep_ns / 1e9
         noise = tuple(self.motion_rng.standard_normal(3).tolist()) if self.drive.enabled else (0.0, 0.0, 0.0)
+        if self.model.varies:
+            step_variation(self.swarm, self.model, dt, tuple(self.variation_rng.standard_normal(2).tolist()))
         step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise)
         for t in self.targets:
             step_target(t, self.walls, dt)
