@@ -365,9 +365,28 @@ def take_expected(pending: list[tuple[str, bytes]], expect: dict[str, int],
     return batch, rest
 
 
+def _watch_parent() -> None:
+    """Exit by force soon after the host dies, even when the main thread is stuck in a call that never returns.
+
+    PR_SET_PDEATHSIG's SIGTERM is handled in the main thread, which a call into Zenoh (a put blocked on a
+    dead link) can hold for seconds; this thread notices the new parent and arms faulthandler's native
+    timer, which dumps every thread's stack into the node's log and ends the process without the GIL.
+    """
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        faulthandler.dump_traceback_later(TERM_EXIT_S + 0.5, exit=True)
+        os.kill(os.getpid(), signal.SIGTERM)  # the orderly stop, if the main thread is free to take it
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def main() -> None:
     """Entry point of a node process: read the spec from stdin and run until stopped."""
     _die_with_parent()
+    _watch_parent()
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID` logs where a node is stuck
     spec = json.loads(sys.stdin.read())
     _name_process(spec["name"])

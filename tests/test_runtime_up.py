@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -85,6 +86,22 @@ def alive(pids: set[int]) -> set[int]:
         if state != "Z":
             out.add(pid)
     return out
+
+
+def survivors_report(pids: set[int], log_dir: Path) -> str:
+    """Where surviving nodes are stuck (their thread dumps, via faulthandler on SIGUSR1); then kill them."""
+    for pid in pids:
+        os.kill(pid, signal.SIGUSR1)
+    time.sleep(0.5)
+    lines = []
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            lines.append(f"pid {pid}: {Path(f'/proc/{pid}/stat').read_text()[:80]} wchan "
+                         f"{Path(f'/proc/{pid}/wchan').read_text()}")
+        os.kill(pid, signal.SIGKILL)
+    for log in sorted(log_dir.glob("*.log")):
+        lines.append(f"--- {log.name}\n{log.read_text(errors='replace')[-3000:]}")
+    return "\n".join(lines)
 
 
 def comparable(path: Path) -> list[tuple[str, str]]:
@@ -240,7 +257,7 @@ def test_host_killed_outright_takes_its_nodes_and_loses_at_most_a_chunk(walker_d
     deadline = time.monotonic() + 3
     while alive(nodes) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not alive(nodes)
+    assert not alive(nodes), survivors_report(alive(nodes), tmp_path / "run.logs")
     fixed = tmp_path / "fixed.mcap"
     count, _ = recover(tmp_path / "run.mcap", fixed)
     rec = read_recording(fixed)
