@@ -193,7 +193,7 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
         if not (isinstance(nice, int) and -20 <= nice <= 19):
             raise SwarmbusError(f"{where}: key '{key}.nice' must be an integer from -20 to 19 (a planner that may "
                                 f"hog a core runs well at 10; below 0 needs root).")
-        latency = _latency_s(where, key, spec.get("latency_s", 0.0), profile.clock["step_s"])
+        latency = _latency_s(where, key, spec.get("latency_s", 0.0), profile.clock)
         profile.nodes[name] = NodeSpec(name, spec["plugin"], params, None if rate is None else float(rate), host,
                                        nice, latency)
     hosts = data.get("hosts", {})
@@ -207,9 +207,12 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
     return profile
 
 
-def _latency_s(where: str, key: str, value: Any, step_s: float) -> float:
-    """A node's ``latency_s``: a whole number of clock steps, so the sim clock can publish at a step."""
+def _latency_s(where: str, key: str, value: Any, clock: dict[str, Any]) -> float:
+    """A node's ``latency_s``: under the sim clock a whole number of steps, so that it can publish at a step."""
+    step_s = float(clock["step_s"])
     steps = value / step_s if isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0 else -1
+    if steps >= 0 and clock["mode"] == "wall":
+        return float(value)  # ignored by the wall clock (the host says so), but kept as written
     if steps < 0 or abs(steps - round(steps)) > 1e-6:
         raise SwarmbusError(f"{where}: key '{key}.latency_s' is {value!r}; it must be a whole number of clock steps "
                             f"(clock.step_s = {step_s:g} s): 0, {step_s:g}, {2 * step_s:g}, ... Under the sim clock "

@@ -119,3 +119,13 @@ def test_a_tick_takes_only_the_messages_it_counts():
     assert batch == [("swarm", b"1"), ("path", b"p1"), ("swarm", b"2")]
     assert rest == [("swarm", b"3")]  # arrived early, for a later tick
     assert delivered == {"swarm": 3, "path": 1}
+
+
+def test_the_wall_clock_keeps_any_latency_and_says_it_ignores_it(tmp_path, port):
+    prof = tmp_path / "wall.toml"
+    prof.write_text(textwrap.dedent(LOOP.format(latency=0.15, command_latency=0.0)).replace('mode = "sim"',
+                                                                                            'mode = "wall"'))
+    assert load_profile(prof).nodes["detector"].latency_s == 0.15
+    out = run_cli("up", str(prof), "--duration", "1", "--record", str(tmp_path / "w.mcap"), "--port", str(port),
+                  check=True)
+    assert "nodes.detector.latency_s applies under the sim clock only" in " ".join(out.stderr.split())
