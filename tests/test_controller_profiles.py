@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from swarmbus_plugins.controllers import tuning
 
 from swarmbus.profile import load_profile
@@ -18,8 +19,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 from tune_controllers import study_from_profile  # noqa: E402
 
 
-def test_the_circle_pair_differs_only_in_the_controller() -> None:
-    sm, pid = load_profile(AB / "circle-sm.toml"), load_profile(AB / "circle-pid.toml")
+@pytest.mark.parametrize("pair", ["circle", "circle-robust"])
+def test_the_circle_pair_differs_only_in_the_controller(pair: str) -> None:
+    sm, pid = load_profile(AB / f"{pair}-sm.toml"), load_profile(AB / f"{pair}-pid.toml")
     assert sm.clock["mode"] == pid.clock["mode"] == "sim"
     assert sm.data["world"] == pid.data["world"] == {"name": "open"}
     assert sm.nodes["controller"].plugin == "sm" and pid.nodes["controller"].plugin == "pid"
@@ -87,3 +89,11 @@ def test_the_tuner_loop_gives_the_errors_the_profile_nodes_give() -> None:
     r = loop.run(law, shaping, study.path_um, seed=seed, duration_s=20.0, rig=study.rig, world=world,
                  derivative_tau_s=tau, start_um=study.start_um, start_heading_rad=study.start_heading_rad)
     assert np.array_equal(r.xy_um, np.array(true_xy))
+
+
+def test_the_robustness_pair_runs_the_tuned_gains_on_a_slower_turning_swarm() -> None:
+    for plugin in ("sm", "pid"):
+        nominal, robust = load_profile(AB / f"circle-{plugin}.toml"), load_profile(AB / f"circle-robust-{plugin}.toml")
+        assert robust.nodes["controller"] == nominal.nodes["controller"]
+        assert nominal.nodes["sim"].params.get("max_turn_rate_rad_s", 0.0) == 0.0
+        assert robust.nodes["sim"].params["max_turn_rate_rad_s"] == 0.6
