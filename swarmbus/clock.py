@@ -71,8 +71,8 @@ class SimClock:
 
     def _run_step(self, alive: Callable[[str], bool]) -> None:
         releasing = self._releases.pop(self.step, set())
-        due = [n for n, p in self.participants.items() if rate_due(self.step, self.step_s, p.rate_hz) or n in releasing]
-        rate_due_now = {n for n in due if rate_due(self.step, self.step_s, self.participants[n].rate_hz)}
+        rate_due_now = {n for n, p in self.participants.items() if rate_due(self.step, self.step_s, p.rate_hz)}
+        due = [n for n in self.participants if n in rate_due_now or n in releasing]
         for rnd in range(MAX_ROUNDS):
             if not due:
                 return

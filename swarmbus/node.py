@@ -9,6 +9,7 @@ every message the tick says was sent on its inputs, hands them to the plugin in 
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import faulthandler
 import json
@@ -43,22 +44,20 @@ class NodeStopped(Exception):
     """Raised inside the node loop when the host asks the node to stop."""
 
 
+def _prctl(option: int, value: int | bytes) -> None:
+    """Linux's prctl(2); a no-op where libc cannot be loaded."""
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(option, value)
+
+
 def _die_with_parent() -> None:
     """Ask Linux to send SIGTERM to this process when its host dies, even by SIGKILL."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+    _prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _name_process(name: str) -> None:
     """Name the process after its node (``top`` and ``ps -o comm`` show ``sb:planner``); 15 bytes at most."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(15, f"sb:{name}".encode()[:15])  # PR_SET_NAME
-    except OSError:
-        pass
+    _prctl(15, f"sb:{name}".encode()[:15])  # PR_SET_NAME
 
 
 def rate_due(step: int, step_s: float, rate_hz: float) -> bool:

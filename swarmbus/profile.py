@@ -210,15 +210,15 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
 def _latency_s(where: str, key: str, value: Any, clock: dict[str, Any]) -> float:
     """A node's ``latency_s``: under the sim clock a whole number of steps, so that it can publish at a step."""
     step_s = float(clock["step_s"])
-    steps = value / step_s if isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0 else -1
-    if steps >= 0 and clock["mode"] == "wall":
+    number = isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+    if number and clock["mode"] == "wall":
         return float(value)  # ignored by the wall clock (the host says so), but kept as written
-    if steps < 0 or abs(steps - round(steps)) > 1e-6:
+    if not number or abs(value / step_s - round(value / step_s)) > 1e-6:
         raise SwarmbusError(f"{where}: key '{key}.latency_s' is {value!r}; it must be a whole number of clock steps "
                             f"(clock.step_s = {step_s:g} s): 0, {step_s:g}, {2 * step_s:g}, ... Under the sim clock "
                             f"the node's messages are published that much simulated time after the tick that made "
                             f"them, while the other nodes go on; the wall clock ignores it.")
-    return round(steps) * step_s
+    return round(value / step_s) * step_s
 
 
 def _check_hosts_table(where: str, name: str, table: Any) -> None:
