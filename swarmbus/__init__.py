@@ -7,7 +7,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
 
-from swarmbus.hookspecs import hookimpl  # noqa: E402
-from swarmbus.plugin import Plugin, param  # noqa: E402
+from swarmbus.contract.hookspecs import hookimpl  # noqa: E402
+from swarmbus.contract.plugin import Plugin, param  # noqa: E402
 
 __all__ = ["Plugin", "__version__", "hookimpl", "param"]

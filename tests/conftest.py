@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmbus.bus import free_port
+from swarmbus.runtime.bus import free_port
 
 SWARMBUS = str(Path(sys.executable).with_name("swarmbus"))
 FIXTURES = Path(__file__).parent / "fixtures"

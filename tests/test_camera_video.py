@@ -13,10 +13,10 @@ from swarmbus_plugins.detectors.blob import BlobDetector
 from swarmbus_plugins.simulator.render import Camera, RenderOptions
 from swarmbus_plugins.worlds import world_files
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Swarm, Target
-from swarmbus.testing import make_plugin
-from swarmbus.world import load_world_toml
+from swarmbus.config.world import load_world_toml
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Swarm, Target
+from swarmbus.contract.testing import make_plugin
 
 WORLD = load_world_toml(world_files()["maze-default"])
 N = 20

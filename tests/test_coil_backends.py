@@ -10,9 +10,9 @@ import pytest
 from swarmbus_plugins.coil.backends import NidaqBackend, SerialBackend
 from swarmbus_plugins.coil.driver import CoilDriver
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Command
-from swarmbus.testing import make_plugin
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Command
+from swarmbus.contract.testing import make_plugin
 
 
 class FakeAOChannels:

@@ -7,7 +7,7 @@ import textwrap
 
 from conftest import SWARMBUS
 
-from swarmbus.recording import read_recording
+from swarmbus.record.mcap_file import read_recording
 
 PROFILE = """
 rig = "coilbus"

@@ -13,8 +13,8 @@ import numpy as np
 from swarmbus_plugins.coil.driver import CoilDriver
 from swarmbus_plugins.coil.safety import Safety
 
-from swarmbus.messages import Command, Swarm
-from swarmbus.testing import make_plugin
+from swarmbus.contract.messages import Command, Swarm
+from swarmbus.contract.testing import make_plugin
 
 S = 1_000_000_000
 
@@ -121,8 +121,8 @@ def test_close_zeroes_the_backend() -> None:
 
 CHILD = textwrap.dedent("""
     import sys, time
-    from swarmbus.messages import Command
-    from swarmbus.testing import make_plugin
+    from swarmbus.contract.messages import Command
+    from swarmbus.contract.testing import make_plugin
     from swarmbus_plugins.coil.driver import CoilDriver
     plugin, node = make_plugin(CoilDriver, {"dry_run_log": sys.argv[1], "watchdog_s": 1e6})
     for k in range(1, 6):

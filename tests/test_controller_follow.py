@@ -11,9 +11,9 @@ from swarmbus_plugins.controllers.follower import PathFollower, Pid, Shaping, Sl
 from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import FixedPath, circle
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Path, Swarm
-from swarmbus.testing import make_plugin
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Path, Swarm
+from swarmbus.contract.testing import make_plugin
 
 LINE = [(0.0, 0.0), (100.0, 0.0), (200.0, 0.0)]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from swarmbus_plugins.controllers import tuning
 
-from swarmbus.profile import load_profile
+from swarmbus.config.profile import load_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 AB = ROOT / "profiles" / "ab"
@@ -58,7 +58,7 @@ def test_the_tuner_loop_gives_the_errors_the_profile_nodes_give() -> None:
     from swarmbus_plugins.paths.fixed import FixedPath
     from swarmbus_plugins.simulator.node import Simulator
 
-    from swarmbus.testing import make_plugin
+    from swarmbus.contract.testing import make_plugin
 
     prof = load_profile(AB / "circle-sm.toml")
     study = study_from_profile(AB / "circle-base.toml", duration_s=20.0, max_weight=0.25)

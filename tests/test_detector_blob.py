@@ -16,9 +16,9 @@ from swarmbus_plugins.detectors.truth import TruthDetector
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 from swarmbus_plugins.worlds import world_files
 
-from swarmbus.messages import Frame, Swarm, Target, Truth
-from swarmbus.testing import make_plugin
-from swarmbus.world import load_world_toml
+from swarmbus.config.world import load_world_toml
+from swarmbus.contract.messages import Frame, Swarm, Target, Truth
+from swarmbus.contract.testing import make_plugin
 
 WORLD = load_world_toml(world_files()["maze-default"])
 STEP_NS = 100_000_000

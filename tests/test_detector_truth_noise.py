@@ -7,9 +7,9 @@ import math
 import numpy as np
 from swarmbus_plugins.detectors.truth import TruthDetector
 
-from swarmbus.messages import Swarm, Target, Truth
-from swarmbus.registry import registry
-from swarmbus.testing import make_plugin
+from swarmbus.config.registry import registry
+from swarmbus.contract.messages import Swarm, Target, Truth
+from swarmbus.contract.testing import make_plugin
 
 
 def _truth(k: int, lost: bool = False) -> Truth:

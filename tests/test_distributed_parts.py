@@ -3,7 +3,6 @@ presence and ping, the pre-flight refusal, the router, status rows and the laten
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import json
 import subprocess
@@ -14,31 +13,26 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from swarmbus.bus import free_port, hub_settings, node_settings, open_session
+from swarmbus.analysis.latency import latency_chain, summarize
 from swarmbus.cli.status import status_rows
-from swarmbus.doctor import check_connect, check_tls
-from swarmbus.errors import SwarmbusError
-from swarmbus.host import Host
-from swarmbus.latency import latency_chain, summarize
-from swarmbus.presence import AliveEntry, HostPresence, alive, declare_node, ping
-from swarmbus.profile import load_profile
-from swarmbus.recording import McapRecorder
+from swarmbus.config.profile import load_profile
+from swarmbus.config.zenoh import hub_settings, node_settings
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.record.mcap_file import McapRecorder
+from swarmbus.rig.doctor import check_connect, check_tls
+from swarmbus.runtime.bus import free_port, open_session
+from swarmbus.runtime.host import Host
+from swarmbus.runtime.presence import AliveEntry, alive, declare_node, ping
 
 ROOT = Path(__file__).resolve().parent.parent
 SWARMBUS = str(Path(sys.executable).with_name("swarmbus"))
 
 
-def _make_certs_module():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("make_certs", ROOT / "tools" / "make_certs.py")
-    mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
-    spec.loader.exec_module(mod)  # type: ignore[union-attr]
-    return mod
-
-
 @pytest.fixture(scope="module")
 def certs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A lab CA with hosts for loopback, a host for another address, and a stranger from another CA."""
-    mc = _make_certs_module()
+    from swarmbus.rig import certs as mc
+
     out = tmp_path_factory.mktemp("certs")
     ca = mc.make_ca(out)
     mc.make_host_cert(out, ca, "a", ["127.0.0.1"])
@@ -94,7 +88,7 @@ def test_certificates_pass_the_doctor(certs: Path) -> None:
 def test_doctor_names_a_certificate_for_another_address(certs: Path) -> None:
     checks = check_tls(_settings(["tls/127.0.0.1:1"], [], _tls(certs, "far")))
     failed = [c for c in checks if c.failed]
-    assert failed and "peers dial 127.0.0.1" in failed[0].detail and "make_certs.py" in failed[0].fix
+    assert failed and "peers dial 127.0.0.1" in failed[0].detail and "swarmbus certs" in failed[0].fix
 
 
 def test_doctor_names_a_certificate_of_another_ca_and_a_wrong_key(certs: Path) -> None:
@@ -112,7 +106,7 @@ def test_doctor_names_missing_certificate_files(tmp_path: Path) -> None:
 
 
 def test_make_certs_cli_reuses_the_ca(tmp_path: Path) -> None:
-    tool = [sys.executable, str(ROOT / "tools" / "make_certs.py"), str(tmp_path)]
+    tool = [SWARMBUS, "certs", str(tmp_path)]
     subprocess.run([*tool, "--host", "x=127.0.0.1"], check=True, capture_output=True)
     ca = (tmp_path / "ca.pem").read_bytes()
     out = subprocess.run([*tool, "--host", "y=127.0.0.1,y.lab"], check=True, capture_output=True, text=True).stdout
@@ -145,7 +139,7 @@ def test_connect_check_verifies_mutual_tls_against_a_real_hub(certs: Path) -> No
     far["listen"]["endpoints"] = [f"tcp/127.0.0.1:{free_port()}", f"tls/127.0.0.1:{port}"]
     with open_session(far):
         [wrong] = check_connect(_settings([], [f"tls/127.0.0.1:{port}"], _tls(certs, "b")))
-        assert wrong.failed and "mismatch" in wrong.detail and "make_certs.py" in wrong.fix
+        assert wrong.failed and "mismatch" in wrong.detail and "swarmbus certs" in wrong.fix
 
 
 def test_hubs_link_over_mutual_tls_and_refuse_a_stranger(certs: Path) -> None:
@@ -199,12 +193,12 @@ def test_presence_tokens_ping_and_lost_host_log(tmp_path: Path) -> None:
     pa, pb = free_port(), free_port()
     prof = load_profile(_two_host_profile(tmp_path, pa, pb))
     out_a, out_b = io.StringIO(), io.StringIO()
-    host_a = Host(prof, host="a", console=Console(file=out_a, width=300), live=False, record=None)
-    host_b = Host(prof, host="b", console=Console(file=out_b, width=300), live=False, record=None)
+    host_a = Host(prof, host="a", console=Console(file=out_a, width=300), record=None)
+    host_b = Host(prof, host="b", console=Console(file=out_b, width=300), record=None)
     with open_session(host_a.settings) as sa:
-        pres_a = HostPresence(host_a, sa)
+        pres_a = host_a.presence_on(sa)
         with open_session(host_b.settings) as sb:
-            pres_b = HostPresence(host_b, sb)
+            pres_b = host_b.presence_on(sb)
             with open_session(node_settings(f"tcp/127.0.0.1:{pb}")) as node:
                 token = declare_node(node, prof.rig, "b", "controller")
                 deadline = time.monotonic() + 5
@@ -230,7 +224,7 @@ def test_status_rows_name_missing_and_starting_nodes() -> None:
     prof_path = ROOT / "profiles" / "rig" / "two-pc.toml"
     prof = load_profile(prof_path)
     entries = [AliveEntry("lab", "microscope", None), AliveEntry("lab", "microscope", "sim")]
-    from swarmbus.presence import PingResult
+    from swarmbus.runtime.presence import PingResult
 
     pings = {("lab", "microscope"): PingResult("microscope", {"nodes": {"sim": {"plugin": "simulator", "state": "running"},
                                                                         "coil": {"plugin": "coil", "state": "starting"}}},

@@ -14,9 +14,9 @@ import time
 from typing import Any
 
 import pytest
+from support.netns import TwoHostRig, unavailable
 
-from swarmbus.latency import latency_chain, summarize
-from swarmbus.netns import TwoHostRig, unavailable
+from swarmbus.analysis.latency import latency_chain, summarize
 
 WATCHDOG_S = 0.3
 REASON = unavailable()

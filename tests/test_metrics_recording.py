@@ -10,12 +10,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmbus.bus import free_port
-from swarmbus.host import Host
-from swarmbus.messages import Candidates, PlannedPath, Swarm, encode
-from swarmbus.metrics import compute_metrics, eta_pairs, metrics_of, point_polyline_distance, windowed_speed
-from swarmbus.profile import load_profile
-from swarmbus.recording import McapRecorder, read_recording
+from swarmbus.analysis.metrics import (
+    compute_metrics,
+    eta_pairs,
+    metrics_of,
+    point_polyline_distance,
+    windowed_speed,
+)
+from swarmbus.config.profile import load_profile
+from swarmbus.contract.messages import Candidates, PlannedPath, Swarm, encode
+from swarmbus.record.mcap_file import McapRecorder, read_recording
+from swarmbus.runtime.bus import free_port
+from swarmbus.runtime.host import Host
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 
@@ -23,8 +29,7 @@ PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 @pytest.fixture(scope="module")
 def circle_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("circle") / "run.mcap"
-    res = Host(load_profile(PROFILES / "circle-sm.toml"), duration_s=4.0, record=out, port=free_port(),
-               live=False).run()
+    res = Host(load_profile(PROFILES / "circle-sm.toml"), duration_s=4.0, record=out, port=free_port()).run()
     assert res.exit_code == 0, res.reason
     return out
 

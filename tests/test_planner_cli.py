@@ -10,7 +10,7 @@ import typer
 from typer.testing import CliRunner
 
 from swarmbus.cli import plan as plan_cli
-from swarmbus.errors import SwarmbusError
+from swarmbus.contract.errors import SwarmbusError
 
 WORLD = """size_um = [2000, 1200]
 [[walls]]

@@ -7,9 +7,9 @@ import pytest
 from swarmbus_plugins.planners import ORRTStar, RRTStar, VisGraph
 from swarmbus_plugins.planners.geometry import Workspace, path_length
 
-from swarmbus.messages import Candidates, Swarm, Target, Targets
-from swarmbus.testing import make_plugin
-from swarmbus.world import world_from_dict
+from swarmbus.config.world import world_from_dict
+from swarmbus.contract.messages import Candidates, Swarm, Target, Targets
+from swarmbus.contract.testing import make_plugin
 
 WORLD = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [600, 0, 700, 800]},
                                                             {"rect": [1300, 400, 1400, 1200]}]}, "s-maze")

@@ -10,7 +10,7 @@ import pytest
 from swarmbus_plugins.planners.geometry import Workspace
 from swarmbus_plugins.planners.ompl_backend import plan_ompl
 
-from swarmbus.world import world_from_dict
+from swarmbus.config.world import world_from_dict
 
 WORLD = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [600, 0, 700, 800]},
                                                             {"rect": [1300, 400, 1400, 1200]}]}, "s-maze")
@@ -43,7 +43,7 @@ def test_unknown_planner_is_refused(ws: Workspace) -> None:
 
 
 def test_no_reference_leak_warnings_at_exit() -> None:
-    code = ("import numpy as np; from swarmbus.world import world_from_dict; "
+    code = ("import numpy as np; from swarmbus.config.world import world_from_dict; "
             "from swarmbus_plugins.planners.geometry import Workspace; "
             "from swarmbus_plugins.planners.ompl_backend import plan_ompl; "
             "ws = Workspace.from_world(world_from_dict({'size_um': [1000, 1000]}, 'o')); "

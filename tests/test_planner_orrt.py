@@ -32,7 +32,7 @@ from swarmbus_plugins.planners.orrt import (
 )
 from swarmbus_plugins.planners.visgraph import VisibilityGraph
 
-from swarmbus.world import world_from_dict
+from swarmbus.config.world import world_from_dict
 
 # Two walls from opposite sides make an S-shaped corridor.
 MAZE = {"size_um": [2000, 1200], "walls": [{"rect": [600, 0, 700, 800]}, {"rect": [1300, 400, 1400, 1200]}]}

@@ -9,7 +9,7 @@ import pytest
 from swarmbus_plugins.planners.geometry import Workspace, path_length
 from swarmbus_plugins.planners.visgraph import VisibilityGraph
 
-from swarmbus.world import world_from_dict
+from swarmbus.config.world import world_from_dict
 
 
 def around_disk(length: float, radius: float) -> float:

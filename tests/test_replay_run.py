@@ -6,13 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from swarmbus.bus import free_port
-from swarmbus.errors import SwarmbusError
-from swarmbus.host import Host
-from swarmbus.metrics import eta_pairs
-from swarmbus.profile import load_profile
-from swarmbus.recording import read_recording
-from swarmbus.replay import parse_replace, replay_profile
+from swarmbus.analysis.metrics import eta_pairs
+from swarmbus.config.profile import load_profile
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.record.mcap_file import read_recording
+from swarmbus.record.replay_profile import parse_replace, replay_profile
+from swarmbus.runtime.bus import free_port
+from swarmbus.runtime.host import Host
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 
@@ -20,8 +20,7 @@ PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 @pytest.fixture(scope="module")
 def orrt_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("orrt") / "orrt.mcap"
-    res = Host(load_profile(PROFILES / "planner-orrt.toml"), duration_s=2.0, record=out, port=free_port(),
-               live=False).run()
+    res = Host(load_profile(PROFILES / "planner-orrt.toml"), duration_s=2.0, record=out, port=free_port()).run()
     assert res.exit_code == 0, res.reason
     return out
 
@@ -32,7 +31,7 @@ def test_replay_with_a_replaced_planner(orrt_run: Path, tmp_path: Path) -> None:
     profile, duration = replay_profile(orrt_run, reps, speed=0)
     assert profile.nodes["replay"].params["topics"] == ["swarm", "targets", "truth"]
     out = tmp_path / "replay.mcap"
-    res = Host(profile, duration_s=duration, record=out, port=free_port(), live=False).run()
+    res = Host(profile, duration_s=duration, record=out, port=free_port()).run()
     assert res.exit_code == 0, res.reason
     a, b = read_recording(orrt_run), read_recording(out)
     # The replay carries exactly the recorded detections, and no recorded plan.
@@ -50,7 +49,7 @@ def test_wall_clock_replay_at_speed(orrt_run: Path, tmp_path: Path) -> None:
     profile, duration = replay_profile(orrt_run, [], speed=4.0, topics=["swarm", "targets"])
     assert duration == pytest.approx(2.0 / 4 + 1.0, abs=0.2)
     out = tmp_path / "wall.mcap"
-    res = Host(profile, duration_s=duration + 1.0, record=out, port=free_port(), live=False).run()
+    res = Host(profile, duration_s=duration + 1.0, record=out, port=free_port()).run()
     assert res.exit_code == 0, res.reason
     b = read_recording(out)
     n = sum(1 for m in read_recording(orrt_run).messages if m.topic == "swarm")

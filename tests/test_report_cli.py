@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from swarmbus.bus import free_port
-from swarmbus.host import Host
-from swarmbus.messages import Swarm, encode
-from swarmbus.profile import load_profile
-from swarmbus.recording import McapRecorder
+from swarmbus.config.profile import load_profile
+from swarmbus.contract.messages import Swarm, encode
+from swarmbus.record.mcap_file import McapRecorder
+from swarmbus.runtime.bus import free_port
+from swarmbus.runtime.host import Host
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 SWARMBUS = [sys.executable, "-c", "from swarmbus.cli import main; main()"]
@@ -22,8 +22,7 @@ SWARMBUS = [sys.executable, "-c", "from swarmbus.cli import main; main()"]
 @pytest.fixture(scope="module")
 def planner_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("planner") / "orrt.mcap"
-    res = Host(load_profile(PROFILES / "planner-orrt.toml"), duration_s=3.0, record=out, port=free_port(),
-               live=False).run()
+    res = Host(load_profile(PROFILES / "planner-orrt.toml"), duration_s=3.0, record=out, port=free_port()).run()
     assert res.exit_code == 0, res.reason
     return out
 

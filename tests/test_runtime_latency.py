@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.node import take_expected
-from swarmbus.profile import load_profile
-from swarmbus.recording import read_recording
+from swarmbus.config.profile import load_profile
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.record.mcap_file import read_recording
+from swarmbus.runtime.schedule import take_expected
 
 LOOP = """
 rig = "lat"

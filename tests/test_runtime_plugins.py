@@ -8,7 +8,7 @@ from pathlib import Path
 
 from conftest import pip_install, run_cli
 
-from swarmbus.recording import read_recording
+from swarmbus.record.mcap_file import read_recording
 
 BUILTINS = {"simulator": "actuator", "coil": "actuator", "blob": "detector", "truth": "detector",
             "video": "camera", "orrt_star": "planner", "rrt_star": "planner", "ompl": "planner",
@@ -68,7 +68,7 @@ def test_a_misspelled_hook_is_refused(tmp_path: Path):
         packages = ["swarmbus_typo"]
     """))
     (src / "swarmbus_typo" / "__init__.py").write_text(textwrap.dedent("""
-        from swarmbus.hookspecs import hookimpl
+        from swarmbus.contract.hookspecs import hookimpl
 
         @hookimpl
         def register_plugin(register):

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.profile import load_profile
+from swarmbus.config.profile import load_profile
+from swarmbus.contract.errors import SwarmbusError
 
 BASE = """
 rig = "t"

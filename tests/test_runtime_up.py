@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import SWARMBUS, run_cli
 
-from swarmbus.recording import read_recording, recover
+from swarmbus.record.mcap_file import read_recording, recover
 
 PIPELINE = """
 rig = "up"

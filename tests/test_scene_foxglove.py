@@ -6,7 +6,8 @@ import json
 
 from swarmbus_plugins.scene import Scene
 
-from swarmbus.messages import (
+from swarmbus.config.registry import registry
+from swarmbus.contract.messages import (
     Candidates,
     Path,
     PlannedPath,
@@ -17,8 +18,7 @@ from swarmbus.messages import (
     json_schema,
     schema_name,
 )
-from swarmbus.registry import registry
-from swarmbus.testing import make_plugin
+from swarmbus.contract.testing import make_plugin
 
 
 def test_scene_draws_maze_paths_targets_and_swarm_in_millimetres():
@@ -46,7 +46,7 @@ def test_scene_draws_maze_paths_targets_and_swarm_in_millimetres():
 
 
 def test_scene_schema_is_foxglove_scene_update():
-    from swarmbus.foxglove import SceneUpdate
+    from swarmbus.contract.foxglove import SceneUpdate
 
     assert schema_name(SceneUpdate, "scene") == "foxglove.SceneUpdate"
     schema = json_schema(SceneUpdate)

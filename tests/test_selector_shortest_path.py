@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from swarmbus_plugins.selectors import ShortestPath
 
-from swarmbus.messages import Candidates, Path, PlannedPath
-from swarmbus.testing import make_plugin
+from swarmbus.contract.messages import Candidates, Path, PlannedPath
+from swarmbus.contract.testing import make_plugin
 
 
 def planned(tid: int, length: float, success: bool = True) -> PlannedPath:

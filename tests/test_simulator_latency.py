@@ -8,10 +8,10 @@ import pytest
 from swarmbus_plugins.simulator.node import Simulator, command_effect_ns
 from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel
 
-from swarmbus.messages import Command
-from swarmbus.registry import registry
-from swarmbus.testing import make_plugin
-from swarmbus.world import World
+from swarmbus.config.registry import registry
+from swarmbus.config.world import World
+from swarmbus.contract.messages import Command
+from swarmbus.contract.testing import make_plugin
 
 STEP = 100_000_000  # 0.1 s
 QUIET = SwarmModel(noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0)

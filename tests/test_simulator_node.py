@@ -9,10 +9,10 @@ import pytest
 from swarmbus_plugins.simulator.node import Simulator
 from swarmbus_plugins.simulator.render import decode_frame
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Command, Frame, Truth
-from swarmbus.registry import registry
-from swarmbus.testing import make_plugin
+from swarmbus.config.registry import registry
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Command, Frame, Truth
+from swarmbus.contract.testing import make_plugin
 
 STEP = 100_000_000  # the sim clock's default step, 0.1 s
 

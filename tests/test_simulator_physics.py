@@ -22,8 +22,8 @@ from swarmbus_plugins.simulator.physics import (
     track,
 )
 
-from swarmbus.registry import registry
-from swarmbus.world import World, rect
+from swarmbus.config.registry import registry
+from swarmbus.config.world import World, rect
 
 PX = 2.0  # physics raster scale of the default Setup
 commands = st.lists(st.tuples(st.floats(-math.pi, math.pi), st.floats(-1.6, 1.6), st.booleans(),

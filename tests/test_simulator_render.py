@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, decode_frame, encode_frame, render_frame
 
-from swarmbus.messages import Swarm, Target
-from swarmbus.registry import registry
-from swarmbus.world import World, rect
+from swarmbus.config.registry import registry
+from swarmbus.config.world import World, rect
+from swarmbus.contract.messages import Swarm, Target
 
 
 def _swarm(x: float, y: float, heading: float = 0.0) -> Swarm:

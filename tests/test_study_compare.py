@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.study import (
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.study.runner import (
     compare_variants,
     median_ci,
     paired_test,
@@ -95,7 +95,7 @@ def test_parse_vary() -> None:
 
 
 def test_paired_test_treats_floating_point_noise_as_ties():
-    from swarmbus.study import paired_test
+    from swarmbus.study.runner import paired_test
 
     same = paired_test({s: 3141.0 for s in range(20)}, {s: 3141.0 + 4.5e-13 * (s % 2) for s in range(20)})
     assert same.p == 1.0 and same.median_diff == 0.0

@@ -11,9 +11,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.registry import registry
-from swarmbus.world import World, load_world_image, load_world_toml, rect, resolve_world, world_from_dict
+from swarmbus.config.registry import registry
+from swarmbus.config.world import World, load_world_image, load_world_toml, rect, world_from_dict
+from swarmbus.config.world_source import resolve_world
+from swarmbus.contract.errors import SwarmbusError
 
 BUILTIN = ["maze-default", "maze-easy", "maze-hard", "open"]
 

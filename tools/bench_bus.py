@@ -17,7 +17,8 @@ import subprocess
 import sys
 import time
 
-from swarmbus.bus import Bus, free_port, hub_settings, node_settings, open_session
+from swarmbus.config.zenoh import hub_settings, node_settings
+from swarmbus.runtime.bus import Bus, free_port, open_session
 
 RIG = "bench"
 

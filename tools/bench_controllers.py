@@ -16,8 +16,8 @@ import numpy as np
 from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import circle
 
-from swarmbus.messages import Path, Swarm
-from swarmbus.testing import make_plugin
+from swarmbus.contract.messages import Path, Swarm
+from swarmbus.contract.testing import make_plugin
 
 
 def bench(cls: type, n_commands: int, n_points: int) -> tuple[float, float]:

@@ -33,9 +33,9 @@ from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 from swarmbus_plugins.worlds import world_files
 
-from swarmbus.messages import Frame, Swarm, Target
-from swarmbus.testing import make_plugin
-from swarmbus.world import load_world_toml
+from swarmbus.config.world import load_world_toml
+from swarmbus.contract.messages import Frame, Swarm, Target
+from swarmbus.contract.testing import make_plugin
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
     sudo .venv/bin/python tools/bench_distributed.py [--cuts 4] [--json out.json]
 
-Runs the rig of :class:`swarmbus.netns.TwoHostRig` (simulator, blob detector and coil on host microscope;
+Runs the rig of ``TwoHostRig`` of tests/support/netns.py (simulator, blob detector and coil on host microscope;
 ORRT*, shortest-path selection and SM control on host planner; mutual TLS over a veth cable), pulls the
 cable ``--cuts`` times while the swarm is driven (the last outage outlasts the link lease, so the sessions
 must reconnect), and reads the microscope's recording afterwards. Latency is taken over the closed-loop
@@ -22,9 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from swarmbus.latency import latency_chain, summarize
-from swarmbus.netns import TwoHostRig, unavailable
-from swarmbus.recording import Recording, read_recording
+from swarmbus.analysis.latency import latency_chain, summarize
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from support.netns import TwoHostRig, unavailable  # noqa: E402
+
+from swarmbus.record.mcap_file import Recording, read_recording
 
 TARGETS = ((850, 1000), (1500, 1600), (600, 1700), (1600, 500))
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Recorder throughput with zero loss: a sender floods the bus, the real recorder node writes MCAP.
 
-The recorder runs as the runtime runs it (``python -m swarmbus.node``, raw mode, plugin ``mcap``); the sender
+The recorder runs as the runtime runs it (``python -m swarmbus.runtime.node``, raw mode, plugin ``mcap``); the sender
 publishes Swarm messages (about 200 bytes of JSON) as fast as the bus accepts them. The figure is messages
 in the file divided by the span of their receipt times, and the file must hold every message sent.
 Target: >= 20,000 messages/s.
@@ -17,9 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from swarmbus.bus import Bus, free_port, hub_settings, node_settings, open_session, sys_key
-from swarmbus.messages import Swarm, encode
-from swarmbus.recording import read_recording
+from swarmbus.config.zenoh import hub_settings, node_settings
+from swarmbus.contract.messages import Swarm, encode
+from swarmbus.record.mcap_file import read_recording
+from swarmbus.runtime.bus import Bus, free_port, open_session, sys_key
 
 RIG = "bench"
 
@@ -53,7 +54,7 @@ def main() -> None:
         bus.subscribe(sys_key(RIG, "ready"), lambda s: ready.append(1))
         spec = {"name": "recorder", "plugin": "mcap", "params": {"path": str(path)}, "rate_hz": 0.0, "rig": RIG,
                 "seed": 0, "clock": {"mode": "wall"}, "hub": f"tcp/127.0.0.1:{port}", "raw": True}
-        rec = subprocess.Popen([sys.executable, "-m", "swarmbus.node"], stdin=subprocess.PIPE)
+        rec = subprocess.Popen([sys.executable, "-m", "swarmbus.runtime.node"], stdin=subprocess.PIPE)
         assert rec.stdin is not None
         rec.stdin.write(json.dumps(spec).encode())
         rec.stdin.close()

@@ -18,8 +18,8 @@ import time
 from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
-from swarmbus.messages import Frame, Swarm, Target, encode
-from swarmbus.registry import registry
+from swarmbus.config.registry import registry
+from swarmbus.contract.messages import Frame, Swarm, Target, encode
 
 
 def rate(fn, seconds: float) -> tuple[float, int]:

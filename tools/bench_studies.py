@@ -35,7 +35,7 @@ def main() -> None:
     shutil.rmtree(args.out, ignore_errors=True)
     args.out.mkdir(parents=True)
     run = args.out / "fig8-sm.mcap"
-    from swarmbus.bus import free_port
+    from swarmbus.runtime.bus import free_port
 
     t_run = timed([*SWARMBUS, "up", str(ROOT / "profiles/ab/fig8-sm.toml"), "--duration", "240", "--record", str(run),
                    "--port", str(free_port())])

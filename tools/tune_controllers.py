@@ -31,9 +31,10 @@ from swarmbus_plugins.detectors.truth import TruthDetector
 from swarmbus_plugins.paths.fixed import FixedPath, build_points, path_length
 from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.profile import build_params, load_raw
-from swarmbus.world import resolve_world
+from swarmbus.config.profile import load_raw
+from swarmbus.config.world_source import resolve_world
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BASE = ROOT / "profiles" / "ab" / "circle-base.toml"

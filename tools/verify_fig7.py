@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmbus.metrics import point_polyline_distance
-from swarmbus.recording import read_recording
+from swarmbus.analysis.metrics import point_polyline_distance
+from swarmbus.record.mcap_file import read_recording
 
 
 def errors_of(mcap: Path) -> np.ndarray:

@@ -10,9 +10,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Frame
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Frame
+from swarmbus.contract.plugin import Plugin, param
 
 
 @dataclass

@@ -6,8 +6,8 @@ from collections.abc import Callable
 
 from swarmbus_plugins.coil.driver import CoilDriver
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.plugin import Plugin
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.plugin import Plugin
 
 
 @hookimpl

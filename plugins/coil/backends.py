@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from swarmbus.errors import SwarmbusError
+from swarmbus.contract.errors import SwarmbusError
 
 BACKENDS = ("dry-run", "nidaq", "serial")
 

@@ -11,9 +11,9 @@ from swarmbus_plugins.coil.failsafe import Failsafe
 from swarmbus_plugins.coil.field import CONVENTIONS, currents_for_field, field_vector, limit_currents
 from swarmbus_plugins.coil.safety import Safety
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Coil, Command, Swarm
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Coil, Command, Swarm
+from swarmbus.contract.plugin import Plugin, param
 
 
 @dataclass

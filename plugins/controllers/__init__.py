@@ -1,6 +1,6 @@
 """The motion controllers: the paper's sliding-mode controller ``sm`` and the PID baseline ``pid``."""
 
-from swarmbus.hookspecs import hookimpl
+from swarmbus.contract.hookspecs import hookimpl
 
 
 @hookimpl

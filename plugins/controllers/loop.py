@@ -22,7 +22,7 @@ from swarmbus_plugins.detectors.truth import DetectionNoise
 from swarmbus_plugins.simulator.node import command_effect_ns
 from swarmbus_plugins.simulator.physics import FIELD_OFF, Drive, Setup, Simulation, SwarmModel
 
-from swarmbus.world import World
+from swarmbus.config.world import World
 
 
 @dataclass(frozen=True)

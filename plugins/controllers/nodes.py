@@ -10,8 +10,8 @@ import numpy as np
 from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import Law, PathFollower, Pid, Shaping, SlidingMode
 
-from swarmbus.messages import Command, Path, Swarm
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.messages import Command, Path, Swarm
+from swarmbus.contract.plugin import Plugin, param
 
 _READING = """
     Reading of the paper (Section II-C), where it is ambiguous:
@@ -177,7 +177,7 @@ class PIDController(_Controller):
 
 def law_of(plugin: str, params: dict[str, Any]) -> tuple[Law, Shaping, float]:
     """The law, shaping and derivative filter a ``sm`` or ``pid`` node builds from a params table."""
-    from swarmbus.profile import build_params
+    from swarmbus.contract.params import build_params
 
     cls = {"sm": SMController, "pid": PIDController}[plugin]
     p = build_params(cls, params, where=f"{plugin}.params")

@@ -7,8 +7,8 @@ from collections.abc import Callable
 from swarmbus_plugins.detectors.blob import BlobDetector
 from swarmbus_plugins.detectors.truth import TruthDetector
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.plugin import Plugin
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.plugin import Plugin
 
 
 @hookimpl

@@ -21,9 +21,9 @@ from swarmbus_plugins.detectors.vision import (
     ratio_image,
 )
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Frame, Swarm, Target, Targets
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Frame, Swarm, Target, Targets
+from swarmbus.contract.plugin import Plugin, param
 
 
 @dataclass

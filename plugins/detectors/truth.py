@@ -9,8 +9,8 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from swarmbus.messages import Swarm, Target, Targets, Truth
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.messages import Swarm, Target, Targets, Truth
+from swarmbus.contract.plugin import Plugin, param
 
 #: Mixed into the node's seed so the detection noise is a stream of its own (not the simulator's).
 NOISE_STREAM = 0x7A17

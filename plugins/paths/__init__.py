@@ -1,6 +1,6 @@
 """Preset paths: the ``fixed_path`` planner that publishes a circle, a square or given points."""
 
-from swarmbus.hookspecs import hookimpl
+from swarmbus.contract.hookspecs import hookimpl
 
 
 @hookimpl

@@ -8,9 +8,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.messages import Path
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.messages import Path
+from swarmbus.contract.plugin import Plugin, param
 
 
 def circle(centre_um: tuple[float, float], radius_um: float, n_points: int, start_rad: float = 0.0,

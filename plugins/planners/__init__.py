@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.plugin import Plugin
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.plugin import Plugin
 
 from .plugins import PLANNER_PLUGINS, OMPLPlanner, ORRTStar, RRTStar, VisGraph
 

@@ -14,8 +14,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from swarmbus.messages import Candidates, PlannedPath, Swarm, Targets
-from swarmbus.plugin import Plugin
+from swarmbus.contract.messages import Candidates, PlannedPath, Swarm, Targets
+from swarmbus.contract.planning import PlanResult
+from swarmbus.contract.plugin import Plugin
 
 from .geometry import Workspace, path_length
 from .orrt import collision_buffer_layer
@@ -55,6 +56,19 @@ class PlanOutcome:
         """The fields ``swarmbus plan --json`` prints."""
         return {"success": self.success, "path": [[float(x), float(y)] for x, y in self.points],
                 "length_um": self.length_um, "time_s": self.time_s, "min_clearance_um": self.min_clearance_um}
+
+
+_WORKSPACES: dict[int, tuple[Any, Workspace]] = {}
+
+
+def workspace_of(world: Any) -> Workspace:
+    """The planning workspace of a world, built once per world object (a few are kept)."""
+    hit = _WORKSPACES.get(id(world))
+    if hit is None or hit[0] is not world:
+        if len(_WORKSPACES) > 8:
+            _WORKSPACES.clear()
+        hit = _WORKSPACES[id(world)] = (world, Workspace.from_world(world))
+    return hit[1]
 
 
 def query_seed(*parts: int) -> int:
@@ -116,6 +130,27 @@ class PlannerPlugin(Plugin):
         return PlanOutcome(pts, sol.success, path_length(pts) if sol.success else 0.0, elapsed,
                            ws.path_clearance(pts) if sol.success else 0.0, sigma, sol.tree_size, sol.iterations,
                            sol.simplify_time_s, sol.stages, sol.warm)
+
+    @classmethod
+    def plan_once(cls, params: Any, world: Any, start_um: Any, goal_um: Any, swarm_length_um: float,
+                  seed: int = 0) -> PlanResult:
+        """The contract's single query (:mod:`swarmbus.contract.planning`), with the reason of a failure."""
+        ws = workspace_of(world)
+        out = cls.plan_query(params, ws, start_um, goal_um, swarm_length_um, seed)
+        reason = ""
+        if not out.success:
+            sigma = out.sigma_um
+            if ws.snap(np.asarray(start_um, float), sigma) is None:
+                reason = (f"the start {tuple(start_um)} um lies in a wall, outside the world or where no point "
+                          f"{sigma:.0f} um from every wall (the buffer) can be reached")
+            elif ws.snap(np.asarray(goal_um, float), sigma) is None:
+                reason = (f"the goal {tuple(goal_um)} um lies in a wall, outside the world or where no point "
+                          f"{sigma:.0f} um from every wall (the buffer) can be reached")
+            else:
+                reason = (f"{cls.name} found no path that keeps {sigma:.0f} um from every wall within its budget: "
+                          f"the goal may be walled off, or the budget too small")
+        return PlanResult([(float(x), float(y)) for x, y in out.points], out.success, out.length_um, out.time_s,
+                          out.min_clearance_um, out.sigma_um, out.tree_size, reason)
 
     def start(self) -> None:
         self._swarm: Swarm | None = None

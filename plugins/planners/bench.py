@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmbus.profile import build_params
+from swarmbus.contract.params import build_params
 
 from .base import PlannerPlugin, query_seed
 from .geometry import TOL_UM, Workspace, path_length
@@ -84,7 +84,7 @@ def default_configs(budgets_s: Sequence[float], c_h: float, K_values: Sequence[i
 
 def load_world(spec: str) -> Any:
     """A world from a TOML file path or a registered world name."""
-    from swarmbus.world import resolve_world
+    from swarmbus.config.world_source import resolve_world
 
     key = "file" if spec.endswith(".toml") or Path(spec).exists() else "name"
     return resolve_world({key: spec}, Path.cwd(), where=f"world {spec!r}")
@@ -223,8 +223,8 @@ def bench_moving(worlds: Sequence[str] = ("maze-default", "maze-easy", "maze-har
     query's start; every cycle the node plans to each target, then the swarm moves 10-40 um along the
     shortest candidate and every target 10-40 um in a random direction. Records each plan's wall time and
     whether it was warm (from the previous path) or cold, and its ratio to the exact optimum."""
-    from swarmbus.messages import Swarm, Target, Targets
-    from swarmbus.testing import make_plugin
+    from swarmbus.contract.messages import Swarm, Target, Targets
+    from swarmbus.contract.testing import make_plugin
 
     params = {"c_h": 1.75} | dict(params or {})
     sigma = params["c_h"] * swarm_length_um / 2

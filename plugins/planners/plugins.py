@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmbus.plugin import param
+from swarmbus.contract.plugin import param
 
 from .base import PlannerPlugin, Solution
 from .geometry import Workspace, path_length

@@ -7,9 +7,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.plugin import Plugin, param
-from swarmbus.recording import COMPRESSIONS, McapRecorder
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.plugin import Plugin, param
+from swarmbus.record.mcap_file import COMPRESSIONS, McapRecorder
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""The ``replay`` node: publishes a recording's messages at their stamps (see :mod:`swarmbus.replay`)."""
+"""The ``replay`` node: publishes a recording's messages at their stamps (see :mod:`swarmbus.record.replay_profile`)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ from typing import Any, ClassVar
 
 import msgspec
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.messages import TOPICS, Time
-from swarmbus.plugin import Plugin, param
-from swarmbus.recording import read_recording
-from swarmbus.registry import registry
-from swarmbus.replay import CLOCK_TOPIC
+from swarmbus.config.registry import registry
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.messages import TOPICS, Time
+from swarmbus.contract.plugin import Plugin, param
+from swarmbus.record.mcap_file import read_recording
+from swarmbus.record.replay_profile import CLOCK_TOPIC
 
 
 @dataclass

@@ -13,7 +13,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from swarmbus.foxglove import (
+from swarmbus.contract.foxglove import (
     ArrowPrimitive,
     Color,
     CubePrimitive,
@@ -27,9 +27,9 @@ from swarmbus.foxglove import (
     TextPrimitive,
     Vector3,
 )
-from swarmbus.hookspecs import hookimpl
-from swarmbus.messages import Candidates, Path, Swarm, Targets, Time
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.messages import Candidates, Path, Swarm, Targets, Time
+from swarmbus.contract.plugin import Plugin, param
 
 FRAME = "maze_mm"
 GREY = Color(0.45, 0.45, 0.45)

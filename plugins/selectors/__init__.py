@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.plugin import Plugin
+from swarmbus.contract.hookspecs import hookimpl
+from swarmbus.contract.plugin import Plugin
 
 from .shortest_path import ShortestPath, select_shortest
 

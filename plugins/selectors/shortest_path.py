@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from swarmbus.messages import Candidates, Path, PlannedPath
-from swarmbus.plugin import Plugin
+from swarmbus.contract.messages import Candidates, Path, PlannedPath
+from swarmbus.contract.plugin import Plugin
 
 
 def select_shortest(paths: list[PlannedPath]) -> tuple[PlannedPath | None, list[int]]:

@@ -17,8 +17,8 @@ from swarmbus_plugins.simulator.physics import (
 )
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
-from swarmbus.messages import Command, Frame, Swarm, Target, Truth
-from swarmbus.plugin import Plugin, param
+from swarmbus.contract.messages import Command, Frame, Swarm, Target, Truth
+from swarmbus.contract.plugin import Plugin, param
 
 
 @dataclass

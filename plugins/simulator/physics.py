@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from swarmbus.world import World
+from swarmbus.config.world import World
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from swarmbus.world import World
+from swarmbus.config.world import World
 
 BACKGROUND = 230
 WALL = 70

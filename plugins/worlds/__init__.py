@@ -12,8 +12,8 @@ import functools
 from collections.abc import Callable
 from pathlib import Path
 
-from swarmbus.hookspecs import hookimpl
-from swarmbus.world import World, builtin_world
+from swarmbus.config.world import World, builtin_world
+from swarmbus.contract.hookspecs import hookimpl
 
 WORLD_DIR = Path(__file__).parent
 

@@ -16,7 +16,7 @@ import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.markup import escape  # noqa: E402
 
-from swarmbus.errors import SwarmbusError  # noqa: E402
+from swarmbus.contract.errors import SwarmbusError  # noqa: E402
 
 app = typer.Typer(name="swarmbus", no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Automatic navigation of magnetic microrobot swarms: plugins over Zenoh, runs in MCAP.")

@@ -9,8 +9,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.doctor import DEFAULT_WAIT_S, Check, run_doctor
-from swarmbus.profile import load_profile
+from swarmbus.config.profile import load_profile
+from swarmbus.rig.doctor import DEFAULT_WAIT_S, Check, run_doctor
 
 MARK = {"ok": "[green]ok[/green]", "warn": "[yellow]warn[/yellow]", "fail": "[bold red]FAIL[/bold red]"}
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from swarmbus.errors import SwarmbusError
+from swarmbus.contract.errors import SwarmbusError
 
 
 def log_dir_of(run: Path) -> Path:

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import tomllib
-from pathlib import Path
 from typing import Any
 
 import typer
 
-from swarmbus.errors import SwarmbusError
+from swarmbus.config.world_source import open_world
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.params import build_params
+from swarmbus.contract.planning import query_planner
 
 
 def parse_point(text: str, option: str) -> tuple[float, float]:
@@ -35,50 +37,28 @@ def parse_param_values(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def load_world(spec: str) -> Any:
-    """A world from a TOML file path or a registered world name."""
-    from swarmbus.registry import registry, unknown_name_message
-    from swarmbus.world import load_world_toml
-
-    path = Path(spec)
-    if path.suffix == ".toml" or path.exists():
-        return load_world_toml(path)
-    worlds = registry().worlds
-    if spec not in worlds:
-        raise SwarmbusError(f"--world {spec!r}: not a TOML file, and " + unknown_name_message("world", spec,
-                                                                                           sorted(worlds)))
-    return worlds[spec]()
-
-
 def planner_class(name: str) -> type:
     """The registered planner plugin called ``name``."""
-    from swarmbus.registry import registry, unknown_name_message
+    from swarmbus.config.registry import registry, unknown_name_message
 
     planners = {n: p.cls for n, p in registry().plugins.items() if p.kind == "planner"}
     if name not in planners:
         raise SwarmbusError(f"--planner: {unknown_name_message('planner', name, sorted(planners))}")
     cls = planners[name]
-    if not hasattr(cls, "plan_query"):
+    if query_planner(cls) is None:
         raise SwarmbusError(f"--planner {name!r}: this planner plugin offers no single-query interface "
-                            f"(plan_query); it only runs as a node.")
+                            f"(plan_once, see swarmbus.contract.planning); it only runs as a node.")
     return cls
 
 
 def run_plan(world: str, start: str, goal: str, planner: str, swarm_length_um: float, params: list[str],
              seed: int) -> dict[str, Any]:
-    """Plan once and return the JSON fields (also used by tests and scripts)."""
-    from swarmbus_plugins.planners.geometry import Workspace
-
-    from swarmbus.profile import build_params
-
+    """Plan once through the planner's single-query interface and return the JSON fields."""
     cls = planner_class(planner)
     values = build_params(cls, parse_param_values(params), where=f"--planner {planner}: parameter 'params")
-    w = load_world(world)
-    out = cls.plan_query(values, Workspace.from_world(w), parse_point(start, "--start"),
-                         parse_point(goal, "--goal"), swarm_length_um, seed)
-    result = out.to_json()
-    result.update(planner=planner, sigma_h_um=out.sigma_um, tree_size=out.tree_size)
-    return result
+    out = cls.plan_once(values, open_world(world), parse_point(start, "--start"), parse_point(goal, "--goal"),
+                        swarm_length_um, seed)
+    return {**out.to_json(), "planner": planner}
 
 
 def register(app: typer.Typer) -> None:

@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmbus.registry import registry
+from swarmbus.config.registry import registry
 
 
 def plugins(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),

@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmbus.recording import read_recording, recover
+from swarmbus.record.mcap_file import read_recording, recover
 
 record_app = typer.Typer(help="Work with MCAP recordings.", no_args_is_help=True)
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from swarmbus.host import Host
-from swarmbus.replay import parse_replace, replay_profile
+from swarmbus.record.replay_profile import parse_replace, replay_profile
+from swarmbus.runtime.host import Host
 
 console = Console(stderr=True)
 
@@ -25,6 +25,7 @@ def replay(run: Path = typer.Argument(..., help="The recording to replay."),
            port: int = typer.Option(None, "--port", help="Loopback port of the hub (default 7447)."),
            debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
     """Publish a recording's messages at their stamps; with --replace, recorded inputs drive other nodes."""
+    from swarmbus.cli.live import monitor_for
     from swarmbus.cli.run import print_summary
 
     reps = [parse_replace(r) for r in replace]
@@ -35,6 +36,7 @@ def replay(run: Path = typer.Argument(..., help="The recording to replay."),
     for r in reps:
         console.print(f"node {r.node!r} replaced by {r.origin} (plugin {r.table['plugin']})")
     result = Host(profile, duration_s=duration, record=record, debug=debug, console=console, port=port,
+                  monitor=monitor_for(console),
                   extra_metadata={"replay_of": str(run), "replaced": ",".join(r.node for r in reps)}).run()
     print_summary(result)
     raise typer.Exit(result.exit_code)

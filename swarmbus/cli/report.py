@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.metrics import RunMetrics, metrics_of
+from swarmbus.analysis.metrics import RunMetrics, metrics_of
 
 
 def metrics_table(metrics: RunMetrics, title: str = "") -> Table:
@@ -38,7 +38,7 @@ def format_value(value: float | None) -> str:
 
 def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:  # type: ignore[no-untyped-def]
     """The run's trajectory, distance-error and speed figures into ``out``."""
-    from swarmbus import figures
+    from swarmbus.analysis import figures
 
     made = [figures.trajectory_figure(rec, metrics, out / f"{stem}-trajectory.png", title=stem)]
     made.append(figures.series_figure([metrics], "error_um", out / f"{stem}-error.png", "distance error (um)",

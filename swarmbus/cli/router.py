@@ -9,9 +9,9 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from swarmbus.bus import DEFAULT_HUB_PORT, check_port_free, hub_settings, open_session
-from swarmbus.profile import load_profile
-from swarmbus.tls import resolve_tls_paths
+from swarmbus.config.profile import load_profile
+from swarmbus.config.zenoh import DEFAULT_HUB_PORT, host_hub_settings, hub_settings
+from swarmbus.runtime.bus import check_port_free, open_session
 
 
 def router(listen: list[str] = typer.Option(None, "--listen", help="Endpoint to listen on (repeatable); default "
@@ -21,13 +21,7 @@ def router(listen: list[str] = typer.Option(None, "--listen", help="Endpoint to 
            host: str = typer.Option(None, "--host", help="With --profile: also merge [hosts.NAME.zenoh]."),
            duration: float = typer.Option(None, "--duration", help="Stop after S seconds (default: until Ctrl-C).")) -> None:
     """Run a Zenoh session in router mode until Ctrl-C; no multicast scouting, so hosts connect by endpoint."""
-    zenoh_table, host_table, base = {}, {}, Path.cwd()
-    if profile is not None:
-        prof = load_profile(profile)
-        zenoh_table = prof.data.get("zenoh", {})
-        host_table = prof.data.get("hosts", {}).get(host or "", {}).get("zenoh", {})
-        base = prof.base_dir
-    settings = resolve_tls_paths(hub_settings(zenoh_table, host_table), base)
+    settings = host_hub_settings(load_profile(profile), host) if profile is not None else hub_settings({})
     if listen:
         settings["listen"] = {**settings.get("listen", {}), "endpoints": list(listen)}
     if connect:

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.host import Host, RunResult
-from swarmbus.profile import load_profile
+from swarmbus.config.profile import load_profile
+from swarmbus.runtime.host import Host, RunResult
 
 console = Console(stderr=True)
 
@@ -23,10 +25,17 @@ def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
        debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
     """Run the nodes of a profile, each in its own process, until the duration is over or Ctrl-C."""
     from swarmbus.cli import STARTED, state
+    from swarmbus.cli.live import monitor_for
+    from swarmbus.rig.doctor import preflight
 
     prof = load_profile(profile)
+
+    def before_nodes(settings: dict[str, Any], session: Any, should_stop: Callable[[], bool]) -> None:
+        preflight(prof, host, settings, session, console.print, should_stop)
+
     result = Host(prof, host=host, duration_s=duration, record=record, debug=debug or state["debug"],
-                  console=console, port=port, started_at=STARTED).run()
+                  console=console, port=port, started_at=STARTED, monitor=monitor_for(console),
+                  before_nodes=before_nodes).run()
     print_summary(result)
     raise typer.Exit(result.exit_code)
 
@@ -55,8 +64,8 @@ def print_summary(result: RunResult) -> None:
 
 def run_outcome(path: Path) -> str:
     """One line of what the run achieved: targets tracked, distance error, collisions (when recorded)."""
-    from swarmbus.metrics import compute_metrics
-    from swarmbus.recording import read_recording
+    from swarmbus.analysis.metrics import compute_metrics
+    from swarmbus.record.mcap_file import read_recording
 
     m = compute_metrics(read_recording(path, topics={"truth", "path", "swarm", "targets"})).metrics
     parts = []

@@ -17,11 +17,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.bus import DEFAULT_HUB_PORT, local_endpoint, open_session
-from swarmbus.doctor import host_settings
-from swarmbus.errors import SwarmbusError
-from swarmbus.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
-from swarmbus.profile import Profile, load_profile
+from swarmbus.config.profile import Profile, load_profile
+from swarmbus.config.zenoh import DEFAULT_HUB_PORT, client_settings, host_hub_settings, local_endpoint
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.runtime.bus import open_session
+from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
 
 
 @dataclass
@@ -75,13 +75,9 @@ WAITING = ("starting", "restarting")
 
 
 def _session_settings(profile: Profile | None, host: str | None, connect: str | None) -> dict[str, Any]:
-    settings: dict[str, Any] = {"mode": "client", "scouting": {"multicast": {"enabled": False}}}
-    hub = host_settings(profile, host) if profile is not None else {}
+    hub = host_hub_settings(profile, host) if profile is not None else {}
     endpoint = connect or (local_endpoint(hub) if hub else f"tcp/127.0.0.1:{DEFAULT_HUB_PORT}")
-    settings["connect"] = {"endpoints": [endpoint]}
-    if "transport" in hub:  # TLS certificates of this host, to reach a remote hub over tls/
-        settings["transport"] = {"link": {"tls": hub["transport"].get("link", {}).get("tls", {})}}
-    return settings
+    return client_settings(endpoint, hub)
 
 
 def status(profile: Path = typer.Argument(None, help="The rig's profile: names the nodes that should be alive."),
@@ -123,7 +119,7 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
                       f"round trip {p.rtt_s * 1e3:.2f} ms, swarmbus {p.info.get('swarmbus', '?')}")
     missing = [r for r in rows if r.state not in (*WAITING, "running", "alive")]
     if prof is not None:
-        for name in sorted(set(prof.data.get("hosts", {})) - {h for _, h in hosts}):
+        for name in sorted(set(prof.hosts) - {h for _, h in hosts}):
             if prof.nodes_on(name):
                 console.print(f"[bold red]host {name} is not on the bus[/bold red]: start `swarmbus up {profile} "
                               f"--host {name}` there, or run `swarmbus doctor {profile} --host {name}` on it.")

@@ -20,8 +20,8 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.study import (
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.study.runner import (
     HEADLINE,
     StudyResult,
     SummaryRow,

@@ -11,29 +11,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmbus.errors import SwarmbusError
-from swarmbus.world import World, load_world_image, load_world_toml
-
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-
-
-def open_world(spec: str, image_um_per_px: float | None = None, walls: str = "dark") -> World:
-    """A world from a registered name, a TOML file or a maze image (which needs its scale)."""
-    from swarmbus.registry import registry, unknown_name_message
-
-    path = Path(spec)
-    if path.suffix.lower() == ".toml":
-        return load_world_toml(path)
-    if path.suffix.lower() in IMAGE_SUFFIXES:
-        if image_um_per_px is None:
-            raise SwarmbusError(f"{path}: an image world needs its scale; pass --image-um-per-px "
-                                f"(micrometres per pixel of the image).")
-        return load_world_image(path, image_um_per_px, walls)
-    worlds = registry().worlds
-    if spec not in worlds:
-        raise SwarmbusError(unknown_name_message("world", spec, sorted(worlds))
-                            + " A file ends in .toml or an image suffix (.png, .jpg, ...).")
-    return worlds[spec]()
+from swarmbus.config.world import World
+from swarmbus.config.world_source import open_world
+from swarmbus.contract.errors import SwarmbusError
 
 
 def draw_world(world: World, um_per_px: float = 5.0, clearance: bool = False, buffer_um: float = 0.0,
@@ -82,7 +62,7 @@ def register(app: typer.Typer) -> None:
     @world_app.command("list")
     def list_worlds() -> None:
         """List the registered worlds with their size, wall count and start."""
-        from swarmbus.registry import registry
+        from swarmbus.config.registry import registry
 
         table = Table("world", "size (um)", "walls", "start (um)", "widest free disc (um)")
         for name, factory in sorted(registry().worlds.items()):

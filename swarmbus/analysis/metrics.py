@@ -1,0 +1,434 @@
+"""Metrics of a run, computed from its recorded messages alone.
+
+Each group of metrics names the topics it needs; a recording without one of them gets a problem that names
+the missing topic, and every other group is still computed. Definitions:
+
+- **distance error**: at every position sample of the swarm (``truth`` where recorded, the detected ``swarm``
+  otherwise, lost detections skipped), the distance to the polyline of the latest ``path`` stamped at or
+  before it; samples before the first path or while no path is selected (``target_id`` -1 or no points) are
+  left out. Mean, RMS, median, 95th percentile and maximum.
+- **trajectory length**: the summed segment lengths of the same position samples.
+- **planned paths**: every successful path of ``candidates`` (count, mean, first) and of ``path``.
+- **eta**: l_B / l_A over plans made for the same situation (:func:`eta_pairs`): the same stamp and target,
+  and the swarm and target positions the planners saw agree within a tolerance. Within one recording, plans
+  by two planners at one stamp; across two recordings (two profiles run with one seed, or a run and its
+  replay), plans at the same stamp from matching inputs.
+- **targets**: the time each target turned inactive in ``truth`` (``targets`` when no truth was recorded),
+  and the time until all were.
+- **collisions**: the last ``truth.collisions`` (wall contacts so far).
+- **planner**: achieved rate (candidates messages per second of the run's clock) and the planning time per
+  path (``plan_time_s``, wall seconds).
+- **speed**: |displacement| over a sliding window of ``speed_window_s``, so position noise does not swamp it.
+- **latency**: for every ``command``, the time since the freshest ``frame`` it descends from through the
+  messages' ``parents`` ids, per hop and end to end; from ``wall_ns`` (wall-clock runs) or, where that is 0,
+  from the recorder's receipt times (labelled so).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarmbus.record.mcap_file import Recording, read_recording
+
+#: Topics any metric reads; reading only these keeps reports of long runs fast.
+METRIC_TOPICS = {"truth", "swarm", "targets", "candidates", "path", "command", "frame"}
+
+
+@dataclass
+class Metric:
+    """One reported figure: a key for CSV files, a label for tables, its value (None when unavailable)."""
+
+    key: str
+    label: str
+    value: float | None
+    unit: str = ""
+    group: str = ""
+
+
+@dataclass
+class RunMetrics:
+    """Every metric of one recording, the problems that prevented some, and time series for figures."""
+
+    metrics: dict[str, Metric] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+    series: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    plans: list[dict[str, Any]] = field(default_factory=list)
+    truncated: bool = False
+
+    def add(self, key: str, label: str, value: float | None, unit: str = "", group: str = "") -> None:
+        self.metrics[key] = Metric(key, label, None if value is None else float(value), unit, group)
+
+    def flat(self) -> dict[str, float | None]:
+        """Metric key to value, for CSV rows and statistics."""
+        return {k: m.value for k, m in self.metrics.items()}
+
+
+class MissingTopic(Exception):
+    """A metric group needs a topic the recording does not hold."""
+
+
+# --- pure geometry ---------------------------------------------------------------------------------------
+def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance of each point (N x 2) to a polyline (M x 2; one vertex = a point), in the points' unit."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    poly = np.atleast_2d(np.asarray(polyline, dtype=float))
+    if len(poly) == 1:
+        return np.hypot(*(p - poly[0]).T)
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    denom = np.where(denom > 0, denom, 1.0)
+    ap = p[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("nij,ij->ni", ap, ab) / denom, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.min(np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1)), axis=1)
+
+
+def polyline_length(points: np.ndarray) -> float:
+    """Summed segment lengths of a polyline (0 for fewer than two vertices)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+
+
+def windowed_speed(t_s: np.ndarray, xy: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Speed at the centre of each window: |xy(t) - xy(t - window)| / window, for t from the first t + window."""
+    t_s = np.asarray(t_s, dtype=float)
+    if len(t_s) < 2:
+        return np.empty(0), np.empty(0)
+    j = np.searchsorted(t_s, t_s - window_s + 1e-9)
+    ok = (t_s - t_s[j] > 0) & (t_s - t_s[0] >= window_s - 1e-9)
+    i, j = np.nonzero(ok)[0], j[ok]
+    dt = t_s[i] - t_s[j]
+    speed = np.hypot(*(xy[i] - xy[j]).T) / dt
+    return (t_s[i] + t_s[j]) / 2, speed
+
+
+def summary(values: np.ndarray) -> dict[str, float]:
+    """Mean, RMS, median, 95th percentile and maximum of a sample."""
+    v = np.asarray(values, dtype=float)
+    return {"mean": float(v.mean()), "rms": float(np.sqrt((v ** 2).mean())), "p50": float(np.median(v)),
+            "p95": float(np.percentile(v, 95)), "max": float(v.max())}
+
+
+# --- reading the recording into arrays -------------------------------------------------------------------
+@dataclass
+class _View:
+    rec: Recording
+    by_topic: dict[str, list[dict[str, Any]]]
+
+    def need(self, topic: str, why: str) -> list[dict[str, Any]]:
+        msgs = self.by_topic.get(topic, [])
+        if not msgs:
+            raise MissingTopic(f"{why}: needs topic '{topic}', which the recording does not contain")
+        return msgs
+
+    def positions(self, why: str) -> tuple[np.ndarray, np.ndarray, str]:
+        """Times (s) and positions (um) of the swarm: truth where recorded, else the detected swarm."""
+        truth = self.by_topic.get("truth", [])
+        if truth:
+            rows = [(m["stamp_ns"], m["swarm"]["x_um"], m["swarm"]["y_um"]) for m in truth]
+            source = "truth"
+        else:
+            swarm = self.by_topic.get("swarm", [])
+            if not swarm:
+                raise MissingTopic(f"{why}: needs topic 'truth' or 'swarm', which the recording does not contain")
+            rows = [(m["stamp_ns"], m["x_um"], m["y_um"]) for m in swarm if not m.get("lost")]
+            source = "swarm"
+        arr = np.array(rows, dtype=float).reshape(-1, 3)
+        arr = arr[np.argsort(arr[:, 0], kind="stable")]
+        return arr[:, 0] / 1e9, arr[:, 1:], source
+
+
+def _view(rec: Recording) -> _View:
+    by_topic: dict[str, list[dict[str, Any]]] = {}
+    for m in rec.messages:
+        by_topic.setdefault(m.topic, []).append(m.data)
+    for msgs in by_topic.values():
+        msgs.sort(key=lambda d: d.get("stamp_ns", 0))
+    return _View(rec, by_topic)
+
+
+# --- metric groups ---------------------------------------------------------------------------------------
+def _following(v: _View, out: RunMetrics) -> None:
+    why = "distance error"
+    paths = v.need("path", why)
+    t, xy, source = v.positions(why)
+    path_t = np.array([p["stamp_ns"] for p in paths], dtype=float) / 1e9
+    idx = np.searchsorted(path_t, t, side="right") - 1
+    err = np.full(len(t), np.nan)
+    for k in np.unique(idx[idx >= 0]):
+        p = paths[k]
+        if p.get("target_id", 0) == -1 or not p.get("points_um"):
+            continue
+        sel = idx == k
+        err[sel] = point_polyline_distance(xy[sel], np.asarray(p["points_um"], dtype=float))
+    ok = ~np.isnan(err)
+    g = "path following"
+    if not ok.any():
+        raise MissingTopic(f"{why}: no '{source}' sample falls while a 'path' was selected")
+    s = summary(err[ok])
+    out.add("error_mean_um", f"distance error, mean ({source})", s["mean"], "um", g)
+    out.add("error_rms_um", "distance error, RMS", s["rms"], "um", g)
+    out.add("error_p50_um", "distance error, median", s["p50"], "um", g)
+    out.add("error_p95_um", "distance error, 95th percentile", s["p95"], "um", g)
+    out.add("error_max_um", "distance error, maximum", s["max"], "um", g)
+    out.series["error_um"] = (t[ok], err[ok])
+
+
+def _trajectory(v: _View, out: RunMetrics, speed_window_s: float) -> None:
+    t, xy, source = v.positions("trajectory length")
+    g = "motion"
+    out.add("trajectory_length_um", f"executed trajectory length ({source})", polyline_length(xy), "um", g)
+    out.series["trajectory_um"] = (t, xy)
+    ts, speed = windowed_speed(t, xy, speed_window_s)
+    if len(speed):
+        out.add("speed_mean_um_s", f"swarm speed, mean ({speed_window_s:g} s window)", float(speed.mean()), "um/s", g)
+        out.add("speed_max_um_s", "swarm speed, maximum", float(speed.max()), "um/s", g)
+        out.series["speed_um_s"] = (ts, speed)
+    out.add("duration_s", "recorded duration", float(t[-1] - t[0]) if len(t) else 0.0, "s", g)
+
+
+def _plans(v: _View, out: RunMetrics) -> None:
+    cands = v.need("candidates", "planned path lengths")
+    for c in cands:
+        for p in c.get("paths", []):
+            length = p.get("length_um") or polyline_length(np.asarray(p.get("points_um", []), dtype=float))
+            out.plans.append({"t_s": c["stamp_ns"] / 1e9, "planner": p.get("planner") or c.get("source", ""),
+                              "target_id": p["target_id"], "length_um": float(length),
+                              "plan_time_s": float(p.get("plan_time_s", 0.0)), "success": bool(p.get("success", True)),
+                              "tree_size": int(p.get("tree_size", 0)),
+                              "min_clearance_um": float(p.get("min_clearance_um", 0.0))})
+    g = "planning"
+    ok = [p for p in out.plans if p["success"]]
+    out.add("plans", "planned paths (candidates)", len(out.plans), "", g)
+    out.add("plan_success", "planning success rate", len(ok) / len(out.plans) if out.plans else None, "", g)
+    if ok:
+        lengths = np.array([p["length_um"] for p in ok])
+        out.add("planned_length_mean_um", "planned path length, mean", float(lengths.mean()), "um", g)
+        out.add("planned_length_first_um", "planned path length, first plan (shortest)",
+                float(min(p["length_um"] for p in ok if p["t_s"] == ok[0]["t_s"])), "um", g)
+    times = np.array([p["plan_time_s"] for p in out.plans]) if out.plans else np.empty(0)
+    if len(times):
+        out.add("plan_time_mean_s", "planning time per path, mean", float(times.mean()), "s", g)
+        out.add("plan_time_p95_s", "planning time per path, 95th percentile", float(np.percentile(times, 95)), "s", g)
+        out.add("plan_time_max_s", "planning time per path, maximum", float(times.max()), "s", g)
+    stamps = np.array([c["stamp_ns"] for c in cands], dtype=float) / 1e9
+    span = stamps[-1] - stamps[0]
+    out.add("planner_rate_hz", "planner achieved rate", (len(stamps) - 1) / span if span > 0 else None, "Hz", g)
+
+
+def _selected(v: _View, out: RunMetrics) -> None:
+    paths = [p for p in v.need("path", "selected path lengths") if p.get("target_id", 0) != -1 and p.get("points_um")]
+    lengths = np.array([p.get("length_um") or polyline_length(np.asarray(p["points_um"])) for p in paths])
+    g = "planning"
+    out.add("selected_length_mean_um", "selected path length, mean", float(lengths.mean()) if len(lengths) else None,
+            "um", g)
+    out.add("target_switches", "changes of the immediate target",
+            sum(1 for a, b in zip(paths, paths[1:], strict=False) if a["target_id"] != b["target_id"]), "", g)
+
+
+def _targets(v: _View, out: RunMetrics) -> None:
+    msgs = v.by_topic.get("truth") or v.by_topic.get("targets")
+    if not msgs:
+        raise MissingTopic("target tracking times: needs topic 'truth' (or 'targets'), which the recording "
+                           "does not contain")
+    key = "targets"
+    t0 = msgs[0]["stamp_ns"]
+    seen: set[int] = set()
+    tracked: dict[int, float] = {}
+    for m in msgs:
+        for tg in m.get(key, []):
+            seen.add(tg["id"])
+            if not tg.get("active", True) and tg["id"] not in tracked:
+                tracked[tg["id"]] = (m["stamp_ns"] - t0) / 1e9
+    g = "targets"
+    out.add("targets", "targets", len(seen), "", g)
+    out.add("targets_tracked", "targets tracked", len(tracked), "", g)
+    for tid in sorted(seen):
+        out.add(f"target_{tid}_tracked_s", f"target {tid} tracked at", tracked.get(tid), "s", g)
+    all_done = max(tracked.values()) if seen and len(tracked) == len(seen) else None
+    out.add("all_tracked_s", "time until all targets were tracked", all_done, "s", g)
+
+
+def _collisions(v: _View, out: RunMetrics) -> None:
+    truth = v.need("truth", "wall collisions")
+    out.add("collisions", "wall collisions", max(int(m.get("collisions", 0)) for m in truth), "", "safety")
+
+
+def _latency(v: _View, out: RunMetrics) -> None:
+    commands = v.need("command", "camera-to-command latency")
+    if not (v.by_topic.get("frame") or v.by_topic.get("truth")):
+        v.need("frame", "camera-to-command latency")
+    index: dict[str, _Entry] = {}
+    for m in v.rec.messages:
+        d = m.data
+        if d.get("source"):
+            index[f"{d['source']}/{d.get('seq', 0)}"] = (m.topic, d, m.log_time_ns)
+    use_wall = any(d.get("wall_ns") for d in commands)
+    clock = "wall_ns" if use_wall else "recorder receipt times"
+
+    def when(entry: _Entry) -> int:
+        return int(entry[1].get("wall_ns") or 0) if use_wall else entry[2]
+
+    ends: list[float] = []
+    hops: dict[str, list[float]] = {}
+    # The camera's frames where the detector worked on them, else the simulator's truth (truth detector).
+    for origin in ("frame", "truth"):
+        memo: dict[str, list[_Entry] | None] = {}
+        chains = [_chain_to(f"{c.get('source')}/{c.get('seq', 0)}", origin, index, when, memo) for c in commands]
+        chains = [c for c in chains if c is not None]
+        if chains:
+            break
+    for chain in chains:
+        for child, parent in zip(chain, chain[1:], strict=False):
+            hops.setdefault(f"{parent[0]}->{child[0]}", []).append((when(child) - when(parent)) / 1e9)
+        ends.append((when(chain[0]) - when(chain[-1])) / 1e9)
+    if not ends:
+        raise MissingTopic("camera-to-command latency: no 'command' descends from a recorded 'frame' (or "
+                           "'truth') through its parents")
+    g = "latency"
+    arr = np.array(ends)
+    out.add("latency_mean_s", f"{origin}-to-command latency, mean ({clock})", float(arr.mean()), "s", g)
+    out.add("latency_p95_s", f"{origin}-to-command latency, 95th percentile", float(np.percentile(arr, 95)), "s", g)
+    out.add("latency_max_s", f"{origin}-to-command latency, maximum", float(arr.max()), "s", g)
+    for hop, vals in sorted(hops.items()):
+        out.add(f"latency_{hop.replace('->', '_to_')}_s", f"latency {hop}, mean", float(np.mean(vals)), "s", g)
+
+
+_Entry = tuple[str, dict[str, Any], int]
+
+
+def _chain_to(mid: str, origin: str, index: dict[str, _Entry], when: Callable[[_Entry], int],
+              memo: dict[str, list[_Entry] | None], depth: int = 0) -> list[_Entry] | None:
+    """The ancestry of message ``mid`` back to its most recent ``origin``-topic ancestor (``mid`` first)."""
+    if mid in memo:
+        return memo[mid]
+    entry = index.get(mid)
+    best: list[_Entry] | None = None
+    if entry is not None and entry[0] == origin:
+        best = [entry]
+    elif entry is not None and depth < 32:
+        for pid in entry[1].get("parents", []):
+            sub = _chain_to(pid, origin, index, when, memo, depth + 1)
+            if sub is not None and (best is None or (when(sub[-1]), -len(sub)) > (when(best[-1]), 1 - len(best))):
+                best = [entry, *sub]
+    memo[mid] = best
+    return best
+
+
+# --- eta: the same situation planned twice ---------------------------------------------------------------
+@dataclass(frozen=True)
+class PlanPair:
+    """Two plans for one situation: stamp, target, and the lengths l_a and l_b."""
+
+    t_s: float
+    target_id: int
+    length_a_um: float
+    length_b_um: float
+
+    @property
+    def ratio(self) -> float:
+        return self.length_b_um / self.length_a_um
+
+
+def _plans_by_key(rec: Recording, planner: str | None = None) -> dict[tuple[int, int], float]:
+    out: dict[tuple[int, int], float] = {}
+    for m in rec.messages:
+        if m.topic != "candidates":
+            continue
+        for p in m.data.get("paths", []):
+            name = p.get("planner") or m.data.get("source", "")
+            if p.get("success", True) and (planner is None or name == planner) and p.get("length_um", 0) > 0:
+                out[(m.stamp_ns, int(p["target_id"]))] = float(p["length_um"])
+    return out
+
+
+def _inputs_at(rec: Recording) -> dict[int, tuple[np.ndarray, dict[int, np.ndarray]]]:
+    """What a planner saw at each stamp: the latest detected swarm position and target positions."""
+    swarm: list[tuple[int, np.ndarray]] = []
+    targets: list[tuple[int, dict[int, np.ndarray]]] = []
+    for m in rec.messages:
+        if m.topic == "swarm":
+            swarm.append((m.stamp_ns, np.array([m.data["x_um"], m.data["y_um"]])))
+        elif m.topic == "targets":
+            targets.append((m.stamp_ns, {t["id"]: np.array([t["x_um"], t["y_um"]]) for t in m.data["targets"]}))
+    swarm.sort(key=lambda s: s[0])
+    targets.sort(key=lambda s: s[0])
+    out = {}
+    s_t = [s[0] for s in swarm]
+    g_t = [g[0] for g in targets]
+    for m in rec.messages:
+        if m.topic == "candidates":
+            i = int(np.searchsorted(s_t, m.stamp_ns, side="right")) - 1
+            j = int(np.searchsorted(g_t, m.stamp_ns, side="right")) - 1
+            if i >= 0:
+                out[m.stamp_ns] = (swarm[i][1], targets[j][1] if j >= 0 else {})
+    return out
+
+
+def eta_pairs(a: Recording, b: Recording | None = None, planner_a: str = "orrt_star", planner_b: str = "rrt_star",
+              tol_um: float = 1.0) -> list[PlanPair]:
+    """Plans made for the same situation by A and B; eta = l_B / l_A is :attr:`PlanPair.ratio`.
+
+    With one recording, plans by ``planner_a`` and ``planner_b`` with the same stamp and target (the same
+    inputs by construction). With two, every successful plan of ``a`` and of ``b`` with the same stamp and
+    target whose swarm and target positions (latest ``swarm`` and ``targets`` at the stamp) agree within
+    ``tol_um``: the first plans of two profiles run with one seed, or every plan of a run and its replay.
+    """
+    if b is None:
+        la, lb = _plans_by_key(a, planner_a), _plans_by_key(a, planner_b)
+        keys = sorted(la.keys() & lb.keys())
+    else:
+        la, lb = _plans_by_key(a), _plans_by_key(b)
+        ia, ib = _inputs_at(a), _inputs_at(b)
+        keys = []
+        for key in sorted(la.keys() & lb.keys()):
+            stamp, tid = key
+            if stamp not in ia or stamp not in ib:
+                continue
+            (sa, ga), (sb, gb) = ia[stamp], ib[stamp]
+            if np.hypot(*(sa - sb)) > tol_um or tid not in ga or tid not in gb or np.hypot(*(ga[tid] - gb[tid])) > tol_um:
+                continue
+            keys.append(key)
+    return [PlanPair(k[0] / 1e9, k[1], la[k], lb[k]) for k in keys]
+
+
+def _eta_within(rec: Recording, out: RunMetrics) -> None:
+    names = {p["planner"] for p in out.plans}
+    if {"orrt_star", "rrt_star"} <= names:
+        pairs = eta_pairs(rec)
+        if pairs:
+            r = np.array([p.ratio for p in pairs])
+            out.add("eta_median", "eta = l_RRT*/l_ORRT*, median (same situations)", float(np.median(r)), "", "planning")
+            out.add("eta_min", "eta, minimum", float(r.min()), "", "planning")
+            out.add("eta_max", "eta, maximum", float(r.max()), "", "planning")
+
+
+# --- entry points ----------------------------------------------------------------------------------------
+def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
+    """Every metric that the recording's topics allow; the others are listed in ``problems``."""
+    v = _view(rec)
+    out = RunMetrics(truncated=rec.truncated)
+    if rec.truncated:
+        out.problems.append(f"{rec.path}: the recording is truncated; metrics cover the {len(rec.messages)} "
+                            f"messages before the cut")
+    groups: Iterable[Callable[[], None]] = (
+        lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
+        lambda: _eta_within(rec, out), lambda: _selected(v, out), lambda: _targets(v, out),
+        lambda: _collisions(v, out), lambda: _latency(v, out))
+    for group in groups:
+        try:
+            group()
+        except MissingTopic as exc:
+            out.problems.append(str(exc))
+    return out
+
+
+def metrics_of(path: str, speed_window_s: float = 1.0) -> tuple[Recording, RunMetrics]:
+    """Read a recording (only the topics metrics use) and compute its metrics."""
+    rec = read_recording(path, topics=METRIC_TOPICS)
+    return rec, compute_metrics(rec, speed_window_s)

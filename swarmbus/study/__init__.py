@@ -1,0 +1,1 @@
+"""Studies: several profiles over seeds, their statistics and the report that compares them."""
