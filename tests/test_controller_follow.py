@@ -12,7 +12,7 @@ from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import FixedPath, circle
 
 from swarmbus.contract.errors import SwarmbusError
-from swarmbus.contract.messages import Path, Swarm
+from swarmbus.contract.messages import SelectedPath, Swarm
 from swarmbus.contract.testing import make_plugin
 
 LINE = [(0.0, 0.0), (100.0, 0.0), (200.0, 0.0)]
@@ -110,8 +110,8 @@ def _swarm(t_s: float, x: float, y: float, lost: bool = False) -> Swarm:
     return Swarm(stamp_ns=int(t_s * 1e9), x_um=x, y_um=y, length_um=200.0, confidence=1.0, lost=lost)
 
 
-def _path(points: list[tuple[float, float]], target_id: int = 0) -> Path:
-    return Path(stamp_ns=0, target_id=target_id, points_um=points, length_um=0.0)
+def _path(points: list[tuple[float, float]], target_id: int = 0) -> SelectedPath:
+    return SelectedPath(stamp_ns=0, target_id=target_id, points_um=points, length_um=0.0)
 
 
 @pytest.mark.parametrize("cls", [SMController, PIDController])

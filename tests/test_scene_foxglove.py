@@ -9,8 +9,8 @@ from swarmbus_plugins.scene import Scene
 from swarmbus.config.registry import registry
 from swarmbus.contract.messages import (
     Candidates,
-    Path,
     PlannedPath,
+    SelectedPath,
     Swarm,
     Target,
     Targets,
@@ -31,7 +31,7 @@ def test_scene_draws_maze_paths_targets_and_swarm_in_millimetres():
     pts = [(300.0, 400.0), (1000.0, 900.0)]
     scene.on_message("candidates", Candidates(stamp_ns=1, paths=[PlannedPath(target_id=2, points_um=pts,
                                                                              length_um=860.0, plan_time_s=0.01)]))
-    scene.on_message("path", Path(stamp_ns=1, target_id=2, points_um=pts, length_um=860.0))
+    scene.on_message("path", SelectedPath(stamp_ns=1, target_id=2, points_um=pts, length_um=860.0))
     scene.on_tick(2_000_000_000)
     update = json.loads(encode(node.last("scene")))
     by_id = {e["id"]: e for e in update["entities"]}

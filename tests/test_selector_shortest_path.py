@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from swarmbus_plugins.selectors import ShortestPath
 
-from swarmbus.contract.messages import Candidates, Path, PlannedPath
+from swarmbus.contract.messages import Candidates, PlannedPath, SelectedPath
 from swarmbus.contract.testing import make_plugin
 
 
@@ -18,7 +18,7 @@ def test_picks_the_shortest_successful_path_and_marks_the_rest_pending() -> None
     msg = Candidates(stamp_ns=5, paths=[planned(1, 900.0), planned(2, 400.0, success=False), planned(3, 700.0)])
     plugin.on_message("candidates", msg)
     out = node.last("path")
-    assert isinstance(out, Path)
+    assert isinstance(out, SelectedPath)
     assert (out.target_id, out.length_um, out.pending_ids, out.stamp_ns) == (3, 700.0, [1, 2], 5)
     assert out.points_um == [(0.0, 0.0), (700.0, 0.0)]
 

@@ -16,7 +16,7 @@ import numpy as np
 from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import circle
 
-from swarmbus.contract.messages import Path, Swarm
+from swarmbus.contract.messages import SelectedPath, Swarm
 from swarmbus.contract.testing import make_plugin
 
 
@@ -29,7 +29,7 @@ def bench(cls: type, n_commands: int, n_points: int) -> tuple[float, float]:
     for i in range(n_commands):
         if i % 5 == 0:
             pts = paths[(i // 5) % len(paths)]
-            plugin.on_message("path", Path(stamp_ns=i * 100_000_000, target_id=0,
+            plugin.on_message("path", SelectedPath(stamp_ns=i * 100_000_000, target_id=0,
                                            points_um=[(float(x), float(y)) for x, y in pts], length_um=0.0))
         a = 2 * math.pi * (i % 1000) / 1000
         msg = Swarm(stamp_ns=i * 100_000_000, x_um=1500.0 + 510.0 * math.cos(a), y_um=1500.0 + 510.0 * math.sin(a),

@@ -10,7 +10,7 @@ import numpy as np
 from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import Law, PathFollower, Pid, Shaping, SlidingMode
 
-from swarmbus.contract.messages import Command, Path, Swarm
+from swarmbus.contract.messages import Command, SelectedPath, Swarm
 from swarmbus.contract.plugin import Plugin, param
 
 _READING = """
@@ -103,7 +103,7 @@ class _Controller(Plugin):
 
     def start(self) -> None:
         self.follower = self.make_follower()
-        self._path: Path | None = None
+        self._path: SelectedPath | None = None
         self._points: np.ndarray | None = None
         self._stopped = False
 

@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarmbus.contract.errors import SwarmbusError
-from swarmbus.contract.messages import Path
+from swarmbus.contract.messages import SelectedPath
 from swarmbus.contract.plugin import Plugin, param
 
 
@@ -78,7 +78,7 @@ class FixedPath(Plugin):
 
     def on_tick(self, now_ns: int) -> None:
         pts = [(float(x), float(y)) for x, y in self.points]
-        self.node.publish("path", Path(stamp_ns=now_ns, target_id=self.params.target_id, points_um=pts,
+        self.node.publish("path", SelectedPath(stamp_ns=now_ns, target_id=self.params.target_id, points_um=pts,
                                        length_um=self.length_um))
 
 

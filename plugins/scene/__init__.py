@@ -28,7 +28,7 @@ from swarmbus.contract.foxglove import (
     Vector3,
 )
 from swarmbus.contract.hookspecs import hookimpl
-from swarmbus.contract.messages import Candidates, Path, Swarm, Targets, Time
+from swarmbus.contract.messages import Candidates, SelectedPath, Swarm, Targets, Time
 from swarmbus.contract.plugin import Plugin, param
 
 FRAME = "maze_mm"
@@ -106,7 +106,7 @@ class Scene(Plugin):
         self.swarm: Swarm | None = None
         self.targets: Targets | None = None
         self.candidates: Candidates | None = None
-        self.path: Path | None = None
+        self.path: SelectedPath | None = None
         self.trail: deque[tuple[float, float]] = deque(maxlen=self.params.trail_points)
         self.next_maze_ns = 0
 

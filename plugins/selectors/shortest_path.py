@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from swarmbus.contract.messages import Candidates, Path, PlannedPath
+from swarmbus.contract.messages import Candidates, PlannedPath, SelectedPath
 from swarmbus.contract.plugin import Plugin
 
 
@@ -21,7 +21,7 @@ def select_shortest(paths: list[PlannedPath]) -> tuple[PlannedPath | None, list[
 class ShortestPath(Plugin):
     """Selects the shortest successful candidate path (eq. 6) and publishes it as ``path``.
 
-    On each ``candidates`` message it publishes one ``Path``: the chosen path's points and length with its
+    On each ``candidates`` message it publishes one ``SelectedPath``: the chosen path's points and length with its
     target as the immediate target and the other candidates' targets as ``pending_ids``. With no successful
     candidate it publishes ``target_id = -1`` and no points, so a controller knows to stop. No parameters.
     """
@@ -36,8 +36,8 @@ class ShortestPath(Plugin):
             return
         best, pending = select_shortest(msg.paths)
         if best is None:
-            out = Path(stamp_ns=msg.stamp_ns, target_id=-1, points_um=[], length_um=0.0, pending_ids=pending)
+            out = SelectedPath(stamp_ns=msg.stamp_ns, target_id=-1, points_um=[], length_um=0.0, pending_ids=pending)
         else:
-            out = Path(stamp_ns=msg.stamp_ns, target_id=best.target_id, points_um=list(best.points_um),
+            out = SelectedPath(stamp_ns=msg.stamp_ns, target_id=best.target_id, points_um=list(best.points_um),
                        length_um=best.length_um, pending_ids=pending)
         self.node.publish("path", out, parents=[msg])

@@ -74,7 +74,7 @@ class Candidates(Header, kw_only=True):
     sigma_h_um: float = 0.0
 
 
-class Path(Header, kw_only=True):
+class SelectedPath(Header, kw_only=True):
     """The selected path and the immediate target (eq. 6); ``target_id`` is -1 when nothing is selected."""
 
     target_id: int
@@ -151,7 +151,7 @@ TOPICS: dict[str, type[Header]] = {
     "swarm": Swarm,
     "targets": Targets,
     "candidates": Candidates,
-    "path": Path,
+    "path": SelectedPath,
     "command": Command,
     "truth": Truth,
     "coil": Coil,
