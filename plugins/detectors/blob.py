@@ -60,6 +60,8 @@ class BlobParams:
                               "in between only windows around the last detections are analysed; 0 or 1 = every "
                               "frame is searched whole", ge=0)
     window_margin_um: float = param(60.0, "Margin of those windows: the largest move between two frames", ge=0)
+    frame_timeout_s: float = param(0.0, "Wall clock: report the swarm lost when no frame came for this long (a "
+                                   "camera unplugged or stalled); needs the node's rate_hz > 0; 0 = off", ge=0)
 
 
 class BlobDetector(Plugin):
@@ -102,6 +104,10 @@ class BlobDetector(Plugin):
     ``origin_um``. ``walls = "world"`` or ``"reference"`` masks walls (grown by ``wall_margin_um``) out of
     the analysis for rigs whose walls are as dark as the swarm; the simulator's walls are told apart by
     their grey level and need no mask.
+
+    Camera silence: with ``frame_timeout_s`` (and a ``rate_hz`` for the node's ticks) a camera that stops
+    delivering gets the swarm reported lost once, so the controller switches the field off at once rather
+    than acting on the last position; detection resumes with the next frame.
     """
 
     name = "blob"
@@ -126,11 +132,26 @@ class BlobDetector(Plugin):
         self._last_size_px = (0.0, 0.0)
         self._bg: np.ndarray | None = None
         self._since_search = 0
+        self._last_frame_ns = node.now_ns()
+        self._silent = False
+
+    def on_tick(self, now_ns: int) -> None:
+        """Report the swarm lost once when frames stopped for ``frame_timeout_s`` (the camera's silence)."""
+        timeout = self.params.frame_timeout_s
+        if timeout <= 0 or self._silent or now_ns - self._last_frame_ns < timeout * 1e9:
+            return
+        self._silent = True
+        self.node.log.error("no camera frame for %.1f s: the swarm is reported lost until frames return", timeout)
+        self.node.publish("swarm", Swarm(stamp_ns=now_ns, lost=True))
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic != "frame":
             return
         frame: Frame = msg
+        self._last_frame_ns = self.node.now_ns()
+        if self._silent:
+            self._silent = False
+            self.node.log.info("camera frames are back")
         gray = cv2.imdecode(np.frombuffer(frame.image_bytes(), np.uint8), cv2.IMREAD_GRAYSCALE)
         if gray is None:
             self.node.log.warning("frame %s/%s is not a decodable %s image; skipped", frame.source, frame.seq,
