@@ -206,3 +206,22 @@ def test_a_stalled_camera_gets_the_swarm_lost_and_the_field_off_until_it_resumes
     assert silent and all(not m.data["enabled"] and m.data["currents_A"] == [0.0, 0.0, 0.0] for m in silent)
     assert any(m.data["enabled"] and any(m.data["currents_A"]) for m in coil if m.data["wall_ns"] > first_back + 1e9), \
         "the loop resumed when the camera came back"
+
+
+def test_device_clock_maps_camera_stamps_onto_the_host_clock() -> None:
+    """Exposures every 100 ms; the camera counts from its power-up, the host receives 2-12 ms later."""
+    from swarmbus_plugins.cameras.machine_vision import DeviceClock
+
+    rng = np.random.default_rng(3)
+    clock = DeviceClock(1e9)
+    host_epoch, device_epoch = 1_700_000_000_000_000_000, 42_000_000
+    errors = []
+    for k in range(200):
+        exposure = k * 100_000_000
+        delay = int(rng.uniform(2e6, 12e6))
+        stamp = clock.stamp(device_epoch + exposure, host_epoch + exposure + delay)
+        errors.append(stamp - (host_epoch + exposure))
+    assert min(errors[20:]) >= 0 and max(errors[20:]) < 2.5e6  # within the smallest delay seen, not the jitter
+    # A camera reopened starts its clock again; the mapping follows at once.
+    assert abs(clock.stamp(5, host_epoch + 30_000_000_000) - (host_epoch + 30_000_000_000)) < 1e3
+    assert DeviceClock(0).stamp(123, 456) == 456 and DeviceClock(1e9).stamp(0, 789) == 789
