@@ -58,8 +58,9 @@ class CoilDriver(Plugin):
 
     Safety: the field is zero (backend zeroed at once, the slew limit does not apply to switching off) before
     the first command, when no command arrived within ``watchdog_s``, when the last command has
-    ``enabled = False``, when the swarm has been reported lost for longer than ``lost_timeout_s``, and on
-    ``close()``. A command older than ``max_command_age_s`` on arrival (Zenoh delivers what it buffered during
+    ``enabled = False``, when the swarm has been reported lost for longer than ``lost_timeout_s``, while the
+    rig's emergency stop is latched (``swarmbus estop``; commands that still arrive are ignored until a
+    person clears it with ``swarmbus estop --clear``), and on ``close()``. A command older than ``max_command_age_s`` on arrival (Zenoh delivers what it buffered during
     a short link outage) is ignored, so a returning link never replays stale steering. Times are the run's clock (``node.now_ns()``), so this holds under the wall and the sim
     clock. If the process ends without ``close()`` an atexit hook and a SIGTERM handler zero the backend (the
     runtime sends SIGTERM on stop and sets PR_SET_PDEATHSIG, so a node dies with its host); nothing in
@@ -122,6 +123,17 @@ class CoilDriver(Plugin):
         elif topic == "swarm":
             swarm: Swarm = msg
             self.safety.on_swarm(self.node.now_ns(), swarm.lost)
+
+    def on_estop(self, latched: bool, reason: str) -> None:
+        """Latched: the backend is zeroed now, not at the next tick, and stays zero until a person clears it."""
+        self.safety.estop = (reason or "by swarmbus estop") if latched else ""
+        if latched:
+            self.currents = np.zeros(3)
+            if self.backend is not None:
+                self.backend.zero()
+            self.node.log.error("E-STOP latched (%s): field off until cleared with `swarmbus estop --clear`", reason)
+        else:
+            self.node.log.warning("e-stop cleared (%s): the field follows commands again", reason)
 
     def on_tick(self, now_ns: int) -> None:
         if self.backend is None:

@@ -3,7 +3,7 @@
 A pure state machine over explicit times (nanoseconds of the run's clock), so it behaves the same under the
 wall and the sim clock and is tested without a bus. The field is permitted only while a command arrived
 within ``watchdog_s``, that command asks for the field (``enabled``), the swarm has not been reported lost
-for longer than ``lost_timeout_s`` and the driver has not been stopped.
+for longer than ``lost_timeout_s``, no emergency stop is latched and the driver has not been stopped.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ class Safety:
     command_enabled: bool = False
     lost_since_ns: int | None = None
     stopped: bool = False
+    #: Why the emergency stop is latched (empty while it is not); only a person clears it.
+    estop: str = ""
 
     def on_command(self, now_ns: int, enabled: bool) -> None:
         """A command arrived at ``now_ns``."""
@@ -42,6 +44,8 @@ class Safety:
         """(permitted, reason): reason is empty when the field may be on, else why it must be off."""
         if self.stopped:
             return False, "stopped"
+        if self.estop:
+            return False, f"e-stop latched: {self.estop}"
         if self.last_command_ns is None:
             return False, "no command yet"
         silent_ns = now_ns - self.last_command_ns

@@ -163,8 +163,18 @@ class Simulator(Plugin):
         self._warned_late = False
         self._command_ns = 0
         self._stop_requested = False
+        self._estop = False
+
+    def on_estop(self, latched: bool, reason: str) -> None:
+        """The virtual coil honours the rig's emergency stop like the real one: field off now, and kept off."""
+        self._estop = latched
+        if latched:
+            self.sim.cancel_scheduled()
+            self.sim.set_drive(FIELD_OFF)
 
     def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "command" and self._estop:
+            return
         if topic == "command":
             self._command = msg
             self._command_ns = self.node.now_ns()

@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from swarmbus.config.profile import Profile, load_profile
-from swarmbus.config.zenoh import DEFAULT_HUB_PORT, client_settings, host_hub_settings, local_endpoint
+from swarmbus.config.zenoh import tool_settings
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
@@ -74,12 +74,6 @@ def status_rows(entries: list[AliveEntry], pings: dict[tuple[str, str], PingResu
 WAITING = ("starting", "restarting")
 
 
-def _session_settings(profile: Profile | None, host: str | None, connect: str | None) -> dict[str, Any]:
-    hub = host_hub_settings(profile, host) if profile is not None else {}
-    endpoint = connect or (local_endpoint(hub) if hub else f"tcp/127.0.0.1:{DEFAULT_HUB_PORT}")
-    return client_settings(endpoint, hub)
-
-
 def status(profile: Path = typer.Argument(None, help="The rig's profile: names the nodes that should be alive."),
            host: str = typer.Option(None, "--host", help="This machine's host in the profile (its hub and certificates)."),
            connect: str = typer.Option(None, "--connect", help="Hub endpoint to ask (default: this machine's hub)."),
@@ -88,7 +82,7 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     """List the nodes alive on the bus, their hosts, message rates and lags; name the expected ones missing."""
     prof = load_profile(profile) if profile is not None else None
     rig_key = rig or (prof.rig if prof is not None else "*")
-    settings = _session_settings(prof, host, connect)
+    settings = tool_settings(prof, host, connect)
     endpoint = settings["connect"]["endpoints"][0]
     try:
         session = open_session(settings, where="swarmbus status")

@@ -55,6 +55,14 @@ def host_hub_settings(profile: Profile, host: str | None, port: int | None = Non
     return settings
 
 
+def tool_settings(profile: Profile | None, host: str | None, connect: str | None) -> dict[str, Any]:
+    """A command-line tool's client session (status, estop): to ``connect``, else to this machine's hub of
+    ``host`` in ``profile`` (with its certificates), else to the default loopback hub."""
+    hub = host_hub_settings(profile, host) if profile is not None else {}
+    endpoint = connect or (local_endpoint(hub) if hub else f"tcp/127.0.0.1:{DEFAULT_HUB_PORT}")
+    return client_settings(endpoint, hub)
+
+
 def tls_table(settings: dict[str, Any]) -> dict[str, Any]:
     """The ``transport.link.tls`` table of hub settings (empty when there is none)."""
     return settings.get("transport", {}).get("link", {}).get("tls", {}) or {}

@@ -73,6 +73,11 @@ class Plugin:
     def on_tick(self, now_ns: int) -> None:
         """Called at the node's rate with the clock's time in nanoseconds."""
 
+    def on_estop(self, latched: bool, reason: str) -> None:
+        """Called when a person latches the rig's emergency stop (``swarmbus estop``) or clears it, and at start
+        while it is latched. An actuator must switch its output off at once and keep it off while latched,
+        whatever commands still arrive; other nodes may ignore it."""
+
     def on_raw(self, topic: str, payload: bytes, receipt_ns: int) -> None:
         """Called for every data message of the rig when ``wants_raw`` is set, undecoded."""
 

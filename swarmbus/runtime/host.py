@@ -32,6 +32,7 @@ from swarmbus.config.zenoh import host_hub_settings, local_endpoint
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import Bus, check_port_free, data_key, open_session, sys_key
 from swarmbus.runtime.clock import Participant, SimClock
+from swarmbus.runtime.estop import EstopKeeper
 from swarmbus.runtime.metadata import git_revision
 from swarmbus.runtime.presence import HostPresence
 
@@ -320,6 +321,7 @@ class Host:
         session = open_session(self.settings, where=f"{self.profile.path}: [zenoh]")
         self.bus = Bus(session, self.profile.rig)
         self.presence = self.presence_on(session)
+        self.estop = EstopKeeper(session, self.profile.rig, self.host or "local", self.console.print)
         self.clock: SimClock | None = None
         self._started = False
         if self.clock_cfg["mode"] == "sim":
@@ -354,6 +356,7 @@ class Host:
             for s, handler in previous.items():
                 signal.signal(s, handler)
             self.presence.close()
+            self.estop.close()
             self.bus.close()
             session.close()
         if self.failures:

@@ -33,6 +33,7 @@ from swarmbus.config.zenoh import node_settings
 from swarmbus.contract.messages import TOPICS, decoder_for, encode
 from swarmbus.contract.params import build_params
 from swarmbus.runtime.bus import Bus, data_key, open_session, sys_key
+from swarmbus.runtime.estop import EstopState, estop_key, query_estop
 from swarmbus.runtime.presence import declare_node
 from swarmbus.runtime.schedule import take_expected
 
@@ -138,6 +139,7 @@ class NodeRuntime:
                                lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
             self.bus.subscribe(sys_key(self.rig, "end"), self._on_end)
             self.bus.subscribe(sys_key(self.rig, "go"), self._on_go)
+            self.bus.subscribe(estop_key(self.rig), lambda s: self._queue.put(("@estop", s.payload.to_bytes(), 0)))
             for topic in self.cls.outputs:
                 self.bus.declare(data_key(self.rig, topic))
             for name in ("done", "ready", "crash", "stop"):
@@ -145,6 +147,9 @@ class NodeRuntime:
             self.plugin = self.cls(self.params, self)
             try:
                 self.plugin.start()
+                latched = [s for s in query_estop(session, self.rig).values() if s.latched]
+                if latched:  # the node (re)starts while a person holds the rig stopped
+                    self.plugin.on_estop(True, max(latched, key=lambda s: s.wall_ns).reason)
                 self._announce()
                 if self.cls.wants_raw:
                     self._run_raw()
@@ -219,7 +224,9 @@ class NodeRuntime:
             timeout = 0.1 if period is None else max(0.0, next_tick - time.monotonic())
             try:
                 topic, payload, _ = self._queue.get(timeout=min(timeout, 0.1))
-                if not topic.startswith("@"):
+                if topic == "@estop":
+                    self._estop(payload)
+                elif not topic.startswith("@"):
                     self.plugin.on_message(topic, self._decode(topic, payload))
             except queue.Empty:
                 pass
@@ -267,6 +274,9 @@ class NodeRuntime:
                     topic, payload, _ = self._queue.get(timeout=0.1)
                 except queue.Empty:
                     continue
+                if topic == "@estop":
+                    self._estop(payload)
+                    continue
                 if topic != "@tick":
                     if not topic.startswith("@"):
                         pending.append((topic, payload))
@@ -286,7 +296,9 @@ class NodeRuntime:
                         topic, payload, _ = self._queue.get(timeout=min(left, 0.1))
                     except queue.Empty:
                         continue
-                    if not topic.startswith("@"):
+                    if topic == "@estop":
+                        self._estop(payload)
+                    elif not topic.startswith("@"):
                         pending.append((topic, payload))
                         received[topic] += 1
                 # Exactly the messages the tick counts; any that arrived early belong to a later tick.
@@ -316,6 +328,12 @@ class NodeRuntime:
                 if work is not None and work.done() and work.exception() is not None:
                     self.log.error("background work failed as the run ended: %r", work.exception())
                 worker.shutdown(wait=False, cancel_futures=True)
+
+    def _estop(self, payload: bytes) -> None:
+        """Hand a change of the rig's emergency stop to the plugin (between messages, on the plugin's thread)."""
+        state = EstopState.decode(payload)
+        if state is not None:
+            self.plugin.on_estop(state.latched, state.reason)
 
     def _deliver(self, batch: list[tuple[str, bytes]], rate_due: bool) -> None:
         """Hand a tick's messages to the plugin in a fixed order, then tick it if its rate is due."""

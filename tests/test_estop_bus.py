@@ -1,0 +1,108 @@
+"""The emergency stop over a real bus: `swarmbus estop` switches the coil off and keeps it off while the
+controller keeps sending, until a person clears it."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import textwrap
+import time
+
+import pytest
+from conftest import SWARMBUS
+
+from swarmbus.config.zenoh import client_settings
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.runtime.bus import open_session
+
+PROFILE = """
+rig = "estopbus"
+seed = 1
+[clock]
+mode = "wall"
+[nodes.walk]
+plugin = "walker"
+[nodes.home]
+plugin = "homing"
+[nodes.coil]
+plugin = "coil"
+rate_hz = 50.0
+[nodes.coil.params]
+watchdog_s = 0.3
+"""
+
+
+class Watch:
+    """A Zenoh client of the rig's hub that keeps every ``coil`` and ``command`` message it hears."""
+
+    def __init__(self, port: int) -> None:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                self.session = open_session(client_settings(f"tcp/127.0.0.1:{port}"))
+                break
+            except SwarmbusError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        self.seen: dict[str, list[dict]] = {"coil": [], "command": []}
+        self.subs = [self.session.declare_subscriber(f"swarmbus/estopbus/{t}", self._keep) for t in self.seen]
+
+    def _keep(self, sample) -> None:  # type: ignore[no-untyped-def]
+        self.seen[str(sample.key_expr).rsplit("/", 1)[-1]].append(json.loads(sample.payload.to_bytes()))
+
+    def wait_field_on(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if any(c["enabled"] and any(c["currents_A"]) for c in list(self.seen["coil"])):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def clear(self) -> None:
+        for kept in self.seen.values():
+            kept.clear()
+
+    def close(self) -> None:
+        self.session.close()
+
+
+@pytest.mark.slow
+def test_estop_latches_the_field_off_until_cleared(walker_dist, tmp_path, port):
+    profile = tmp_path / "rig.toml"
+    profile.write_text(textwrap.dedent(PROFILE))
+    hub = ["--connect", f"tcp/127.0.0.1:{port}"]
+    host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    watch = Watch(port)
+    try:
+        assert watch.wait_field_on(60), "the field came on before the e-stop"
+        latched = subprocess.run([SWARMBUS, "estop", str(profile), *hub, "--reason", "test"], capture_output=True,
+                                 text=True, timeout=30)
+        assert latched.returncode == 0 and "E-STOP latched" in latched.stdout and "local" in latched.stdout, latched
+        # The bound the product promises: off within one coil tick of the latch reaching the rig; 0.5 s here
+        # after the command confirmed it is a scheduling margin. The controller never stops sending.
+        time.sleep(0.5)
+        watch.clear()
+        time.sleep(2.0)
+        held = list(watch.seen["coil"])
+        assert len(held) >= 10 and all(c["currents_A"] == [0.0, 0.0, 0.0] and not c["enabled"]
+                                       and c["reason"] == "e-stop latched: test" for c in held)
+        assert sum(1 for c in watch.seen["command"] if c["enabled"]) >= 10
+        cleared = subprocess.run([SWARMBUS, "estop", str(profile), *hub, "--clear"], capture_output=True,
+                                 text=True, timeout=30)
+        assert cleared.returncode == 0 and "cleared" in cleared.stdout, cleared
+        watch.clear()
+        assert watch.wait_field_on(10), "the field follows commands again once cleared"
+    finally:
+        watch.close()
+        host.send_signal(signal.SIGINT)
+        out, _ = host.communicate(timeout=60)
+    assert "E-STOP latched" in out and "e-stop cleared" in out
+
+
+def test_estop_without_a_rig_says_nothing_holds_it(port):
+    done = subprocess.run([SWARMBUS, "estop", "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True,
+                          timeout=30)
+    assert done.returncode == 2 and "no hub answers" in done.stderr and "hardware stop" in done.stderr
