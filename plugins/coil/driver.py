@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,6 +124,21 @@ class CoilDriver(Plugin):
         elif topic == "swarm":
             swarm: Swarm = msg
             self.safety.on_swarm(self.node.now_ns(), swarm.lost)
+
+    def hold_currents(self, currents_A: Sequence[float]) -> list[float]:
+        """Hold fixed currents for calibration (:class:`swarmbus.contract.actuation.CurrentHolder`); ones
+        above ``max_current_A`` are refused, the e-stop latch is honoured."""
+        wanted = np.asarray(currents_A, float)
+        limit = np.asarray(self.params.max_current_A, float)
+        if wanted.shape != (3,) or not np.isfinite(wanted).all() or (np.abs(wanted) > limit).any():
+            raise SwarmbusError(f"node {self.node.name}: currents {list(wanted)} A are not three finite values within "
+                                f"max_current_A {list(limit)}.")
+        if self.safety.estop:
+            raise SwarmbusError(f"node {self.node.name}: the e-stop is latched ({self.safety.estop}); clear it first.")
+        assert self.backend is not None, "start() opens the backend"
+        self.currents = wanted
+        self.backend.write(wanted)
+        return [float(v) for v in wanted]
 
     def on_estop(self, latched: bool, reason: str) -> None:
         """Latched: the backend is zeroed now, not at the next tick, and stays zero until a person clears it."""
