@@ -13,6 +13,7 @@ from swarmbus_plugins.coil.field import CONVENTIONS, currents_for_field, field_v
 from swarmbus_plugins.coil.safety import Safety
 
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.frames import coil_angle
 from swarmbus.contract.messages import Coil, Command, Swarm
 from swarmbus.contract.plugin import Plugin, param
 
@@ -28,6 +29,11 @@ class CoilParams:
     coil_mT_per_A: list[float] = param([2.0, 2.0, 2.0], "Field per ampere of the x, y and z coil pairs")
     max_current_A: list[float] = param([8.0, 8.0, 8.0], "Largest |current| per axis; larger fields are scaled down")
     max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s")
+    camera_rotation_rad: float = param(0.0, "How the camera's axes sit on the coil's (swarmbus calibrate axes): a "
+                                       "coil direction a appears in the image at this + (-a if camera_mirrored else "
+                                       "a); commanded directions, in the image's frame, are turned back")
+    camera_mirrored: bool = param(False, "The camera image is mirrored against the coil's axes (see "
+                                  "camera_rotation_rad)")
     watchdog_s: float = param(0.5, "Field off when no command arrived for this long", ge=0)
     lost_timeout_s: float = param(1.0, "Field off when the swarm has been reported lost for longer", ge=0)
     max_command_age_s: float = param(0.5, "Ignore a command whose stamp is older than this on arrival "
@@ -166,8 +172,8 @@ class CoilDriver(Plugin):
                                            enabled=False, reason=reason), parents=parents)
             return
         cmd = self.command
-        b = field_vector(now_ns * 1e-9, cmd.alpha_d_rad, cmd.gamma_v_rad, p.field_mT, p.frequency_hz,
-                         p.convention, p.sense)
+        alpha = coil_angle(cmd.alpha_d_rad, p.camera_rotation_rad, p.camera_mirrored)
+        b = field_vector(now_ns * 1e-9, alpha, cmd.gamma_v_rad, p.field_mT, p.frequency_hz, p.convention, p.sense)
         target = currents_for_field(b, p.coil_mT_per_A)
         self.currents, limited = limit_currents(target, self.currents, dt, p.max_current_A, p.max_slew_A_s)
         self.backend.write(self.currents)

@@ -6,6 +6,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import cv2
+import msgspec
+import numpy as np
 from swarmbus_plugins.simulator.physics import (
     FIELD_OFF,
     Drive,
@@ -17,6 +20,7 @@ from swarmbus_plugins.simulator.physics import (
 )
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
+from swarmbus.contract.frames import coil_angle
 from swarmbus.contract.messages import Command, Frame, Swarm, Target, Truth
 from swarmbus.contract.plugin import Plugin, param
 
@@ -72,6 +76,15 @@ class SimulatorParams:
                               ge=0.0)
     stop_when_done: bool = param(True, "ask the host to stop the run once every target is tracked")
     # camera
+    camera_rotation_rad: float = param(0.0, "How the camera's axes sit on the coil's (swarmbus calibrate axes): a "
+                                       "coil direction a appears in the image at this + (-a if camera_mirrored else "
+                                       "a); commanded directions, in the image's frame, are turned back")
+    camera_mirrored: bool = param(False, "The camera image is mirrored against the coil's axes (see "
+                                  "camera_rotation_rad)")
+    camera_mount_rad: float = param(0.0, "The simulated camera's true mount: the rendered arena is turned by this "
+                                    "angle about its centre (the rig's calibration does not know it; see "
+                                    "camera_rotation_rad)")
+    camera_mount_mirrored: bool = param(False, "The simulated camera's image is mirrored (its true mount)")
     camera_fps: float = param(10.0, "frame rate of the simulated camera (frames/s); 0 = no frames", ge=0.0)
     um_per_px: float = param(5.0, "camera scale (um/px); the frame images the whole arena", ge=0.1, le=100.0)
     blur_px: float = param(1.0, "optical blur, Gaussian sigma (px)", ge=0.0)
@@ -176,6 +189,10 @@ class Simulator(Plugin):
         if topic == "command" and self._estop:
             return
         if topic == "command":
+            p = self.params
+            if p.camera_rotation_rad or p.camera_mirrored:  # the rig's calibration turns commands into coil axes
+                msg = msgspec.structs.replace(msg, alpha_d_rad=coil_angle(msg.alpha_d_rad, p.camera_rotation_rad,
+                                                                          p.camera_mirrored))
             self._command = msg
             self._command_ns = self.node.now_ns()
             effect_ns = command_effect_ns(msg.stamp_ns, self.params.command_latency_s)
@@ -220,7 +237,8 @@ class Simulator(Plugin):
         s = sim.swarm
         pose = Swarm(stamp_ns=now_ns, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad,
                      length_um=sim.model.length_um)
-        image = self.camera.render(pose, [target_message(t) for t in sim.targets])
+        image = mount_image(self.camera.render(pose, [target_message(t) for t in sim.targets]),
+                            self.params.camera_mount_rad, self.params.camera_mount_mirrored)
         data = encode_frame(image, self.params.frame_format, self.params.jpeg_quality)
         self.node.publish("frame", Frame.from_bytes(now_ns, data, self.params.frame_format), parents)
 
@@ -228,6 +246,21 @@ class Simulator(Plugin):
 def command_drive(cmd: Command) -> Drive:
     """The field a command asks for."""
     return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True) if cmd.enabled else FIELD_OFF
+
+
+def mount_image(image: np.ndarray, rotation_rad: float, mirrored: bool, background: int = 200) -> np.ndarray:
+    """The arena's image as a camera mounted at ``rotation_rad`` (and ``mirrored``) about its centre sees it: a
+    direction at angle a (y up) appears at rotation + (-a if mirrored else a)."""
+    if rotation_rad == 0.0 and not mirrored:
+        return image
+    rows, cols = image.shape[:2]
+    cx, cy = (cols - 1) / 2.0, (rows - 1) / 2.0
+    c, s = math.cos(rotation_rad), math.sin(rotation_rad)
+    flip_y = np.diag([1.0, -1.0])  # pixel rows run down, the arena's y up
+    mirror = flip_y if mirrored else np.eye(2)
+    m = flip_y @ np.array([[c, -s], [s, c]]) @ mirror @ flip_y  # pixels -> pixels, about the centre
+    affine = np.hstack([m, (np.array([cx, cy]) - m @ np.array([cx, cy]))[:, None]])
+    return cv2.warpAffine(image, affine, (cols, rows), flags=cv2.INTER_LINEAR, borderValue=background)
 
 
 def swarm_model(p: SimulatorParams) -> SwarmModel:

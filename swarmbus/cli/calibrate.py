@@ -191,5 +191,120 @@ def guided_readings(profile_path: Path, node: str, currents: list[float], out: P
     console.print(f"wrote {len(rows)} readings to {out}; the coil is off.")
 
 
+#: Node kinds the axes probe stands in for while it drives the swarm.
+STEERING_KINDS = ("planner", "selector", "controller")
+#: The part of each direction's step used for its motion: the rest is the swarm turning to the new field.
+STEADY_FRACTION = 0.6
+
+
+def actuator_node(profile: Any, node: str | None) -> str:
+    """The node whose camera calibration ``axes`` sets: ``--node``, else the profile's one actuator."""
+    reg = registry()
+    actuators = [n for n, spec in profile.nodes.items() if reg.plugin(spec.plugin).kind == "actuator"]
+    name = node or (actuators[0] if len(actuators) == 1 else None)
+    if name is None or name not in profile.nodes:
+        raise SwarmbusError(f"{profile.path}: name the actuator whose camera calibration is set with --node; "
+                            f"actuator nodes: {', '.join(actuators) or 'none'}.")
+    if "camera_rotation_rad" not in {p.name for p in reg.plugin(profile.nodes[name].plugin).params()}:
+        raise SwarmbusError(f"{profile.path}: node {name!r} (plugin {profile.nodes[name].plugin}) has no "
+                            f"camera_rotation_rad / camera_mirrored parameters to calibrate.")
+    return name
+
+
+def step_motions(rec: Any, probe: str, n: int) -> list[tuple[float, float, int]]:
+    """Per probe direction: the swarm's velocity (vx, vy) in um/s over the steady part of its step, and how many
+    detections it rests on (0 when too few were seen)."""
+    import numpy as np
+
+    drive = [(m.stamp_ns, m.data["segment"]) for m in rec.topic("command")
+             if m.data.get("source") == probe and m.data["enabled"]]
+    seen = np.array([(m.stamp_ns, m.data["x_um"], m.data["y_um"]) for m in rec.topic("swarm") if not m.data["lost"]])
+    out = []
+    for k in range(n):
+        stamps = [t for t, seg in drive if seg == k]
+        if len(stamps) < 2 or len(seen) == 0:
+            out.append((0.0, 0.0, 0))
+            continue
+        t0 = stamps[0] + (1 - STEADY_FRACTION) * (stamps[-1] - stamps[0])
+        part = seen[(seen[:, 0] >= t0) & (seen[:, 0] <= stamps[-1])]
+        if len(part) < 3:
+            out.append((0.0, 0.0, 0))
+            continue
+        t = (part[:, 0] - part[0, 0]) * 1e-9
+        out.append((float(np.polyfit(t, part[:, 1], 1)[0]), float(np.polyfit(t, part[:, 2], 1)[0]), len(part)))
+    return out
+
+
+@calibrate_app.command("axes")
+def axes(profile: Path = typer.Argument(..., help="The rig's profile (camera, detector and actuator run as in it)."),
+         step_s: float = typer.Option(3.0, "--step-s", min=0.5, help="Seconds each field direction is held."),
+         settle_s: float = typer.Option(1.0, "--settle-s", min=0.0, help="Field off before each direction (s)."),
+         gamma_deg: float = typer.Option(30.0, "--gamma-deg", min=0.0, max=90.0,
+                                         help="Pitch of the field while it drives (deg)."),
+         node: str = typer.Option(None, "--node", help="The actuator whose camera calibration is set (default: the "
+                                                       "profile's one actuator)."),
+         port: int = typer.Option(None, "--port", min=1, max=65535, help="Loopback port of the hub (default 7447)."),
+         out: Path = typer.Option(None, "--out", help="Write the profile fragment here."),
+         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")) -> None:
+    """Drive the swarm in eight field directions, watch where it goes, and fit the rotation and mirror between
+    the camera's axes and the coil's."""
+    import tempfile
+
+    from swarmbus.cli.live import monitor_for
+    from swarmbus.contract.frames import compose_axes
+    from swarmbus.record.mcap_file import read_recording
+    from swarmbus.rig.calibration import axes_fit
+    from swarmbus.runtime.host import Host
+
+    base = load_profile(profile)
+    actuator = actuator_node(base, node)
+    probe_params = {"step_s": step_s, "settle_s": settle_s, "gamma_v_rad": math.radians(gamma_deg)}
+    directions = [0.0, 180.0, 90.0, 270.0, 45.0, 225.0, 135.0, 315.0]
+    reg = registry()
+    overrides: dict[str, Any] = {"nodes": {n: {"enabled": False} for n, spec in base.nodes.items()
+                                           if reg.plugin(spec.plugin).kind in STEERING_KINDS}}
+    overrides["nodes"]["axes_probe"] = {"plugin": "axes_probe", "params": {**probe_params,
+                                                                           "directions_deg": directions}}
+    run_profile = load_profile(profile, overrides)
+    duration = len(directions) * (step_s + settle_s) + 2.0
+    console = Console(stderr=True)
+    console.print(f"driving the swarm in {len(directions)} directions for {duration:.0f} s "
+                  f"({base.clock['mode']} clock); keep it clear of the walls")
+    with tempfile.TemporaryDirectory() as tmp:
+        record = Path(tmp) / "axes.mcap"
+        result = Host(run_profile, duration_s=duration, record=record, console=console, port=port,
+                      monitor=monitor_for(console)).run()
+        if result.exit_code != 0:
+            raise SwarmbusError(f"the probe run failed ({result.reason}); its logs are in {result.log_dir}.")
+        motions = step_motions(read_recording(record), "axes_probe", len(directions))
+    seen = axes_fit([math.radians(d) for d in directions], [(vx, vy) for vx, vy, _ in motions])
+    params = base.nodes[actuator].params
+    applied = (float(params.get("camera_rotation_rad", 0.0)), bool(params.get("camera_mirrored", False)))
+    rotation, mirrored = compose_axes(seen.rotation_rad, seen.mirrored, *applied)
+    summary = (f"camera turned {math.degrees(rotation):.1f} deg{' and mirrored' if mirrored else ''} against the "
+               f"coil (residual {math.degrees(seen.residual_rad):.1f} deg over {seen.directions} directions)")
+    fragment = write_fragment(out, f"swarmbus calibrate axes {profile}", summary, actuator,
+                              {"camera_rotation_rad": round(rotation, 5), "camera_mirrored": mirrored})
+    if as_json:
+        typer.echo(json.dumps({"camera_rotation_rad": rotation, "camera_mirrored": mirrored,
+                               "residual_rad": seen.residual_rad, "seen_rotation_rad": seen.rotation_rad,
+                               "seen_mirrored": seen.mirrored, "directions": seen.directions,
+                               "motions_um_s": [[vx, vy] for vx, vy, _ in motions],
+                               "fragment": str(out) if out else None}))
+        return
+    table = Table(title="where each field direction moved the swarm")
+    for col in ("commanded", "seen", "speed", "detections"):
+        table.add_column(col, justify="right")
+    for d, (vx, vy, n) in zip(directions, motions, strict=True):
+        table.add_row(f"{d:.0f} deg", f"{math.degrees(math.atan2(vy, vx)):.1f} deg" if n else "-",
+                      f"{math.hypot(vx, vy):.1f} um/s" if n else "-", str(n))
+    Console().print(table)
+    Console().print(f"[bold]{summary}[/bold]")
+    if seen.residual_rad > math.radians(15):
+        Console().print("[yellow]the directions scatter by more than 15 deg: the swarm may have touched a wall or "
+                        "turned slowly; repeat with a longer --step-s, away from the walls.[/yellow]")
+    typer.echo(fragment if out is None else f"wrote {out}")
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(calibrate_app, name="calibrate")
