@@ -3,7 +3,6 @@ controller keeps sending, until a person clears it."""
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import textwrap
@@ -11,10 +10,7 @@ import time
 
 import pytest
 from conftest import SWARMBUS
-
-from swarmbus.config.zenoh import client_settings
-from swarmbus.contract.errors import SwarmbusError
-from swarmbus.runtime.bus import open_session
+from support.watch import Watch
 
 PROFILE = """
 rig = "estopbus"
@@ -33,39 +29,8 @@ watchdog_s = 0.3
 """
 
 
-class Watch:
-    """A Zenoh client of the rig's hub that keeps every ``coil`` and ``command`` message it hears."""
-
-    def __init__(self, port: int) -> None:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                self.session = open_session(client_settings(f"tcp/127.0.0.1:{port}"))
-                break
-            except SwarmbusError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
-        self.seen: dict[str, list[dict]] = {"coil": [], "command": []}
-        self.subs = [self.session.declare_subscriber(f"swarmbus/estopbus/{t}", self._keep) for t in self.seen]
-
-    def _keep(self, sample) -> None:  # type: ignore[no-untyped-def]
-        self.seen[str(sample.key_expr).rsplit("/", 1)[-1]].append(json.loads(sample.payload.to_bytes()))
-
-    def wait_field_on(self, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if any(c["enabled"] and any(c["currents_A"]) for c in list(self.seen["coil"])):
-                return True
-            time.sleep(0.05)
-        return False
-
-    def clear(self) -> None:
-        for kept in self.seen.values():
-            kept.clear()
-
-    def close(self) -> None:
-        self.session.close()
+def field_on(coil: dict) -> bool:
+    return coil["enabled"] and any(coil["currents_A"])
 
 
 @pytest.mark.slow
@@ -75,9 +40,9 @@ def test_estop_latches_the_field_off_until_cleared(walker_dist, tmp_path, port):
     hub = ["--connect", f"tcp/127.0.0.1:{port}"]
     host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    watch = Watch(port)
+    watch = Watch(port, "estopbus", ("coil", "command"))
     try:
-        assert watch.wait_field_on(60), "the field came on before the e-stop"
+        assert watch.wait_for("coil", field_on, 60), "the field came on before the e-stop"
         latched = subprocess.run([SWARMBUS, "estop", str(profile), *hub, "--reason", "test"], capture_output=True,
                                  text=True, timeout=30)
         assert latched.returncode == 0 and "E-STOP latched" in latched.stdout and "local" in latched.stdout, latched
@@ -94,7 +59,7 @@ def test_estop_latches_the_field_off_until_cleared(walker_dist, tmp_path, port):
                                  text=True, timeout=30)
         assert cleared.returncode == 0 and "cleared" in cleared.stdout, cleared
         watch.clear()
-        assert watch.wait_field_on(10), "the field follows commands again once cleared"
+        assert watch.wait_for("coil", field_on, 10), "the field follows commands again once cleared"
     finally:
         watch.close()
         host.send_signal(signal.SIGINT)

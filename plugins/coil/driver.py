@@ -83,7 +83,7 @@ class CoilDriver(Plugin):
     name = "coil"
     kind = "actuator"
     Params = CoilParams
-    inputs = ("command", "swarm")
+    inputs = ("command", "swarm", "mode")
     outputs = ("coil",)
     default_rate_hz = 100.0
     reactive = False
@@ -101,6 +101,8 @@ class CoilDriver(Plugin):
         self.currents = np.zeros(3)
         self.command: Command | None = None
         self._last_tick_ns: int | None = None
+        #: The node in control (``mode`` topic); empty: any controller's commands are obeyed.
+        self.controller = ""
 
     def start(self) -> None:
         self.backend = self._open_backend()
@@ -118,6 +120,12 @@ class CoilDriver(Plugin):
         return DryRunBackend(p.dry_run_log)
 
     def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "mode":
+            self.controller = msg.controller
+            self.node.log.warning("control passes to %s", msg.controller or "the automatic controller")
+            return
+        if topic == "command" and self.controller and msg.source != self.controller:
+            return  # a person has taken control: only their teleop node's commands count
         if topic == "command":
             cmd: Command = msg
             age_s = (self.node.now_ns() - cmd.stamp_ns) * 1e-9

@@ -145,7 +145,7 @@ class Simulator(Plugin):
     name: ClassVar[str] = "simulator"
     kind: ClassVar[str] = "actuator"
     Params: ClassVar[type] = SimulatorParams
-    inputs: ClassVar[tuple[str, ...]] = ("command",)
+    inputs: ClassVar[tuple[str, ...]] = ("command", "mode")
     outputs: ClassVar[tuple[str, ...]] = ("frame", "truth")
     default_rate_hz: ClassVar[float] = 10.0
     reactive: ClassVar[bool] = False
@@ -177,6 +177,7 @@ class Simulator(Plugin):
         self._command_ns = 0
         self._stop_requested = False
         self._estop = False
+        self._controller = ""  # the node in control (``mode``); empty: any controller
 
     def on_estop(self, latched: bool, reason: str) -> None:
         """The virtual coil honours the rig's emergency stop like the real one: field off now, and kept off."""
@@ -186,7 +187,10 @@ class Simulator(Plugin):
             self.sim.set_drive(FIELD_OFF)
 
     def on_message(self, topic: str, msg: Any) -> None:
-        if topic == "command" and self._estop:
+        if topic == "mode":
+            self._controller = msg.controller
+            return
+        if topic == "command" and (self._estop or (self._controller and msg.source != self._controller)):
             return
         if topic == "command":
             p = self.params

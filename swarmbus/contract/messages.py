@@ -114,6 +114,24 @@ class Coil(Header, kw_only=True):
     reason: str = ""
 
 
+class Manual(Header, kw_only=True):
+    """A person's steering from `swarmbus teleop`: the field they ask for, and whether they want control."""
+
+    alpha_d_rad: float = 0.0
+    gamma_v_rad: float = 0.0
+    #: The field on (False: manual control with the field off).
+    drive: bool = False
+    #: True while the person holds manual control; False hands it back to the automatic controller.
+    active: bool = False
+    by: str = ""
+
+
+class ControlMode(Header, kw_only=True):
+    """Which node's commands the actuators obey: ``controller`` names it, empty for the automatic one (any)."""
+
+    controller: str = ""
+
+
 class Time(msgspec.Struct):
     """A Foxglove timestamp."""
 
@@ -155,6 +173,8 @@ TOPICS: dict[str, type[Header]] = {
     "command": Command,
     "truth": Truth,
     "coil": Coil,
+    "manual": Manual,
+    "mode": ControlMode,
 }
 
 
