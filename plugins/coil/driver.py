@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +31,8 @@ class CoilParams:
     watchdog_s: float = param(0.5, "Field off when no command arrived for this long", ge=0)
     lost_timeout_s: float = param(1.0, "Field off when the swarm has been reported lost for longer", ge=0)
     max_command_age_s: float = param(0.5, "Ignore a command whose stamp is older than this on arrival "
-                                          "(late delivery after a link outage); 0 accepts any", ge=0)
+                                          "(late delivery after a link outage), or further than this in the "
+                                          "future (a wrong clock); 0 accepts any", ge=0)
     backend: str = param("dry-run", "Output: 'dry-run' (record only), 'nidaq' (NI analog outputs) or 'serial'",
                          choices=BACKENDS)
     dry_run_log: str = param("", "dry-run: also append every write as a CSV line ix,iy,iz to this file")
@@ -56,11 +58,13 @@ class CoilDriver(Plugin):
     gets the currents and ``coil`` is published with the field those currents really make, the currents,
     ``enabled`` and a ``reason`` (the limits that acted, or why the field is off).
 
-    Safety: the field is zero (backend zeroed at once, the slew limit does not apply to switching off) before
-    the first command, when no command arrived within ``watchdog_s``, when the last command has
-    ``enabled = False``, when the swarm has been reported lost for longer than ``lost_timeout_s``, and on
-    ``close()``. A command older than ``max_command_age_s`` on arrival (Zenoh delivers what it buffered during
-    a short link outage) is ignored, so a returning link never replays stale steering. Times are the run's clock (``node.now_ns()``), so this holds under the wall and the sim
+    Safety (docs/safety.md has the table): the field is zero (backend zeroed at once, the slew limit does not
+    apply to switching off) before the first command, when no command arrived within ``watchdog_s``, when the
+    last command has ``enabled = False``, when the swarm has been reported lost for longer than
+    ``lost_timeout_s``, after a command with non-finite angles, whenever the computed currents are not finite
+    or exceed ``max_current_A``, and on ``close()``. A command older than ``max_command_age_s`` on arrival
+    (Zenoh delivers what it buffered during a short link outage), or stamped further than that in the future,
+    is ignored, so a returning link never replays stale steering. Times are the run's clock (``node.now_ns()``), so this holds under the wall and the sim
     clock. If the process ends without ``close()`` an atexit hook and a SIGTERM handler zero the backend (the
     runtime sends SIGTERM on stop and sets PR_SET_PDEATHSIG, so a node dies with its host); nothing in
     software survives SIGKILL, so a rig should also wire its amplifier's enable or a hardware watchdog.
@@ -84,15 +88,27 @@ class CoilDriver(Plugin):
         super().__init__(params, node)
         for key in ("coil_mT_per_A", "max_current_A", "max_slew_A_s", "nidaq_A_per_V"):
             value = getattr(params, key)
-            if len(value) != 3 or any(v <= 0 for v in value):
-                raise SwarmbusError(f"node {node.name}: params.{key} must be three positive numbers (x, y, z), "
-                                    f"not {value}.")
+            if len(value) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in value):
+                raise SwarmbusError(f"node {node.name}: params.{key} must be three finite positive numbers "
+                                    f"(x, y, z), not {value}.")
+        for key in ("field_mT", "frequency_hz", "watchdog_s", "lost_timeout_s", "max_command_age_s", "nidaq_max_V"):
+            if not math.isfinite(getattr(params, key)):
+                raise SwarmbusError(f"node {node.name}: params.{key} must be a finite number, not "
+                                    f"{getattr(params, key)}; a NaN or infinite limit would switch the limit off.")
         self.safety = Safety(params.watchdog_s, params.lost_timeout_s)
         self.backend: Backend | None = None
         self.failsafe: Failsafe | None = None
         self.currents = np.zeros(3)
         self.command: Command | None = None
         self._last_tick_ns: int | None = None
+        #: Why the field was switched off outside the safety state machine (a bad command), until a good one.
+        self._fault = ""
+
+    def _switch_off(self) -> None:
+        """Zero the currents and the output at once (switching off is never slew-limited)."""
+        self.currents = np.zeros(3)
+        if self.backend is not None:
+            self.backend.zero()
 
     def start(self) -> None:
         self.backend = self._open_backend()
@@ -112,12 +128,22 @@ class CoilDriver(Plugin):
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "command":
             cmd: Command = msg
+            if not (math.isfinite(cmd.alpha_d_rad) and math.isfinite(cmd.gamma_v_rad)):
+                # The runtime drops such messages at decode; a command made in-process may still hold NaN.
+                self.node.log.warning("a command with non-finite angles switched the field off: alpha_d %r, "
+                                      "gamma_v %r", cmd.alpha_d_rad, cmd.gamma_v_rad)
+                self.command = None
+                self._fault = "non-finite command"
+                self._switch_off()
+                return
             age_s = (self.node.now_ns() - cmd.stamp_ns) * 1e-9
-            if self.params.max_command_age_s and age_s > self.params.max_command_age_s:
-                self.node.log.warning("ignored a command %.2f s old (max_command_age_s %.2f s)", age_s,
-                                      self.params.max_command_age_s)
+            max_age = self.params.max_command_age_s
+            if max_age and abs(age_s) > max_age:
+                what = f"{age_s:.2f} s old" if age_s > 0 else f"stamped {-age_s:.2f} s in the future"
+                self.node.log.warning("ignored a command %s (max_command_age_s %.2f s)", what, max_age)
                 return
             self.command = cmd
+            self._fault = ""
             self.safety.on_command(self.node.now_ns(), cmd.enabled)
         elif topic == "swarm":
             swarm: Swarm = msg
@@ -131,17 +157,24 @@ class CoilDriver(Plugin):
         self._last_tick_ns = now_ns
         permitted, reason = self.safety.check(now_ns)
         parents = [self.command] if self.command is not None else []
+        if self._fault:
+            permitted, reason = False, self._fault
+        if permitted and self.command is not None:
+            cmd = self.command
+            b = field_vector(now_ns * 1e-9, cmd.alpha_d_rad, cmd.gamma_v_rad, p.field_mT, p.frequency_hz,
+                             p.convention, p.sense)
+            target = currents_for_field(b, p.coil_mT_per_A)
+            currents, limited = limit_currents(target, self.currents, dt, p.max_current_A, p.max_slew_A_s)
+            # The last line of defence: whatever went wrong above, no current leaves here above its limit.
+            if not np.all(np.isfinite(currents)) or np.any(np.abs(currents) > np.asarray(p.max_current_A) * (1 + 1e-9)):
+                permitted, reason = False, f"fault: currents {currents.tolist()} are not finite within the limit"
+                self.node.log.error("switched the field off: %s", reason)
         if not permitted or self.command is None:
-            self.currents = np.zeros(3)
-            self.backend.zero()
+            self._switch_off()
             self.node.publish("coil", Coil(stamp_ns=now_ns, field_mT=(0.0, 0.0, 0.0), currents_A=(0.0, 0.0, 0.0),
                                            enabled=False, reason=reason), parents=parents)
             return
-        cmd = self.command
-        b = field_vector(now_ns * 1e-9, cmd.alpha_d_rad, cmd.gamma_v_rad, p.field_mT, p.frequency_hz,
-                         p.convention, p.sense)
-        target = currents_for_field(b, p.coil_mT_per_A)
-        self.currents, limited = limit_currents(target, self.currents, dt, p.max_current_A, p.max_slew_A_s)
+        self.currents = currents
         self.backend.write(self.currents)
         made = self.currents * np.asarray(p.coil_mT_per_A, float)
         self.node.publish("coil", Coil(stamp_ns=now_ns, field_mT=tuple(float(v) for v in made),

@@ -71,11 +71,15 @@ def limit_currents(target_A: np.ndarray, previous_A: np.ndarray, dt_s: float, ma
     Both limits scale the whole vector (the current vector, then the step from ``previous_A``) by one factor,
     so the field keeps its direction and only its magnitude or its rate of change is reduced. ``previous_A``
     is assumed within the current limit; the result then stays within it (a step towards a point inside a
-    box ends inside the box).
+    box ends inside the box). A non-finite target, previous value or limit gives zero currents.
     """
     target = np.asarray(target_A, float)
     prev = np.asarray(previous_A, float)
     max_a = np.asarray(max_A, float)
+    if not (np.all(np.isfinite(target)) and np.all(np.isfinite(prev)) and np.all(np.isfinite(max_a))
+            and np.all(max_a > 0) and np.all(np.isfinite(np.asarray(max_slew_A_s, float)))):
+        # NaN compares false against every bound, so it would pass both limits below: switch off instead.
+        return np.zeros(3), ["non-finite: off"]
     limited = []
     peak = np.max(np.abs(target) / max_a)
     if peak > 1.0:

@@ -21,6 +21,8 @@ class McapParams:
     metadata: dict[str, Any] = param({}, "MCAP metadata records {name: {key: value}}; the host fills it.")
     schemas: dict[str, list[str]] = param({}, "{topic: [schema name, JSON Schema]} beyond the builtin topics; "
                                               "the host fills it.")
+    continue_run: bool = param(False, "Continue the recording already at path (the host sets it when it restarts "
+                                      "a crashed recorder): what the file holds is copied in first.")
 
 
 class McapRecorderPlugin(Plugin):
@@ -39,7 +41,11 @@ class McapRecorderPlugin(Plugin):
                     for name, table in self.params.metadata.items()}
         schemas = {t: (v[0], v[1]) for t, v in self.params.schemas.items()}
         self.recorder = McapRecorder(self.params.path, metadata, self.params.chunk_size, self.params.compression,
-                                     schemas=schemas)
+                                     schemas=schemas, continue_run=self.params.continue_run)
+        if self.recorder.continued is not None:
+            self.node.log.warning("continued the recording %s after a restart: %d message(s) kept; lost: %s",
+                                  self.params.path, self.recorder.continued.messages,
+                                  self.recorder.continued.describe())
 
     def on_raw(self, topic: str, payload: bytes, receipt_ns: int) -> None:
         self.recorder.write(topic, payload, receipt_ns or time.time_ns())

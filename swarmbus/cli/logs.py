@@ -12,6 +12,12 @@ from swarmbus.contract.errors import SwarmbusError
 
 def log_dir_of(run: Path) -> Path:
     """A run's log folder: given itself, or next to its recording (``RUN.mcap`` -> ``RUN.logs``)."""
+    if run.is_file() and run.suffix != ".log":
+        from swarmbus.record.mcap_file import MAGIC, not_mcap_error
+
+        with open(run, "rb") as f:
+            if f.read(len(MAGIC)) != MAGIC:
+                raise not_mcap_error(run)
     folder = run if run.is_dir() else run.with_suffix(".logs")
     if not folder.is_dir():
         raise SwarmbusError(f"{run}: no node logs at {folder}; `swarmbus up` writes them next to the recording "

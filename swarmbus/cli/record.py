@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmbus.record.mcap_file import read_recording, recover
+from swarmbus.record.mcap_file import read_recording, salvage_into
 
 record_app = typer.Typer(help="Work with MCAP recordings.", no_args_is_help=True)
 
@@ -17,11 +17,15 @@ record_app = typer.Typer(help="Work with MCAP recordings.", no_args_is_help=True
 @record_app.command("recover")
 def recover_cmd(src: Path = typer.Argument(..., help="A recording that may be truncated."),
                 out: Path = typer.Option(None, "-o", "--out", help="Where to write (default SRC.recovered.mcap).")) -> None:
-    """Copy every readable message of a truncated recording into a valid MCAP file."""
+    """Copy every readable message of a truncated or damaged recording into a valid MCAP file.
+
+    Damaged chunks are skipped and reading goes on after them; the output never replaces the input.
+    """
     dst = out or src.with_suffix(".recovered.mcap")
-    count, truncated = recover(src, dst)
-    state = "was truncated" if truncated else "was complete"
-    Console(stderr=True).print(f"{src} {state}; {count} messages written to {dst}.")
+    result = salvage_into(src, dst)
+    state = "was truncated" if result.truncated else "was complete"
+    Console(stderr=True).print(f"{src} {state}; {result.messages} messages written to {dst}; lost: "
+                               f"{result.describe()}.", highlight=False)
 
 
 @record_app.command("info")
@@ -31,6 +35,7 @@ def info_cmd(path: Path = typer.Argument(..., help="A recording.")) -> None:
     counts = Counter(m.topic for m in rec.messages)
     console = Console()
     table = Table(title=f"{path}{' (truncated)' if rec.truncated else ''}")
+    damage = rec.salvage.describe()
     for col in ("topic", "schema", "messages", "first s", "last s"):
         table.add_column(col)
     for topic in sorted(counts):
@@ -38,6 +43,9 @@ def info_cmd(path: Path = typer.Argument(..., help="A recording.")) -> None:
         table.add_row(topic, rec.schemas.get(topic, "?"), str(counts[topic]), f"{msgs[0].stamp_ns / 1e9:.2f}",
                       f"{msgs[-1].stamp_ns / 1e9:.2f}")
     console.print(table)
+    if damage != "nothing lost":
+        console.print(f"[yellow]damage[/yellow]: {damage}; `swarmbus record recover {path}` writes what is readable "
+                      f"into a new file.", highlight=False)
     for name, data in rec.metadata.items():
         console.print(f"[bold]{name}[/bold]: " + ", ".join(f"{k}={v[:80]}" for k, v in data.items()))
 

@@ -10,7 +10,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.analysis.metrics import RunMetrics, metrics_of
+from swarmbus.analysis.metrics import METRIC_TOPICS, RunMetrics, metrics_of
+from swarmbus.contract.errors import SwarmbusError
 
 
 def metrics_table(metrics: RunMetrics, title: str = "") -> Table:
@@ -55,7 +56,16 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
     console = Console()
     rec, metrics = metrics_of(str(run), speed_window)
+    if not rec.messages:
+        raise SwarmbusError(f"{run}: the recording holds no readable message of the topics a report reads "
+                            f"({', '.join(sorted(METRIC_TOPICS))}), so there is nothing to report.")
     console.print(metrics_table(metrics, title=f"{run}{' (truncated)' if rec.truncated else ''}"))
+    if rec.salvage.describe() != "nothing lost":
+        console.print(f"[yellow]damaged recording[/yellow]: {escape(rec.salvage.describe())}", highlight=False)
+    if rec.invalid:
+        console.print("[yellow]skipped messages that are not valid for their topic[/yellow]: "
+                      + ", ".join(f"{t} {n}" for t, n in sorted(rec.invalid.items())), highlight=False)
+
     for problem in metrics.problems:
         console.print(f"[yellow]not reported[/yellow]: {escape(problem)}", highlight=False)
     if no_figures:

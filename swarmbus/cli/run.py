@@ -54,6 +54,12 @@ def print_summary(result: RunResult) -> None:
         for topic, n in sorted(result.topic_counts.items()):
             table.add_row(topic, str(n))
         console.print(table)
+    if result.dropped:
+        total = sum(int(d["count"]) for d in result.dropped)
+        console.print(f"[yellow]dropped {total} message(s) that failed to decode[/yellow] (the nodes went on; "
+                      f"recorded on topic 'dropped'):")
+        for line in result.dropped_lines():
+            console.print(f"  {escape(line)}", highlight=False)
     if result.record_path is not None and result.record_path.exists():
         outcome = run_outcome(result.record_path)
         if outcome:

@@ -21,6 +21,7 @@ from swarmbus.config.profile import Profile, load_profile
 from swarmbus.config.zenoh import DEFAULT_HUB_PORT, client_settings, host_hub_settings, local_endpoint
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import open_session
+from swarmbus.runtime.host import dropped_lines
 from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
 
 
@@ -117,6 +118,13 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     for (r_, h), p in sorted(pings.items()):
         console.print(f"host {h} ({r_}): {p.info.get('hostname', '?')}, clock offset {p.offset_s * 1e3:+.2f} ms, "
                       f"round trip {p.rtt_s * 1e3:.2f} ms, swarmbus {p.info.get('swarmbus', '?')}")
+    for (r_, h), p in sorted(pings.items()):
+        drops = p.info.get("dropped") or []
+        if drops:
+            console.print(f"[yellow]host {h} ({r_}): {sum(int(d['count']) for d in drops)} message(s) dropped "
+                          f"that failed to decode[/yellow]")
+            for line in dropped_lines(drops):
+                console.print(f"  {escape(line)}", highlight=False)
     missing = [r for r in rows if r.state not in (*WAITING, "running", "alive")]
     if prof is not None:
         for name in sorted(set(prof.hosts) - {h for _, h in hosts}):

@@ -1,24 +1,37 @@
-"""Recording runs to MCAP and reading them back, truncated files included.
+"""Recording runs to MCAP and reading them back, truncated and damaged files included.
 
 Each topic becomes a channel with the JSON Schema of its message type (Foxglove's schema name where one
 fits); publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt. The run's resolved
 profile, plugin versions, seeds and git revision are written as metadata first, so even a truncated file
 explains itself. Completed chunks go straight to the file, so a recorder killed outright loses at most the
-chunk it was filling.
+chunk it was filling, and a recorder restarted in the same run (``continue_run``) copies what its file holds
+into the new file before it goes on, so the run stays one file.
+
+Reading is lenient record by record: a chunk that fails to decompress or fails its CRC is skipped and
+counted (its messages from the message index that follows it, its time span from its header), and reading
+goes on after it; where a record's length itself is damaged, the reader searches for the next intact chunk.
+A file that does not start with the MCAP magic is refused with one sentence.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import mmap
+import os
+import struct
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+import msgspec
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata, Schema, Statistics
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from swarmbus.contract.errors import SwarmbusError
@@ -32,9 +45,12 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 256 * 1024, compression: str = "zstd",
-                 schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0) -> None:
+                 schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0,
+                 continue_run: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        #: With ``continue_run`` (a restarted recorder), what the file held before: moved aside, then copied in.
+        earlier = self._set_aside() if continue_run else None
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         self._writer.start(profile="", library="swarmbus")
@@ -42,11 +58,46 @@ class McapRecorder:
         self._schemas.update({t: (name, text) for t, (name, text) in (schemas or {}).items()})
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        for name, data in (metadata or {}).items():
-            self._writer.add_metadata(name, data)
+        #: What a continued run salvaged from the file it continues (None for a fresh recording).
+        self.continued: Salvage | None = None
+        if earlier is not None:
+            self.continued = self._copy_from(earlier)
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            earlier.unlink()
+        else:
+            for name, data in (metadata or {}).items():
+                self._writer.add_metadata(name, data)
         self._finished = False
         self._chunk_started = time.monotonic()
         self.chunk_seconds = chunk_seconds
+
+    def _set_aside(self) -> Path | None:
+        """Move the file of the run so far to ``PATH.before-restart`` (kept there if a copy was under way)."""
+        aside = self.path.with_name(self.path.name + ".before-restart")
+        if aside.exists():  # an earlier restart died while copying: that file is still the whole run
+            return aside
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            return None
+        os.replace(self.path, aside)
+        return aside
+
+    def _copy_from(self, earlier: Path) -> Salvage:
+        """Every readable record of the earlier file into this one, on the same channels and sequences."""
+        salvage = Salvage()
+        channels: dict[int, Channel] = {}
+        for record in iter_records(earlier, salvage):
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                self._writer.add_metadata(record.name, dict(record.metadata))
+            elif isinstance(record, Message) and record.channel_id in channels:
+                topic = channels[record.channel_id].topic
+                self._writer.add_message(self._channel(topic), log_time=record.log_time, data=record.data,
+                                         publish_time=record.publish_time, sequence=record.sequence)
+                self.counts[topic] = max(self.counts.get(topic, 0), record.sequence + 1)
+                salvage.messages += 1
+        return salvage
 
     def _channel(self, topic: str) -> int:
         channel = self._channels.get(topic)
@@ -95,6 +146,172 @@ def _stamp_of(data: bytes, default: int) -> int:
         return default
 
 
+MAGIC = b"\x89MCAP0\r\n"
+#: Records a reader parses; any other opcode where a record should start means the bytes are damaged.
+_KNOWN_OPCODES = {int(op) for op in Opcode}
+_PARSERS: dict[int, Any] = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.CHUNK: Chunk.read,
+                            Opcode.MESSAGE_INDEX: MessageIndex.read, Opcode.METADATA: Metadata.read,
+                            Opcode.DATA_END: DataEnd.read, Opcode.FOOTER: Footer.read,
+                            Opcode.STATISTICS: Statistics.read}
+
+
+@dataclass
+class Salvage:
+    """What reading a damaged file skipped: chunks and the messages and seconds (log time) they held."""
+
+    messages: int = 0
+    #: Messages read from the file's chunks (all topics).
+    seen: int = 0
+    lost_chunks: int = 0
+    #: Messages in skipped chunks: the file's statistics minus those read when it has them, else from the
+    #: message indexes after the damaged chunks; None when neither can tell.
+    lost_messages: int | None = 0
+    #: Log-time gaps around the damage: from the last message read before it to the first one after.
+    lost_s: float = 0.0
+    skipped_bytes: int = 0
+    truncated: bool = True
+    #: The message count the file's own statistics state (None when its summary is missing).
+    stated_messages: int | None = None
+    problems: list[str] = field(default_factory=list)
+
+    def describe(self) -> str:
+        """One sentence of what was lost, or that nothing was."""
+        parts = []
+        if self.lost_chunks:
+            n = "an unknown number of" if self.lost_messages is None else str(self.lost_messages)
+            parts.append(f"{self.lost_chunks} damaged chunk(s) skipped, {n} message(s) over {self.lost_s:.2f} s "
+                         f"lost")
+        if self.skipped_bytes:
+            parts.append(f"{self.skipped_bytes} damaged bytes skipped")
+        if self.truncated:
+            parts.append("the file ends before its footer (the recorder did not finish it)")
+        return "; ".join(parts) if parts else "nothing lost"
+
+
+def not_mcap_error(path: Path) -> SwarmbusError:
+    return SwarmbusError(f"{path}: not an MCAP recording (it does not start with the MCAP magic bytes); "
+                         f"`swarmbus up` writes recordings as RUN.mcap.")
+
+
+def iter_records(path: Path, salvage: Salvage | None = None) -> Iterator[Any]:
+    """Every readable record of an MCAP file in file order, chunks opened; damage is skipped into ``salvage``.
+
+    Raises SwarmbusError when the file is missing or is not MCAP at all.
+    """
+    path = Path(path)
+    salvage = salvage if salvage is not None else Salvage()
+    try:
+        f = open(path, "rb")  # noqa: SIM115 - closed below
+    except FileNotFoundError:
+        raise SwarmbusError(f"{path}: recording not found.") from None
+    except IsADirectoryError:
+        raise SwarmbusError(f"{path}: is a folder, not an MCAP recording.") from None
+    with f:
+        size = os.fstat(f.fileno()).st_size
+        if size < len(MAGIC):
+            raise not_mcap_error(path)
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            if data[:len(MAGIC)] != MAGIC:
+                raise not_mcap_error(path)
+            yield from _walk(data, size, salvage)
+
+
+def _walk(data: mmap.mmap, size: int, salvage: Salvage) -> Iterator[Any]:
+    for record in _walk_records(data, size, salvage):
+        if isinstance(record, Message):
+            salvage.seen += 1
+        yield record
+    if salvage.stated_messages is not None and salvage.lost_chunks + salvage.skipped_bytes:
+        salvage.lost_messages = max(0, salvage.stated_messages - salvage.seen)
+
+
+def _walk_records(data: mmap.mmap, size: int, salvage: Salvage) -> Iterator[Any]:
+    pos = len(MAGIC)
+    after_lost_chunk = False
+    last_t: int | None = None  # log time of the last message read
+    gap_open = False  # damage was skipped since that message
+    while pos + 9 <= size:
+        opcode = data[pos]
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        end = pos + 9 + length
+        if opcode not in _KNOWN_OPCODES or end > size:
+            nxt = _chunk_ahead(data, pos + 1, size)
+            if nxt is None and opcode in _KNOWN_OPCODES:
+                return  # the file simply ends inside its last record: truncated
+            if nxt is None:
+                salvage.skipped_bytes += size - pos
+                salvage.problems.append(f"damaged bytes at offset {pos}; no intact chunk follows")
+                return
+            salvage.skipped_bytes += nxt - pos
+            salvage.problems.append(f"damaged bytes at offsets {pos}..{nxt} skipped")
+            salvage.lost_messages = None  # what they held is unknown
+            gap_open = True
+            pos = nxt
+            continue
+        parser = _PARSERS.get(opcode)
+        record = None
+        if parser is not None:
+            try:
+                body = ReadDataStream(io.BytesIO(data[pos + 9:end]))
+                record = parser(body)
+            except Exception as exc:  # a damaged record: note it, go on after it
+                salvage.problems.append(f"unreadable record (opcode {opcode:#x}) at offset {pos}: {exc}")
+                if opcode == Opcode.CHUNK:
+                    salvage.lost_chunks += 1
+                    after_lost_chunk = gap_open = True
+                pos = end
+                continue
+        pos = end
+        if isinstance(record, Chunk):
+            try:
+                inner = breakup_chunk(record, validate_crc=True)
+            except Exception as exc:
+                salvage.lost_chunks += 1
+                salvage.problems.append(f"damaged chunk at offset {pos - 9 - length} skipped: "
+                                        f"{type(exc).__name__}: {exc}")
+                after_lost_chunk = gap_open = True
+                continue
+            after_lost_chunk = False
+            for rec in inner:
+                if isinstance(rec, Message):
+                    if gap_open and last_t is not None:
+                        salvage.lost_s += max(0, rec.log_time - last_t) * 1e-9
+                    gap_open = False
+                    last_t = rec.log_time
+                yield rec
+        elif isinstance(record, MessageIndex):
+            if after_lost_chunk and salvage.lost_messages is not None:
+                salvage.lost_messages += len(record.records)
+        elif isinstance(record, Statistics):
+            salvage.stated_messages = record.message_count
+            yield record
+        elif isinstance(record, Footer):
+            salvage.truncated = False
+            yield record
+            return
+        elif record is not None:
+            after_lost_chunk = False
+            yield record
+
+
+def _chunk_ahead(data: mmap.mmap, start: int, size: int) -> int | None:
+    """The offset of the next intact chunk record (it parses and passes its CRC) after ``start``, or None."""
+    pos = start
+    chunk_op = bytes([Opcode.CHUNK])
+    while True:
+        pos = data.find(chunk_op, pos, size)
+        if pos < 0 or pos + 9 > size:
+            return None
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        if pos + 9 + length <= size and length >= 40:
+            with contextlib.suppress(Exception):
+                chunk = Chunk.read(ReadDataStream(io.BytesIO(data[pos + 9:pos + 9 + length])))
+                if chunk.uncompressed_crc:
+                    breakup_chunk(chunk, validate_crc=True)
+                    return pos
+        pos += 1
+
+
 @dataclass
 class RecordedMessage:
     """One message read back: its topic, stamp, receipt time and decoded JSON."""
@@ -107,13 +324,20 @@ class RecordedMessage:
 
 @dataclass
 class Recording:
-    """Everything read from an MCAP file; ``truncated`` says whether it ended before its footer."""
+    """Everything read from an MCAP file; ``truncated`` says whether it ended before its footer.
+
+    ``invalid`` counts messages that were recorded but are not valid JSON of their topic's type (recordings
+    made before the recorder set such messages aside on ``dropped``); readers skip them. ``salvage`` says
+    what damage was skipped.
+    """
 
     path: Path
     messages: list[RecordedMessage]
     metadata: dict[str, dict[str, str]]
     schemas: dict[str, str]
     truncated: bool
+    invalid: dict[str, int] = field(default_factory=dict)
+    salvage: Salvage = field(default_factory=Salvage)
 
     def topic(self, name: str) -> list[RecordedMessage]:
         return [m for m in self.messages if m.topic == name]
@@ -123,51 +347,65 @@ class Recording:
         return {m.topic for m in self.messages}
 
 
-def iter_records(path: Path) -> Iterator[Any]:
-    """Every record of an MCAP file in file order, stopping quietly where a truncated file ends."""
-    try:
-        with open(path, "rb") as f:
-            reader = StreamReader(f, skip_magic=False)
-            try:
-                yield from reader.records
-            except (McapError, EOFError, ValueError, OSError, KeyError, IndexError, AssertionError) as exc:
-                yield _Truncated(str(exc))
-    except FileNotFoundError:
-        raise SwarmbusError(f"{path}: recording not found.") from None
-
-
-class _Truncated:
-    def __init__(self, reason: str) -> None:
-        self.reason = reason
-
-
 def read_recording(path: str | Path, decode: bool = True, topics: set[str] | None = None) -> Recording:
-    """Read a recording as far as it goes; messages keep file order."""
+    """Read a recording as far as it goes; messages keep file order.
+
+    With ``decode``, each message of a builtin topic is checked against its type as the nodes check it, so
+    a message that a node would have dropped never reaches metrics or figures (counted in ``invalid``).
+    """
     path = Path(path)
+    salvage = Salvage()
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     messages: list[RecordedMessage] = []
     metadata: dict[str, dict[str, str]] = {}
-    truncated = True
-    for record in iter_records(path):
+    invalid: dict[str, int] = {}
+    orphans: list[Message] = []  # messages whose channel was in a damaged chunk; its summary copy may follow
+    for record in iter_records(path, salvage):
         if isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
             channels[record.id] = record
         elif isinstance(record, Message):
-            topic = channels[record.channel_id].topic
-            if topics is None or topic in topics:
-                data = json.loads(record.data) if decode else {"_raw": record.data}
-                messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data))
+            if record.channel_id not in channels:
+                orphans.append(record)
+                continue
+            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics)
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
-        elif isinstance(record, _Truncated):
-            truncated = True
-            break
-        elif type(record).__name__ == "Footer":
-            truncated = False
+    for record in orphans:
+        if record.channel_id in channels:
+            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics)
+        elif salvage.lost_messages is not None:
+            salvage.lost_messages += 1
+    if orphans:
+        messages.sort(key=lambda m: m.log_time_ns)
     schema_names = {c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas}
-    return Recording(path, messages, metadata, schema_names, truncated)
+    return Recording(path, messages, metadata, schema_names, salvage.truncated, invalid, salvage)
+
+
+_validators = {t: msgspec.json.Decoder(tp) for t, tp in TOPICS.items()}
+_any_json = msgspec.json.Decoder()
+
+
+def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, record: Message, decode: bool,
+         topics: set[str] | None) -> None:
+    if topics is not None and topic not in topics:
+        return
+    if not decode:
+        messages.append(RecordedMessage(topic, record.publish_time, record.log_time, {"_raw": record.data}))
+        return
+    try:
+        validator = _validators.get(topic)
+        if validator is not None:
+            validator.decode(record.data)
+        data = _any_json.decode(record.data)
+        if not isinstance(data, dict):
+            raise msgspec.ValidationError("not a JSON object")
+    except msgspec.DecodeError:
+        invalid[topic] = invalid.get(topic, 0) + 1
+        return
+    messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data))
 
 
 def recover(src: str | Path, dst: str | Path, drop_topics: set[str] | frozenset[str] = frozenset()
@@ -175,39 +413,76 @@ def recover(src: str | Path, dst: str | Path, drop_topics: set[str] | frozenset[
     """Copy every readable message and metadata record of ``src`` into a valid MCAP file ``dst``.
 
     Messages of ``drop_topics`` are left out (studies keep their recordings without camera frames).
-    Returns the number of messages written and whether ``src`` was truncated.
+    Returns the number of messages written and whether ``src`` was truncated; :func:`salvage_into` says more.
+    """
+    result = salvage_into(src, dst, drop_topics)
+    return result.messages, result.truncated
+
+
+def salvage_into(src: str | Path, dst: str | Path, drop_topics: set[str] | frozenset[str] = frozenset()) -> Salvage:
+    """:func:`recover` with the full account: messages written, chunks, messages and seconds lost.
+
+    Refuses to write over ``src`` itself (that would destroy the only copy); writes through a temporary
+    file beside ``dst`` that replaces it only once complete.
     """
     src, dst = Path(src), Path(dst)
+    if dst.exists() and src.exists() and os.path.samefile(src, dst) or dst.resolve() == src.resolve():
+        raise SwarmbusError(f"{dst}: refusing to recover a recording onto itself, which would destroy it; "
+                            f"name another output with -o.")
+    salvage = Salvage()
+    records = iter_records(src, salvage)
+    first = next(records, None)  # the not-MCAP check happens before anything is written
+    tmp = dst.with_name(dst.name + ".partial")
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
-    with open(dst, "wb") as f:
-        writer = Writer(f, compression=CompressionType.ZSTD)
-        writer.start(profile="", library="swarmbus recover")
-        new_schema: dict[int, int] = {}
-        new_channel: dict[int, int] = {}
-        count = 0
-        truncated = True
-        for record in iter_records(src):
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Metadata):
-                writer.add_metadata(record.name, dict(record.metadata))
-            elif isinstance(record, Message):
+    orphans: list[Message] = []
+    try:
+        with open(tmp, "wb") as f:
+            writer = Writer(f, compression=CompressionType.ZSTD)
+            writer.start(profile="", library="swarmbus recover")
+            new_schema: dict[int, int] = {}
+            new_channel: dict[int, int] = {}
+
+            def add(record: Message) -> None:
                 ch = channels[record.channel_id]
                 if ch.topic in drop_topics:
-                    continue
+                    return
                 if ch.schema_id not in new_schema:
-                    s = schemas[ch.schema_id]
-                    new_schema[ch.schema_id] = writer.register_schema(s.name, s.encoding, s.data)
+                    sch = schemas.get(ch.schema_id)
+                    new_schema[ch.schema_id] = (writer.register_schema(sch.name, sch.encoding, sch.data)
+                                                if sch is not None else 0)
                 if ch.id not in new_channel:
                     new_channel[ch.id] = writer.register_channel(ch.topic, ch.message_encoding,
                                                                  new_schema[ch.schema_id], dict(ch.metadata))
                 writer.add_message(new_channel[ch.id], record.log_time, record.data, record.publish_time,
                                    record.sequence)
-                count += 1
-            elif type(record).__name__ == "Footer":
-                truncated = False
-        writer.finish()
-    return count, truncated
+                salvage.messages += 1
+
+            for record in _chain(first, records):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+                elif isinstance(record, Message):
+                    if record.channel_id in channels:
+                        add(record)
+                    else:
+                        orphans.append(record)
+            for record in orphans:
+                if record.channel_id in channels:
+                    add(record)
+                elif salvage.lost_messages is not None:
+                    salvage.lost_messages += 1
+            writer.finish()
+        tmp.replace(dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return salvage
+
+
+def _chain(first: Any, rest: Iterator[Any]) -> Iterator[Any]:
+    if first is not None:
+        yield first
+    yield from rest

@@ -19,6 +19,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import Bus, sys_key
@@ -53,7 +54,19 @@ class SimClock:
         #: Step -> nodes that publish, at its round 0, what they made at an earlier tick.
         self._releases: dict[int, set[str]] = {}
         self._done: queue.Queue[dict] = queue.Queue()
-        bus.subscribe(sys_key(bus.rig, "done"), lambda s: self._done.put(json.loads(s.payload.to_bytes())))
+        bus.subscribe(sys_key(bus.rig, "done"), self._on_done)
+
+    def _on_done(self, sample: Any) -> None:
+        """Queue a node's answer; anything that is not a well-formed answer is ignored."""
+        try:
+            done = json.loads(sample.payload.to_bytes())
+            if not isinstance(done, dict):
+                return
+            done["step"], done["round"], done["node"] = int(done["step"]), int(done["round"]), str(done["node"])
+            done["published"] = {str(t): int(n) for t, n in done.get("published", {}).items()}
+        except (ValueError, TypeError, KeyError, AttributeError):
+            return
+        self._done.put(done)
 
     @property
     def now_ns(self) -> int:

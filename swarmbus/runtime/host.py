@@ -96,6 +96,18 @@ class RunResult:
     failures: list[str] = field(default_factory=list)
     #: Wall seconds from the start of the run until every node was ready (None if they never were).
     ready_after_s: float | None = None
+    #: Messages the nodes dropped at their decode boundary: {node, topic, sender, count, error, last} each.
+    dropped: list[dict[str, Any]] = field(default_factory=list)
+
+    def dropped_lines(self) -> list[str]:
+        """One line per (node, topic, sender) that dropped messages, for the run's outcome."""
+        return dropped_lines(self.dropped)
+
+
+def dropped_lines(drops: list[dict[str, Any]]) -> list[str]:
+    """``node: N dropped on 'topic' from SENDER (last NODE:SEQ: error)`` per entry, largest first."""
+    return [f"{d['node']}: {d['count']} dropped on '{d['topic']}' from {d['sender']} (last {d['last']}: {d['error']})"
+            for d in sorted(drops, key=lambda d: (-int(d["count"]), d["node"], d["topic"], d["sender"]))]
 
 
 class Monitor(Protocol):
@@ -140,6 +152,10 @@ class Host:
         self.stop_reason: str | None = None
         self.failures: list[str] = []
         self.topic_counts: Counter[str] = Counter()
+        #: node -> its latest ``@sys/dropped`` report (cumulative counts per topic and sender).
+        self.dropped: dict[str, list[dict[str, Any]]] = {}
+        #: Nodes restarted under the sim clock that said ready; the clock admits them between two steps.
+        self._joining: deque[tuple[str, dict[str, Any]]] = deque()
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self.extra_metadata = extra_metadata or {}
@@ -203,6 +219,7 @@ class Host:
                 "pid": os.getpid(), "clock": self.clock_cfg["mode"], "plugins": registry().plugin_versions(),
                 "nodes": {n: {"plugin": p.spec.plugin, "state": p.state} for n, p in list(self.nodes.items())},
                 "expected": [s.name for s in self.specs],
+                "dropped": self.dropped_entries(),
                 "listen": list(self.settings.get("listen", {}).get("endpoints", [])),
                 "connect": list(self.settings.get("connect", {}).get("endpoints", []))}
 
@@ -240,30 +257,71 @@ class Host:
             return ""
 
     def _on_ready(self, sample: Any) -> None:
-        hello = json.loads(sample.payload.to_bytes())
-        np_ = self.nodes.get(hello["node"])
+        hello = _json_object(sample)
+        np_ = self.nodes.get(str(hello.get("node")))
         if np_ is None or np_.ready.is_set():
             return
         if self.clock is not None and not np_.runtime_spec.get("raw"):
-            self.clock.participants[np_.spec.name] = Participant(tuple(hello["inputs"]), float(hello["rate_hz"]),
-                                                                 bool(hello.get("reactive", True)))
+            if self._started:  # a restarted node joins between two steps, from the totals sent so far
+                self._joining.append((np_.spec.name, hello))
+                return
+            self._admit(np_.spec.name, hello)
         np_.ready.set()
         np_.state = "running"
         if self._started:
             self._go([np_.spec.name])
 
-    def _go(self, names: list[str]) -> None:
-        self.bus.put(sys_key(self.profile.rig, "go"), json.dumps({"nodes": names}).encode())
+    def _admit(self, name: str, hello: dict[str, Any]) -> None:
+        assert self.clock is not None
+        self.clock.participants[name] = Participant(tuple(hello["inputs"]), float(hello["rate_hz"]),
+                                                    bool(hello.get("reactive", True)))
+
+    def _admit_joining(self) -> None:
+        """Between two sim steps: admit restarted nodes, telling each what its inputs carried before it joined.
+
+        Every message counted in the clock's totals was published before the last step ended, and reached
+        the node (if at all) before the go that follows it on the same link, so the node skips those and
+        waits for exactly the messages sent from now on.
+        """
+        assert self.clock is not None
+        while self._joining:
+            name, hello = self._joining.popleft()
+            np_ = self.nodes[name]
+            if not np_.alive or np_.ready.is_set():
+                continue
+            self._admit(name, hello)
+            baseline = {t: self.clock.sent[t] for t in hello["inputs"]}
+            np_.ready.set()
+            np_.state = "running"
+            self._go([name], baseline)
+            self.console.print(f"[yellow]{escape(name)} rejoined the sim clock at t = "
+                               f"{self.clock.step * self.clock.step_s:.3f} s[/yellow]")
+
+    def _go(self, names: list[str], baseline: dict[str, int] | None = None) -> None:
+        self.bus.put(sys_key(self.profile.rig, "go"), json.dumps({"nodes": names, "baseline": baseline or {}}).encode())
 
     def _on_crash(self, sample: Any) -> None:
-        info = json.loads(sample.payload.to_bytes())
-        np_ = self.nodes.get(info["node"])
+        info = _json_object(sample)
+        np_ = self.nodes.get(str(info.get("node")))
         if np_ is not None:
-            np_.crash_traceback = info["traceback"]
+            np_.crash_traceback = str(info.get("traceback", ""))
 
     def _on_stop_request(self, sample: Any) -> None:
-        info = json.loads(sample.payload.to_bytes())
-        self.request_stop(f"{info['node']}: {info['reason']}")
+        info = _json_object(sample)
+        if "node" in info:
+            self.request_stop(f"{info['node']}: {info.get('reason', '')}")
+
+    def _on_dropped(self, sample: Any) -> None:
+        report = _json_object(sample)
+        node, drops = report.get("node"), report.get("drops")
+        if isinstance(node, str) and isinstance(drops, list):
+            with self._lock:
+                self.dropped[node] = [d for d in drops if isinstance(d, dict)]
+
+    def dropped_entries(self) -> list[dict[str, Any]]:
+        """Every (node, topic, sender) with messages dropped so far."""
+        with self._lock:
+            return [{"node": n, **d} for n, drops in self.dropped.items() for d in drops]
 
     def _on_data(self, sample: Any) -> None:
         topic = str(sample.key_expr).removeprefix(f"swarmbus/{self.profile.rig}/")
@@ -288,6 +346,8 @@ class Host:
         for np_ in self.nodes.values():
             if np_.state == "restarting" and np_.restart_at is not None and time.monotonic() >= np_.restart_at:
                 np_.restart_at = None
+                if np_.runtime_spec.get("raw") and _has_param(np_.spec.plugin, "continue_run"):
+                    np_.runtime_spec["params"] = {**np_.runtime_spec["params"], "continue_run": True}
                 self._spawn(np_)
                 continue
             if np_.state not in ("running", "starting") or np_.proc is None or np_.proc.poll() is None:
@@ -328,6 +388,7 @@ class Host:
         self.bus.subscribe(sys_key(rig, "ready"), self._on_ready)
         self.bus.subscribe(sys_key(rig, "crash"), self._on_crash)
         self.bus.subscribe(sys_key(rig, "stop"), self._on_stop_request)
+        self.bus.subscribe(sys_key(rig, "dropped"), self._on_dropped)
         if self.clock is None:  # under the sim clock the done reports count every message; no copy needed here
             self.bus.subscribe(data_key(rig, "**"), self._on_data)
         previous = {s: signal.signal(s, lambda *_: self.request_stop("interrupted")) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -363,7 +424,8 @@ class Host:
         sim_t = self.clock.step * self.clock.step_s if self.clock else None
         counts = dict(self.clock.sent) if self.clock is not None else dict(self.topic_counts)
         return RunResult(exit_code, self.stop_reason or "finished", self.record_path, counts,
-                         sim_t, time.monotonic() - t0, self.log_dir, self.failures, self.ready_after_s)
+                         sim_t, time.monotonic() - t0, self.log_dir, self.failures, self.ready_after_s,
+                         self.dropped_entries())
 
     def _create_nodes(self, hub: str) -> None:
         if self.record_path is not None:
@@ -406,6 +468,8 @@ class Host:
 
         def on_step(t: float) -> None:
             nonlocal last_update
+            if self._joining:
+                self._admit_joining()
             if time.monotonic() - last_update > 0.1:
                 last_update = time.monotonic()
                 self._supervise()
@@ -470,6 +534,23 @@ class Host:
                 np_.state = "stopped"
             if np_.log_file is not None:
                 np_.log_file.close()
+
+
+def _has_param(plugin: str, name: str) -> bool:
+    """Whether a plugin has a parameter ``name`` (a restarted recorder continues its file only if it can)."""
+    import dataclasses
+
+    params = getattr(registry().plugins[plugin].cls, "Params", None)
+    return params is not None and name in {f.name for f in dataclasses.fields(params)}
+
+
+def _json_object(sample: Any) -> dict[str, Any]:
+    """A control message's JSON object; {} for anything else (any local process may put on ``@sys``)."""
+    try:
+        obj = json.loads(sample.payload.to_bytes())
+    except ValueError:
+        return {}
+    return obj if isinstance(obj, dict) else {}
 
 
 def _wait_exit(group: list[NodeProcess], timeout_s: float) -> None:

@@ -33,6 +33,7 @@ from swarmbus.config.zenoh import node_settings
 from swarmbus.contract.messages import TOPICS, decoder_for, encode
 from swarmbus.contract.params import build_params
 from swarmbus.runtime.bus import Bus, data_key, open_session, sys_key
+from swarmbus.runtime.dropped import DROPPED_TOPIC, DropCounter, dropped_record, sender_of
 from swarmbus.runtime.presence import declare_node
 from swarmbus.runtime.schedule import take_expected
 
@@ -79,7 +80,11 @@ class NodeRuntime:
         #: A node with latency_s: messages made in the background, as (release step, topic, payload, attachment).
         self._outbox: list[tuple[int, str, bytes, bytes]] = []
         self._outbox_step: int | None = None
-        self._queue: queue.Queue[tuple[str, Any, int]] = queue.Queue()
+        #: Arrivals as (topic or "@tick"/"@go", payload, receipt ns, the sender's "node:seq" attachment).
+        self._queue: queue.Queue[tuple[str, Any, int, str]] = queue.Queue()
+        self._drops = DropCounter()
+        #: Under the sim clock, messages sent per topic before a restarted node joined (the host's go says).
+        self._baseline: dict[str, int] = {}
         self._stop = threading.Event()
         self._end_expect: dict[str, int] = {}
         info = registry(only=(spec["entry_point"],) if spec.get("entry_point") else None).plugin(spec["plugin"])
@@ -90,6 +95,9 @@ class NodeRuntime:
         self.inputs: tuple[str, ...] = tuple(spec.get("inputs") or self.cls.inputs)
         topics = {**TOPICS, **registry(only=(spec["entry_point"],) if spec.get("entry_point") else None).topics}
         self._decoders = {t: decoder_for(topics.get(t)) for t in self.inputs}
+        #: A raw node (the recorder) validates every known topic, so that it can mark what others drop.
+        self._raw_decoders = {t: decoder_for(tp) for t, tp in topics.items()} if self.cls.wants_raw else {}
+        self._any_json = decoder_for(None)
         self.bus: Bus | None = None
         self.plugin: Any = None
 
@@ -135,12 +143,12 @@ class NodeRuntime:
             for topic in ("**",) if self.cls.wants_raw else self.inputs:
                 self.bus.subscribe(data_key(self.rig, topic), self._on_data)
             self.bus.subscribe(sys_key(self.rig, "tick", self.name),
-                               lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0)))
+                               lambda s: self._queue.put(("@tick", s.payload.to_bytes(), 0, "")))
             self.bus.subscribe(sys_key(self.rig, "end"), self._on_end)
             self.bus.subscribe(sys_key(self.rig, "go"), self._on_go)
             for topic in self.cls.outputs:
                 self.bus.declare(data_key(self.rig, topic))
-            for name in ("done", "ready", "crash", "stop"):
+            for name in ("done", "ready", "crash", "stop", "dropped"):
                 self.bus.declare(sys_key(self.rig, name))
             self.plugin = self.cls(self.params, self)
             try:
@@ -167,24 +175,33 @@ class NodeRuntime:
             return 1
         finally:
             if self.bus is not None:
+                if self._drops.entries:  # the final counts, so the run's outcome has them all
+                    with contextlib.suppress(Exception):
+                        self.bus.put(sys_key(self.rig, "dropped"), self._drops.report(self.name))
                 self.bus.close()
             session.close()
 
     def _on_data(self, sample: Any) -> None:
         topic = str(sample.key_expr).removeprefix(f"swarmbus/{self.rig}/")
-        self._queue.put((topic, sample.payload.to_bytes(), time.time_ns()))
+        att = sample.attachment
+        msg_id = sender_of(att.to_bytes() if att is not None else None)[1]
+        self._queue.put((topic, sample.payload.to_bytes(), time.time_ns(), msg_id))
 
     def _on_go(self, sample: Any) -> None:
-        if self.name in json.loads(sample.payload.to_bytes()).get("nodes", ()):
-            self._queue.put(("@go", None, 0))
+        try:
+            go = json.loads(sample.payload.to_bytes())
+            if self.name in go.get("nodes", ()):
+                self._queue.put(("@go", {str(t): int(n) for t, n in go.get("baseline", {}).items()}, 0, ""))
+        except (ValueError, TypeError, AttributeError):
+            self.log.warning("ignored a malformed go message")
 
     def _on_end(self, sample: Any) -> None:
         try:
             end = json.loads(sample.payload.to_bytes())
             if end.get("host", self.spec.get("host", "local")) != self.spec.get("host", "local"):
                 return  # another host of a distributed rig is ending; this node's host goes on
-            self._end_expect = end.get("expect", {})
-        except ValueError:
+            self._end_expect = {str(t): int(n) for t, n in end.get("expect", {}).items()}
+        except (ValueError, TypeError, AttributeError):
             pass
         self._stop.set()
 
@@ -193,7 +210,7 @@ class NodeRuntime:
         assert self.bus is not None
         hello = json.dumps({"node": self.name, "inputs": list(self.inputs), "rate_hz": self.rate_hz,
                             "reactive": self.cls.reactive, "pid": os.getpid()}).encode()
-        held: list[tuple[str, Any, int]] = []
+        held: list[tuple[str, Any, int, str]] = []
         while not self._stop.is_set():
             self.bus.put(sys_key(self.rig, "ready"), hello)
             deadline = time.monotonic() + 0.1
@@ -203,14 +220,35 @@ class NodeRuntime:
                 except queue.Empty:
                     break
                 if item[0] == "@go":
+                    self._baseline = item[1] or {}
+                    # A node restarted under the sim clock: what it held was sent before it joined, and
+                    # is counted in the baseline already; otherwise the held data is kept for later.
                     for it in held:
-                        self._queue.put(it)
+                        if not (self._baseline and self.clock_mode == "sim" and not it[0].startswith("@")):
+                            self._queue.put(it)
                     return
                 held.append(item)
         raise NodeStopped
 
-    def _decode(self, topic: str, payload: bytes) -> Any:
-        return self._decoders[topic].decode(payload)
+    def _decode(self, topic: str, payload: bytes, msg_id: str) -> Any:
+        """The message, validated against its topic's type; None (dropped, counted, logged) if it fails."""
+        try:
+            return self._decoders[topic].decode(payload)
+        except (msgspec.DecodeError, KeyError) as exc:
+            self._drop(topic, msg_id, exc)
+            return None
+
+    def _drop(self, topic: str, msg_id: str, exc: Exception) -> None:
+        sender = msg_id.partition(":")[0] if ":" in msg_id else "?"
+        line = self._drops.add(topic, sender, msg_id, f"{type(exc).__name__}: {exc}")
+        if line is not None:
+            self.log.warning("%s", line)
+        self._report_drops()
+
+    def _report_drops(self) -> None:
+        """Send the drop counts to the host when they changed, at most once per period."""
+        if self.bus is not None and self._drops.report_due():
+            self.bus.put(sys_key(self.rig, "dropped"), self._drops.report(self.name))
 
     def _run_wall(self) -> None:
         period = 1.0 / self.rate_hz if self.rate_hz > 0 else None
@@ -218,11 +256,11 @@ class NodeRuntime:
         while not self._stop.is_set():
             timeout = 0.1 if period is None else max(0.0, next_tick - time.monotonic())
             try:
-                topic, payload, _ = self._queue.get(timeout=min(timeout, 0.1))
-                if not topic.startswith("@"):
-                    self.plugin.on_message(topic, self._decode(topic, payload))
+                topic, payload, _, msg_id = self._queue.get(timeout=min(timeout, 0.1))
+                if not topic.startswith("@") and (msg := self._decode(topic, payload, msg_id)) is not None:
+                    self.plugin.on_message(topic, msg)
             except queue.Empty:
-                pass
+                self._report_drops()
             if period is not None and time.monotonic() >= next_tick:
                 self.plugin.on_tick(time.time_ns())
                 next_tick += period
@@ -243,19 +281,29 @@ class NodeRuntime:
                 if (complete or time.monotonic() - last_arrival > RAW_DRAIN_IDLE_S) and self._queue.empty():
                     return
             try:
-                topic, payload, receipt_ns = self._queue.get(timeout=0.05)
+                topic, payload, receipt_ns, msg_id = self._queue.get(timeout=0.05)
             except queue.Empty:
+                self._report_drops()
                 continue
             if not topic.startswith("@"):
-                self.plugin.on_raw(topic, payload, receipt_ns)
+                decoder = self._raw_decoders.get(topic, self._any_json)
+                try:
+                    decoder.decode(payload)
+                    self.plugin.on_raw(topic, payload, receipt_ns)
+                except msgspec.DecodeError as exc:  # kept as evidence on `dropped`, never as a bad `topic`
+                    self._drop(topic, msg_id, exc)
+                    error = f"{type(exc).__name__}: {exc}"
+                    self.plugin.on_raw(DROPPED_TOPIC, dropped_record(topic, msg_id, error, payload, receipt_ns),
+                                       receipt_ns)
                 received[topic] += 1
                 last_arrival = time.monotonic()
 
     def _run_sim(self) -> None:
         """Answer the clock's ticks; with ``latency_s``, work in the background and publish later (see clock)."""
-        pending: list[tuple[str, bytes]] = []
-        received: Counter[str] = Counter()
-        delivered: Counter[str] = Counter()
+        pending: list[tuple[str, bytes, str]] = []
+        # A node restarted mid-run starts from what was sent before it joined (the host's go says).
+        received: Counter[str] = Counter(self._baseline)
+        delivered: Counter[str] = Counter(self._baseline)
         timeout_s = float(self.spec["clock"].get("node_timeout_s", 30.0))
         step_s = float(self.spec["clock"].get("step_s", 0.1))
         lag_steps = round(float(self.spec.get("latency_s", 0.0)) / step_s)
@@ -264,16 +312,22 @@ class NodeRuntime:
         try:
             while not self._stop.is_set():
                 try:
-                    topic, payload, _ = self._queue.get(timeout=0.1)
+                    topic, payload, _, msg_id = self._queue.get(timeout=0.1)
                 except queue.Empty:
+                    self._report_drops()
                     continue
                 if topic != "@tick":
                     if not topic.startswith("@"):
-                        pending.append((topic, payload))
+                        pending.append((topic, payload, msg_id))
                         received[topic] += 1
                     continue
-                tick = json.loads(payload)
-                expect = tick["expect"]
+                try:
+                    tick = json.loads(payload)
+                    expect = {str(t): int(n) for t, n in tick["expect"].items()}
+                    int(tick["step"]), int(tick["round"]), int(tick["now_ns"]), bool(tick["rate_due"])
+                except (ValueError, TypeError, KeyError, AttributeError) as exc:
+                    self._drop("@sys/tick", "?", exc)
+                    continue
                 deadline = time.monotonic() + timeout_s
                 while any(received[t] < expect.get(t, 0) for t in self.inputs):
                     left = deadline - time.monotonic()
@@ -283,11 +337,11 @@ class NodeRuntime:
                         raise RuntimeError(f"node {self.name}: messages sent at step {tick['step']} never arrived: "
                                            f"{missing}")
                     try:
-                        topic, payload, _ = self._queue.get(timeout=min(left, 0.1))
+                        topic, payload, _, msg_id = self._queue.get(timeout=min(left, 0.1))
                     except queue.Empty:
                         continue
                     if not topic.startswith("@"):
-                        pending.append((topic, payload))
+                        pending.append((topic, payload, msg_id))
                         received[topic] += 1
                 # Exactly the messages the tick counts; any that arrived early belong to a later tick.
                 batch, pending = take_expected(pending, expect, delivered)
@@ -317,9 +371,14 @@ class NodeRuntime:
                     self.log.error("background work failed as the run ended: %r", work.exception())
                 worker.shutdown(wait=False, cancel_futures=True)
 
-    def _deliver(self, batch: list[tuple[str, bytes]], rate_due: bool) -> None:
-        """Hand a tick's messages to the plugin in a fixed order, then tick it if its rate is due."""
-        msgs = [(topic, self._decode(topic, p)) for topic, p in batch]
+    def _deliver(self, batch: list[tuple[str, bytes, str]], rate_due: bool) -> None:
+        """Hand a tick's messages to the plugin in a fixed order, then tick it if its rate is due.
+
+        A message that fails to decode still counted towards the tick's totals (so nothing waits for it) and
+        is dropped here.
+        """
+        decoded = ((topic, self._decode(topic, p, msg_id)) for topic, p, msg_id in batch)
+        msgs = [(topic, msg) for topic, msg in decoded if msg is not None]
         msgs.sort(key=lambda tm: (getattr(tm[1], "stamp_ns", 0), tm[0], getattr(tm[1], "source", ""),
                                   getattr(tm[1], "seq", 0)))
         for topic, msg in msgs:

@@ -4,6 +4,9 @@ ticks at, and which of the arrived messages a tick counts."""
 from __future__ import annotations
 
 from collections import Counter
+from typing import Any, TypeVar
+
+Arrival = TypeVar("Arrival", bound=tuple[Any, ...])
 
 
 def rate_due(step: int, step_s: float, rate_hz: float) -> bool:
@@ -16,17 +19,19 @@ def rate_due(step: int, step_s: float, rate_hz: float) -> bool:
     return int(step * step_s * rate_hz + eps) > int((step - 1) * step_s * rate_hz + eps)
 
 
-def take_expected(pending: list[tuple[str, bytes]], expect: dict[str, int],
-                  delivered: Counter[str]) -> tuple[list[tuple[str, bytes]], list[tuple[str, bytes]]]:
+def take_expected(pending: list[Arrival], expect: dict[str, int],
+                  delivered: Counter[str]) -> tuple[list[Arrival], list[Arrival]]:
     """Split arrived messages into those a tick counts (up to ``expect`` per topic) and those it does not.
 
-    ``delivered`` (messages handed over so far, per topic) is updated; the rest stays pending in arrival order.
+    An arrival is a tuple whose first item is its topic. ``delivered`` (messages handed over so far, per
+    topic) is updated; the rest stays pending in arrival order.
     """
     batch, rest = [], []
-    for topic, payload in pending:
+    for item in pending:
+        topic = item[0]
         if delivered[topic] < expect.get(topic, 0):
             delivered[topic] += 1
-            batch.append((topic, payload))
+            batch.append(item)
         else:
-            rest.append((topic, payload))
+            rest.append(item)
     return batch, rest
