@@ -397,9 +397,9 @@ def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, r
         return
     try:
         validator = _validators.get(topic)
-        if validator is not None:
-            validator.decode(record.data)
-        data = _any_json.decode(record.data)
+        # A builtin topic is read as its type (defaults filled in), so readers may rely on every field.
+        data = (msgspec.to_builtins(validator.decode(record.data)) if validator is not None
+                else _any_json.decode(record.data))
         if not isinstance(data, dict):
             raise msgspec.ValidationError("not a JSON object")
     except msgspec.DecodeError:
