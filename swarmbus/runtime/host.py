@@ -470,6 +470,16 @@ class Host:
             nonlocal last_update
             if self._joining:
                 self._admit_joining()
+            # A node restarting holds the clock: it rejoins at the step where it left, so the simulated
+            # world does not run on without it (a restart costs wall time, never simulated time).
+            if any(p.state == "running" and not p.alive for p in self.nodes.values()):
+                self._supervise()  # a crash is handled before the next step, not up to 0.1 s later
+            while any(p.state in ("restarting", "starting") for p in self.nodes.values()) and not self._stop.is_set():
+                self._supervise()
+                if self._joining:
+                    self._admit_joining()
+                if self._stop.wait(0.02):
+                    break
             if time.monotonic() - last_update > 0.1:
                 last_update = time.monotonic()
                 self._supervise()
