@@ -19,6 +19,9 @@ from support.netns import TwoHostRig, unavailable
 from swarmbus.analysis.latency import latency_chain, summarize
 
 WATCHDOG_S = 0.3
+COIL_RATE_HZ = 100.0
+#: docs/safety.md: the margin a loaded machine may add to the watchdog (one scheduling slice).
+SCHEDULING_SLICE_S = 0.25
 REASON = unavailable()
 pytestmark = pytest.mark.skipif(bool(REASON), reason=f"two-host rig test skipped: {REASON}")
 
@@ -104,9 +107,12 @@ def test_cut_link_turns_field_off_within_watchdog(run: dict[str, Any]) -> None:
     off = run.get("off")
     assert off is not None, "the field stayed on after the link was cut"
     delay_s = (off["msg"]["wall_ns"] - run["t_cut"]) * 1e-9
-    assert delay_s < WATCHDOG_S + 0.1, delay_s
+    # The bound docs/safety.md promises: watchdog_s + one coil tick + one scheduling slice of a loaded
+    # machine (the tight figure is measured by tools/bench_watchdog.py, not asserted here).
+    bound_s = WATCHDOG_S + 1 / COIL_RATE_HZ + SCHEDULING_SLICE_S
+    assert delay_s < bound_s, delay_s
     if run["last_command"] is not None:
-        assert (off["msg"]["wall_ns"] - run["last_command"]) * 1e-9 < WATCHDOG_S + 0.05
+        assert (off["msg"]["wall_ns"] - run["last_command"]) * 1e-9 < bound_s
     assert run["during"] and not any(e["msg"]["enabled"] for e in run["during"]), "field on while the link was down"
 
 

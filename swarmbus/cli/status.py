@@ -20,6 +20,7 @@ from rich.table import Table
 from swarmbus.config.profile import Profile, load_profile
 from swarmbus.config.zenoh import DEFAULT_HUB_PORT, client_settings, host_hub_settings, local_endpoint
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.runtime.auth import resolve_usrpwd, with_credentials
 from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.host import dropped_lines
 from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
@@ -78,7 +79,10 @@ WAITING = ("starting", "restarting")
 def _session_settings(profile: Profile | None, host: str | None, connect: str | None) -> dict[str, Any]:
     hub = host_hub_settings(profile, host) if profile is not None else {}
     endpoint = connect or (local_endpoint(hub) if hub else f"tcp/127.0.0.1:{DEFAULT_HUB_PORT}")
-    return client_settings(endpoint, hub)
+    credentials = None
+    if profile is not None:  # a rig with usrpwd authentication: status presents the rig's user
+        _, credentials = resolve_usrpwd(hub, profile.base_dir, f"{profile.path}: [zenoh]")
+    return with_credentials(client_settings(endpoint, hub), credentials)
 
 
 def status(profile: Path = typer.Argument(None, help="The rig's profile: names the nodes that should be alive."),

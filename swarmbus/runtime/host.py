@@ -30,6 +30,7 @@ from swarmbus.config.profile import NodeSpec, Profile
 from swarmbus.config.registry import registry
 from swarmbus.config.zenoh import host_hub_settings, local_endpoint
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.runtime.auth import resolve_usrpwd
 from swarmbus.runtime.bus import Bus, check_port_free, data_key, open_session, sys_key
 from swarmbus.runtime.clock import Participant, SimClock
 from swarmbus.runtime.metadata import git_revision
@@ -163,7 +164,8 @@ class Host:
         self.ready_after_s: float | None = None
         self.started_at = started_at
         self._select_nodes()
-        self.settings = host_hub_settings(profile, host, port)
+        self.settings, self.credentials = resolve_usrpwd(host_hub_settings(profile, host, port), profile.base_dir,
+                                                         f"{profile.path}: [zenoh]")
         self.record_path = self._record_path(record)
         stem = self.record_path.with_suffix("") if self.record_path else Path("runs") / self._run_name()
         self.log_dir = Path(f"{stem}.logs")
@@ -234,7 +236,7 @@ class Host:
         return {"name": spec.name, "plugin": spec.plugin, "entry_point": registry().plugins[spec.plugin].entry_point,
                 "params": spec.params, "rate_hz": spec.rate_hz, "rig": self.profile.rig, "seed": self.profile.seed,
                 "clock": self.clock_cfg, "hub": hub, "world": self._world_data, "debug": self.debug, "nice": spec.nice,
-                "latency_s": spec.latency_s, "host": self.host or "local"}
+                "latency_s": spec.latency_s, "host": self.host or "local", "hub_auth": self.credentials}
 
     # --- process management -------------------------------------------------------------------------------
     def _spawn(self, np_: NodeProcess) -> None:

@@ -32,6 +32,7 @@ from swarmbus.config.registry import registry
 from swarmbus.config.zenoh import node_settings
 from swarmbus.contract.messages import TOPICS, decoder_for, encode
 from swarmbus.contract.params import build_params
+from swarmbus.runtime.auth import with_credentials
 from swarmbus.runtime.bus import Bus, data_key, open_session, sys_key
 from swarmbus.runtime.dropped import DROPPED_TOPIC, DropCounter, dropped_record, sender_of
 from swarmbus.runtime.presence import declare_node
@@ -136,7 +137,8 @@ class NodeRuntime:
 
     # --- running ------------------------------------------------------------------------------------------
     def run(self) -> int:
-        session = open_session(node_settings(self.spec["hub"]), where=f"node {self.name}")
+        settings = with_credentials(node_settings(self.spec["hub"]), self.spec.get("hub_auth"))
+        session = open_session(settings, where=f"node {self.name}")
         try:
             self.bus = Bus(session, self.rig)
             self._token = declare_node(session, self.rig, self.spec.get("host", "local"), self.name)
