@@ -314,3 +314,26 @@ def test_the_run_ends_cleanly_and_its_outcome_and_recording_name_the_drops(rig: 
     assert report.returncode == 0 and "Traceback" not in report.stderr, report.stderr
     logs = run_cli("logs", str(rig.dir / "run.mcap"), "--node", "coil")
     assert logs.returncode == 0 and "from intruder:" in logs.stdout
+
+
+def test_nan_or_infinite_limits_are_refused_at_start() -> None:
+    from swarmbus_plugins.coil.driver import CoilDriver
+
+    from swarmbus.contract.errors import SwarmbusError
+    from swarmbus.contract.testing import make_plugin
+
+    for params in ({"max_current_A": [math.nan] * 3}, {"max_slew_A_s": [math.inf, 1.0, 1.0]},
+                   {"field_mT": math.nan}, {"watchdog_s": math.inf}):
+        with pytest.raises(SwarmbusError):
+            make_plugin(CoilDriver, params)
+
+
+def test_limit_currents_never_passes_a_nan() -> None:
+    import numpy as np
+    from swarmbus_plugins.coil.field import limit_currents
+
+    for target, prev in (([math.nan, 1.0, 1.0], [0.0] * 3), ([1.0] * 3, [math.nan, 0.0, 0.0])):
+        out, why = limit_currents(np.array(target), np.array(prev), 0.01, [3.0] * 3, [100.0] * 3)
+        assert out.tolist() == [0.0, 0.0, 0.0] and why == ["non-finite: off"]
+    out, _ = limit_currents(np.array([5.0, 0, 0]), np.zeros(3), 0.01, [math.nan] * 3, [100.0] * 3)
+    assert out.tolist() == [0.0, 0.0, 0.0]
