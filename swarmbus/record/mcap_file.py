@@ -397,9 +397,12 @@ def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, r
         return
     try:
         validator = _validators.get(topic)
-        # A builtin topic is read as its type (defaults filled in), so readers may rely on every field.
-        data = (msgspec.to_builtins(validator.decode(record.data)) if validator is not None
-                else _any_json.decode(record.data))
+        data = _any_json.decode(record.data)
+        if validator is not None:  # valid for its type; defaults of absent fields filled in as JSON would be
+            full = msgspec.to_builtins(validator.decode(record.data))
+            for key, value in full.items():
+                if key not in data:
+                    data[key] = list(value) if isinstance(value, tuple) else value
         if not isinstance(data, dict):
             raise msgspec.ValidationError("not a JSON object")
     except msgspec.DecodeError:
