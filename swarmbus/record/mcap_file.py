@@ -397,9 +397,16 @@ def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, r
         return
     try:
         validator = _validators.get(topic)
-        data = _any_json.decode(record.data)
-        if validator is not None:  # valid for its type; defaults of absent fields filled in as JSON would be
-            full = msgspec.to_builtins(validator.decode(record.data))
+        full = msgspec.to_builtins(validator.decode(record.data)) if validator is not None else None
+        try:
+            data = _any_json.decode(record.data)
+        except msgspec.DecodeError:
+            if full is None:
+                raise
+            # Valid for its type, with an unknown field msgspec will not hold untyped (an integer beyond 64
+            # bits, say): Python's parser takes it.
+            data = json.loads(record.data)
+        if full is not None:  # defaults of absent fields filled in as JSON would have them
             for key, value in full.items():
                 if key not in data:
                     data[key] = list(value) if isinstance(value, tuple) else value
