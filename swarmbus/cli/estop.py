@@ -14,8 +14,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from swarmbus.cli.client import tool_session_settings
 from swarmbus.config.profile import load_profile
-from swarmbus.config.zenoh import tool_settings
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.estop import query_estop, send_estop
@@ -32,7 +32,7 @@ def estop(profile: Path = typer.Argument(None, help="The rig's profile (its rig 
     """Latch the rig's emergency stop (every actuator off at once and kept off), or release it with --clear."""
     prof = load_profile(profile) if profile is not None else None
     rig_name = rig or (prof.rig if prof is not None else "default")
-    settings = tool_settings(prof, host, connect)
+    settings = tool_session_settings(prof, host, connect)
     endpoint = settings["connect"]["endpoints"][0]
     console = Console()
     try:

@@ -17,10 +17,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmbus.cli.client import tool_session_settings
 from swarmbus.config.profile import Profile, load_profile
-from swarmbus.config.zenoh import tool_settings
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import open_session
+from swarmbus.runtime.host import dropped_lines
 from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
 
 
@@ -82,7 +83,7 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     """List the nodes alive on the bus, their hosts, message rates and lags; name the expected ones missing."""
     prof = load_profile(profile) if profile is not None else None
     rig_key = rig or (prof.rig if prof is not None else "*")
-    settings = tool_settings(prof, host, connect)
+    settings = tool_session_settings(prof, host, connect)
     endpoint = settings["connect"]["endpoints"][0]
     try:
         session = open_session(settings, where="swarmbus status")
@@ -111,6 +112,13 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     for (r_, h), p in sorted(pings.items()):
         console.print(f"host {h} ({r_}): {p.info.get('hostname', '?')}, clock offset {p.offset_s * 1e3:+.2f} ms, "
                       f"round trip {p.rtt_s * 1e3:.2f} ms, swarmbus {p.info.get('swarmbus', '?')}")
+    for (r_, h), p in sorted(pings.items()):
+        drops = p.info.get("dropped") or []
+        if drops:
+            console.print(f"[yellow]host {h} ({r_}): {sum(int(d['count']) for d in drops)} message(s) dropped "
+                          f"that failed to decode[/yellow]")
+            for line in dropped_lines(drops):
+                console.print(f"  {escape(line)}", highlight=False)
     missing = [r for r in rows if r.state not in (*WAITING, "running", "alive")]
     if prof is not None:
         for name in sorted(set(prof.hosts) - {h for _, h in hosts}):

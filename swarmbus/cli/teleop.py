@@ -22,8 +22,8 @@ from typing import Any
 
 import typer
 
+from swarmbus.cli.client import tool_session_settings
 from swarmbus.config.profile import load_profile
-from swarmbus.config.zenoh import tool_settings
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.messages import Manual, encode
 from swarmbus.runtime.bus import data_key, open_session
@@ -111,7 +111,7 @@ def teleop(profile: Path = typer.Argument(None, help="The rig's profile (its rig
         raise SwarmbusError(f"{prof.path}: no node runs the teleop plugin, so nothing would act on the keys; add "
                             f"[nodes.teleop] plugin = \"teleop\" (see docs/rig.md).")
     rig_name = rig or (prof.rig if prof is not None else "default")
-    settings = tool_settings(prof, host, connect)
+    settings = tool_session_settings(prof, host, connect)
     try:
         session = open_session(settings, where="swarmbus teleop")
     except SwarmbusError:
