@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
 from swarmbus.contract.hookspecs import hookimpl
@@ -26,7 +27,9 @@ class McapParams:
 class McapRecorderPlugin(Plugin):
     """Records every data topic of the rig to MCAP with each topic's JSON Schema and the run's metadata.
 
-    publish_time is the message's ``stamp_ns`` (sim or wall), log_time the wall time of receipt.
+    Under the wall clock publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt.
+    Under the sim clock log_time is the run's wall start plus ``stamp_ns`` (a viewer plays the run at the
+    simulated rate, on the day it ran) and publish_time the wall time of receipt.
     """
 
     name = "mcap"
@@ -39,13 +42,28 @@ class McapRecorderPlugin(Plugin):
                     for name, table in self.params.metadata.items()}
         schemas = {t: (v[0], v[1]) for t, v in self.params.schemas.items()}
         self.recorder = McapRecorder(self.params.path, metadata, self.params.chunk_size, self.params.compression,
-                                     schemas=schemas)
+                                     schemas=schemas, sim_epoch_ns=sim_epoch_ns(self.params.metadata))
 
     def on_raw(self, topic: str, payload: bytes, receipt_ns: int) -> None:
         self.recorder.write(topic, payload, receipt_ns or time.time_ns())
 
     def close(self) -> None:
         self.recorder.finish()
+
+
+def sim_epoch_ns(metadata: dict[str, Any]) -> int | None:
+    """Where simulated time 0 lies on the wall clock: the run's start (``run.started``) under the sim clock.
+
+    None under the wall clock. The start comes from the run's metadata rather than this process's clock, so
+    a recorder restarted mid-run keeps the same timeline.
+    """
+    run = metadata.get("run", {})
+    if run.get("clock") != "sim":
+        return None
+    try:
+        return int(datetime.fromisoformat(str(run["started"])).timestamp() * 1e6) * 1000
+    except (KeyError, ValueError):
+        return time.time_ns()
 
 
 @hookimpl

@@ -1,9 +1,15 @@
-"""The ``scene`` tool: draws the maze, the swarm, the targets and the planned paths as ``foxglove.SceneUpdate``.
+"""The ``scene`` tool: what Foxglove shows of a run, in the 3D panel and over the camera image.
 
-Recorded on the ``scene`` topic, it makes a run open in Foxglove's 3D panel as a picture of the paper's
-Fig. 5 / Fig. 8: walls, every candidate path (grey), the selected path (green), the targets (orange while
-active, grey once tracked), the swarm as an oriented ribbon with its heading, and its trajectory (red).
-Drawn in millimetres (frame ``maze_mm``) so a 3 mm maze fits Foxglove's default view.
+- ``scene`` (``foxglove.SceneUpdate``): the paper's Fig. 5 / Fig. 8 in 3D: walls, every candidate path
+  (grey), the selected path (green), the targets (orange while active, grey once tracked), the swarm as an
+  oriented ribbon with its heading, and its trajectory (red). Drawn in millimetres (frame ``maze_mm``) so a
+  3 mm maze fits Foxglove's default view.
+- ``annotations`` (``foxglove.ImageAnnotations``): the swarm outline and heading, target circles with ids,
+  the candidate and selected paths and the collision buffer, drawn on the camera image in its pixels.
+- ``calibration`` (``foxglove.CameraCalibration``) and ``tf`` (``foxglove.FrameTransforms``, maze_mm ->
+  the frame's ``frame_id``): the camera as a pinhole above the maze, so Foxglove lays the 3D scene over the
+  image and the image into the 3D scene.
+- ``motion`` (``swarmbus.Motion``): the swarm's distance to the selected path and its speed, for plots.
 """
 
 from __future__ import annotations
@@ -13,10 +19,17 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
+import numpy as np
+
 from swarmbus.contract.foxglove import (
     ArrowPrimitive,
+    CameraCalibration,
     Color,
     CubePrimitive,
+    FrameTransform,
+    FrameTransforms,
+    ImageAnnotations,
     LinePrimitive,
     Point3,
     Pose,
@@ -28,8 +41,12 @@ from swarmbus.contract.foxglove import (
     Vector3,
 )
 from swarmbus.contract.hookspecs import hookimpl
-from swarmbus.contract.messages import Candidates, SelectedPath, Swarm, Targets, Time
+from swarmbus.contract.messages import Candidates, Frame, SelectedPath, Swarm, Targets, Time
 from swarmbus.contract.plugin import Plugin, param
+
+from .annotations import buffer_rings_um, image_annotations
+from .camera import CameraModel
+from .motion import Motion, SpeedWindow, distance_to_polyline
 
 FRAME = "maze_mm"
 GREY = Color(0.45, 0.45, 0.45)
@@ -89,16 +106,24 @@ class SceneParams:
                                 ge=0.1)
     trail_points: int = param(3000, "Swarm positions kept in the drawn trajectory.", ge=2)
     ribbon_width_ratio: float = param(0.3, "Width of the drawn swarm ribbon as a fraction of its length.", ge=0.01)
+    camera_um_per_px: float = param(0.0, "Camera scale (um/px) for the image annotations and calibration; 0 takes "
+                                         "the world's width over the frame's columns, as the blob detector does.",
+                                    ge=0.0)
+    camera_origin_um: list[float] = param([0.0, 0.0], "World position [x, y] (um) of the frame's bottom-left "
+                                                      "corner, as the blob detector's origin_um.")
+    swarm_width_um: float = param(60.0, "Width of the swarm outline drawn on the image (um).", ge=1.0)
+    speed_window_s: float = param(1.0, "Window of the speed on `motion` (s), as the report's speed_window_s.",
+                                  ge=0.01)
 
 
 class Scene(Plugin):
-    """Publishes ``foxglove.SceneUpdate`` on ``scene``: maze, candidate and selected paths, targets, swarm, trail."""
+    """Publishes the 3D ``scene``, the image ``annotations``, the camera's ``calibration`` and ``tf``, and ``motion``."""
 
     name = "scene"
     kind = "tool"
     Params = SceneParams
-    inputs = ("swarm", "targets", "candidates", "path")
-    outputs = ("scene",)
+    inputs = ("swarm", "targets", "candidates", "path", "frame")
+    outputs = ("scene", "annotations", "calibration", "tf", "motion")
     default_rate_hz = 5.0
     reactive = False
 
@@ -109,17 +134,77 @@ class Scene(Plugin):
         self.path: SelectedPath | None = None
         self.trail: deque[tuple[float, float]] = deque(maxlen=self.params.trail_points)
         self.next_maze_ns = 0
+        self.frame_stamp: Time | None = None
+        self.frame_id = "camera"
+        self.camera: CameraModel | None = None
+        self.speed = SpeedWindow(self.params.speed_window_s)
+        self.last_speed = 0.0
+        self._buffer_key: float | None = None
+        self._buffer_rings: list[np.ndarray] = []
 
     def on_message(self, topic: str, msg: Any) -> None:
+        if topic == "frame":
+            self._on_frame(msg)
+            return
         setattr(self, topic, msg)
         if topic == "swarm" and not msg.lost:
             self.trail.append((msg.x_um, msg.y_um))
+            self.last_speed = self.speed.add(msg.stamp_ns, msg.x_um, msg.y_um)
+
+    def _on_frame(self, frame: Frame) -> None:
+        """Keep the latest frame's stamp; learn the camera's size from the first frame (or a new frame id)."""
+        self.frame_stamp = frame.timestamp
+        if self.camera is not None and frame.frame_id == self.frame_id:
+            return
+        image = cv2.imdecode(np.frombuffer(frame.image_bytes(), np.uint8), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            self.node.log.warning("frame %s/%s is no image OpenCV can decode; no annotations", frame.source, frame.seq)
+            return
+        rows, cols = image.shape[:2]
+        scale = self.params.camera_um_per_px
+        world = self.node.world
+        if scale <= 0:
+            if world is None:
+                self.node.log.warning("no [world] and camera_um_per_px = 0: the camera's scale is unknown; "
+                                      "no annotations")
+                return
+            scale = world.width_um / cols
+        origin = (float(self.params.camera_origin_um[0]), float(self.params.camera_origin_um[1]))
+        self.camera = CameraModel(scale, (rows, cols), origin)
+        self.frame_id = frame.frame_id
+        self.next_maze_ns = 0  # publish the calibration and transform at once
+
+    def _camera_messages(self, now_ns: int, stamp: Time) -> None:
+        assert self.camera is not None
+        k, r, p = self.camera.intrinsics()
+        rows, cols = self.camera.shape
+        self.node.publish("calibration", CameraCalibration(stamp_ns=now_ns, timestamp=self.frame_stamp or stamp,
+                                                           frame_id=self.frame_id, width=cols, height=rows,
+                                                           D=[0.0] * 5, K=k, R=r, P=p))
+        (tx, ty, tz), (qx, qy, qz, qw) = self.camera.pose_in_maze_mm()
+        self.node.publish("tf", FrameTransforms(stamp_ns=now_ns, transforms=[FrameTransform(
+            timestamp=stamp, parent_frame_id=FRAME, child_frame_id=self.frame_id,
+            translation=Vector3(tx, ty, tz), rotation=Quaternion(qx, qy, qz, qw))]))
+
+    def _buffer(self) -> list[np.ndarray]:
+        """The walls grown by the latest sigma_h, recomputed only when sigma_h changes by a micrometre."""
+        sigma = self.candidates.sigma_h_um if self.candidates is not None else 0.0
+        world = self.node.world
+        if world is None or sigma <= 0:
+            return []
+        if self._buffer_key is None or abs(sigma - self._buffer_key) >= 1.0:
+            self._buffer_key = sigma
+            self._buffer_rings = buffer_rings_um(list(world.walls), sigma)
+        return self._buffer_rings
 
     def on_tick(self, now_ns: int) -> None:
         stamp = Time.from_ns(now_ns)
         entities = []
-        if now_ns >= self.next_maze_ns and self.node.world is not None:
-            entities.append(maze_entity(self.node.world, stamp))
+        if now_ns >= self.next_maze_ns:
+            if self.node.world is not None:
+                entities.append(maze_entity(self.node.world, stamp))
+            if self.camera is not None:
+                self._camera_messages(now_ns, stamp)
             self.next_maze_ns = now_ns + int(self.params.maze_every_s * 1e9)
         if self.swarm is not None:
             entities.append(swarm_entity(self.swarm, stamp, self.params.ribbon_width_ratio))
@@ -136,6 +221,20 @@ class Scene(Plugin):
                                         lines=[polyline(self.path.points_um, GREEN, 0.012)]))
         parents = [m for m in (self.swarm, self.targets, self.path) if m is not None]
         self.node.publish("scene", SceneUpdate(stamp_ns=now_ns, entities=entities), parents=parents)
+        if self.camera is not None and self.frame_stamp is not None:
+            notes = image_annotations(self.camera, self.frame_stamp, self.swarm, self.targets, self.candidates,
+                                      self.path, self._buffer(), self.params.swarm_width_um)
+            self.node.publish("annotations", notes, parents=parents)
+        if self.swarm is not None:
+            self.node.publish("motion", self._motion(), parents=[self.swarm])
+
+    def _motion(self) -> Motion:
+        assert self.swarm is not None
+        error = -1.0
+        if self.path is not None and len(self.path.points_um) >= 1 and not self.swarm.lost:
+            error = distance_to_polyline(np.asarray(self.path.points_um), self.swarm.x_um, self.swarm.y_um)
+        return Motion(stamp_ns=self.swarm.stamp_ns, distance_error_um=error, speed_um_s=self.last_speed,
+                      heading_rad=self.swarm.heading_rad)
 
 
 @hookimpl
@@ -146,3 +245,7 @@ def register_plugins(register):  # type: ignore[no-untyped-def]
 @hookimpl
 def register_topics(register):  # type: ignore[no-untyped-def]
     register("scene", SceneUpdate)
+    register("annotations", ImageAnnotations)
+    register("calibration", CameraCalibration)
+    register("tf", FrameTransforms)
+    register("motion", Motion)

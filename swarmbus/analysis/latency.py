@@ -54,7 +54,7 @@ def _index(recording: Recording) -> dict[str, _Msg]:
         if not source or not seq:
             continue
         planning = sum(float(p.get("plan_time_s", 0.0)) for p in d.get("paths", ()) if isinstance(p, dict))
-        out[f"{source}/{seq}"] = _Msg(m.topic, int(d.get("wall_ns", 0)), m.log_time_ns, list(d.get("parents", ())),
+        out[f"{source}/{seq}"] = _Msg(m.topic, int(d.get("wall_ns", 0)), m.receipt_ns, list(d.get("parents", ())),
                                       planning)
     return out
 

@@ -267,7 +267,7 @@ def _latency(v: _View, out: RunMetrics) -> None:
     for m in v.rec.messages:
         d = m.data
         if d.get("source"):
-            index[f"{d['source']}/{d.get('seq', 0)}"] = (m.topic, d, m.log_time_ns)
+            index[f"{d['source']}/{d.get('seq', 0)}"] = (m.topic, d, m.receipt_ns)
     use_wall = any(d.get("wall_ns") for d in commands)
     clock = "wall_ns" if use_wall else "recorder receipt times"
 

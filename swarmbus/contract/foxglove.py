@@ -128,3 +128,83 @@ class SceneUpdate(Header, kw_only=True):
 
     deletions: list[SceneEntityDeletion] = []
     entities: list[SceneEntity] = []
+
+
+class FrameTransform(msgspec.Struct, kw_only=True):
+    """The pose of ``child_frame_id`` in ``parent_frame_id`` (``foxglove.FrameTransform``)."""
+
+    timestamp: Time
+    parent_frame_id: str
+    child_frame_id: str
+    translation: Vector3
+    rotation: Quaternion
+
+
+class FrameTransforms(Header, kw_only=True):
+    """``foxglove.FrameTransforms``: the frames a viewer needs to lay one frame's drawing over another's."""
+
+    SCHEMA: ClassVar[str] = "foxglove.FrameTransforms"
+
+    transforms: list[FrameTransform] = []
+
+
+class CameraCalibration(Header, kw_only=True):
+    """``foxglove.CameraCalibration``: a pinhole camera's intrinsics, row-major ``K`` (3x3), ``R``, ``P`` (3x4)."""
+
+    SCHEMA: ClassVar[str] = "foxglove.CameraCalibration"
+
+    timestamp: Time
+    frame_id: str
+    width: int
+    height: int
+    distortion_model: str = "plumb_bob"
+    D: list[float] = []
+    K: list[float]
+    R: list[float]
+    P: list[float]
+
+
+class Point2(msgspec.Struct):
+    """A point in image coordinates: pixels from the top-left corner of the top-left pixel."""
+
+    x: float
+    y: float
+
+
+class CircleAnnotation(msgspec.Struct, kw_only=True):
+    timestamp: Time
+    position: Point2
+    diameter: float
+    thickness: float
+    fill_color: Color
+    outline_color: Color
+
+
+class PointsAnnotation(msgspec.Struct, kw_only=True):
+    timestamp: Time
+    #: 0 unknown, 1 points, 2 line loop, 3 line strip, 4 line list.
+    type: int
+    points: list[Point2]
+    outline_color: Color
+    outline_colors: list[Color] = []
+    fill_color: Color = msgspec.field(default_factory=lambda: Color(0.0, 0.0, 0.0, 0.0))
+    thickness: float = 1.0
+
+
+class TextAnnotation(msgspec.Struct, kw_only=True):
+    timestamp: Time
+    position: Point2
+    text: str
+    font_size: float = 12.0
+    text_color: Color
+    background_color: Color = msgspec.field(default_factory=lambda: Color(0.0, 0.0, 0.0, 0.0))
+
+
+class ImageAnnotations(Header, kw_only=True):
+    """``foxglove.ImageAnnotations``: circles, polylines and texts drawn over a camera image in its pixels."""
+
+    SCHEMA: ClassVar[str] = "foxglove.ImageAnnotations"
+
+    circles: list[CircleAnnotation] = []
+    points: list[PointsAnnotation] = []
+    texts: list[TextAnnotation] = []

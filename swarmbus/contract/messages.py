@@ -179,27 +179,83 @@ def decoder_for(msg_type: type | None) -> msgspec.json.Decoder:
 
 
 def json_schema(msg_type: type | None) -> dict[str, Any]:
-    """The JSON Schema of a message type, self-contained (only internal ``$ref``)."""
+    """The JSON Schema of a message type, self-contained and in the shapes every Foxglove-compatible viewer reads.
+
+    msgspec's ``$ref``/``$defs`` are inlined (Lichtblick does not follow references), fixed-length tuples of
+    one type become arrays with ``items`` (``field_mT``), objects without declared fields get an empty
+    ``properties``, and a field no viewer's parser can type (``points_um``, a list of ``[x, y]`` pairs) is
+    described under ``allOf`` instead of ``properties``: a JSON Schema validator still checks it in full,
+    while a viewer builds its field list from ``properties`` alone and shows the field as plain JSON.
+    """
     if msg_type is None:
-        return {"type": "object"}
+        return {"type": "object", "properties": {}}
     schema = msgspec.json.schema(msg_type)
-    if "$ref" in schema and "$defs" in schema:
-        name = schema["$ref"].rsplit("/", 1)[-1]
-        defs = schema["$defs"]
-        top = dict(defs[name])
-        rest = {k: v for k, v in defs.items() if k != name}
-        if rest:
-            top["$defs"] = rest
-        schema = _retarget_refs(top, name)
+    defs = schema.pop("$defs", {})
+    schema = _viewer_shape(_inline_refs(schema, defs, ()))
     for field in getattr(msg_type, "BASE64_FIELDS", ()):
         schema["properties"][field]["contentEncoding"] = "base64"
     return schema
 
 
-def _retarget_refs(node: Any, top_name: str) -> Any:
+def _inline_refs(node: Any, defs: dict[str, Any], seen: tuple[str, ...]) -> Any:
+    """``node`` with every ``{"$ref": "#/$defs/X"}`` replaced by a copy of X; a recursive type is an error."""
     if isinstance(node, dict):
-        return {k: ("#" if k == "$ref" and v == f"#/$defs/{top_name}" else _retarget_refs(v, top_name))
-                for k, v in node.items()}
+        ref = node.get("$ref")
+        if isinstance(ref, str) and ref.startswith("#/$defs/"):
+            name = ref.rsplit("/", 1)[-1]
+            if name in seen:
+                raise TypeError(f"message type {seen[0]} is recursive through {name}; a viewer's schema must "
+                                f"be self-contained, so message types cannot refer to themselves.")
+            extra = {k: v for k, v in node.items() if k != "$ref"}
+            return {**_inline_refs(defs[name], defs, (*seen, name)), **_inline_refs(extra, defs, seen)}
+        return {k: _inline_refs(v, defs, seen) for k, v in node.items()}
     if isinstance(node, list):
-        return [_retarget_refs(v, top_name) for v in node]
+        return [_inline_refs(v, defs, seen) for v in node]
     return node
+
+
+_SCALARS = ("boolean", "string", "number", "integer")
+
+
+def _viewer_shape(schema: dict[str, Any]) -> dict[str, Any]:
+    """An object schema rewritten so Foxglove's and Lichtblick's JSON Schema parsers accept every field."""
+    if schema.get("type") != "object":
+        return schema
+    schema = dict(schema)
+    props: dict[str, Any] = {}
+    hidden: dict[str, Any] = {}
+    for name, prop in schema.get("properties", {}).items():
+        prop = _viewer_field(prop)
+        (props if _viewer_types(prop) else hidden)[name] = prop
+    schema["properties"] = props
+    if hidden:
+        schema["allOf"] = [*schema.get("allOf", []), {"properties": hidden}]
+    return schema
+
+
+def _viewer_field(prop: dict[str, Any]) -> dict[str, Any]:
+    """One field in the viewer's shapes: homogeneous tuples as arrays, nested objects recursively."""
+    prop = dict(prop)
+    items = prop.get("prefixItems")
+    if prop.get("type") == "array" and items and prop.get("items") is False and all(i == items[0] for i in items):
+        prop.pop("prefixItems")
+        prop["items"] = items[0]
+    if prop.get("type") == "object":
+        prop.setdefault("properties", {})
+        return _viewer_shape(prop)
+    if prop.get("type") == "array" and isinstance(prop.get("items"), dict):
+        prop["items"] = _viewer_field(prop["items"])
+    return prop
+
+
+def _viewer_types(prop: dict[str, Any]) -> bool:
+    """Whether a viewer's parser can type this field (scalars, objects, arrays of scalars or objects)."""
+    kind = prop.get("type")
+    if isinstance(prop.get("oneOf"), list):
+        return all(isinstance(alt.get("const"), int | float) for alt in prop["oneOf"])
+    if kind in _SCALARS or kind == "object":
+        return kind != "string" or prop.get("contentEncoding") in (None, "base64")
+    if kind == "array" and isinstance(prop.get("items"), dict):
+        item = prop["items"]
+        return item.get("type") == "object" or (item.get("type") in _SCALARS and "contentEncoding" not in item)
+    return False

@@ -1,7 +1,9 @@
 """Recording runs to MCAP and reading them back, truncated files included.
 
 Each topic becomes a channel with the JSON Schema of its message type (Foxglove's schema name where one
-fits); publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt. The run's resolved
+fits). Under the wall clock publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt;
+under the sim clock log_time is the simulated time on the run's real date (wall start plus ``stamp_ns``), so
+viewers play at the simulated rate, and publish_time keeps the wall time of receipt. The run's resolved
 profile, plugin versions, seeds and git revision are written as metadata first, so even a truncated file
 explains itself. Completed chunks go straight to the file, so a recorder killed outright loses at most the
 chunk it was filling.
@@ -24,6 +26,8 @@ from mcap.writer import CompressionType, Writer
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.messages import TOPICS, json_schema, schema_name
 
+#: The metadata record that says a recording's log_time is simulated time (written under the sim clock).
+TIME_BASE_RECORD = "time_base"
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -32,8 +36,11 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 256 * 1024, compression: str = "zstd",
-                 schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0) -> None:
+                 schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0,
+                 sim_epoch_ns: int | None = None) -> None:
         self.path = Path(path)
+        #: Under the sim clock, the wall time at which simulated time 0 is placed (log_time = this + stamp_ns).
+        self.sim_epoch_ns = sim_epoch_ns
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
@@ -44,6 +51,9 @@ class McapRecorder:
         self.counts: dict[str, int] = {}
         for name, data in (metadata or {}).items():
             self._writer.add_metadata(name, data)
+        if sim_epoch_ns is not None:
+            self._writer.add_metadata(TIME_BASE_RECORD, {"log_time": "sim", "sim_epoch_ns": str(sim_epoch_ns),
+                                                         "publish_time": "wall time of receipt"})
         self._finished = False
         self._chunk_started = time.monotonic()
         self.chunk_seconds = chunk_seconds
@@ -58,11 +68,14 @@ class McapRecorder:
         return channel
 
     def write(self, topic: str, data: bytes, log_time_ns: int, stamp_ns: int | None = None) -> None:
-        """Add one message; ``stamp_ns`` (publish time) is read from the JSON when not given."""
+        """Add one message received at wall time ``log_time_ns``; ``stamp_ns`` is read from the JSON when not given."""
         if stamp_ns is None:
             stamp_ns = _stamp_of(data, log_time_ns)
+        log_time, publish_time = log_time_ns, stamp_ns
+        if self.sim_epoch_ns is not None:
+            log_time, publish_time = self.sim_epoch_ns + stamp_ns, log_time_ns
         seq = self.counts.get(topic, 0)
-        self._writer.add_message(self._channel(topic), log_time=log_time_ns, data=data, publish_time=stamp_ns,
+        self._writer.add_message(self._channel(topic), log_time=log_time, data=data, publish_time=publish_time,
                                  sequence=seq)
         self.counts[topic] = seq + 1
         if time.monotonic() - self._chunk_started > self.chunk_seconds:
@@ -97,12 +110,14 @@ def _stamp_of(data: bytes, default: int) -> int:
 
 @dataclass
 class RecordedMessage:
-    """One message read back: its topic, stamp, receipt time and decoded JSON."""
+    """One message read back: its topic, stamp, log time, decoded JSON and the wall time of its receipt."""
 
     topic: str
     stamp_ns: int
     log_time_ns: int
     data: dict[str, Any]
+    #: Wall time at which the recorder received it (log_time under the wall clock, publish_time under sim).
+    receipt_ns: int = 0
 
 
 @dataclass
@@ -149,6 +164,7 @@ def read_recording(path: str | Path, decode: bool = True, topics: set[str] | Non
     messages: list[RecordedMessage] = []
     metadata: dict[str, dict[str, str]] = {}
     truncated = True
+    sim_time = False
     for record in iter_records(path):
         if isinstance(record, Schema):
             schemas[record.id] = record
@@ -158,9 +174,15 @@ def read_recording(path: str | Path, decode: bool = True, topics: set[str] | Non
             topic = channels[record.channel_id].topic
             if topics is None or topic in topics:
                 data = json.loads(record.data) if decode else {"_raw": record.data}
-                messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data))
+                if sim_time:  # publish_time is the wall receipt; the stamp is the JSON's
+                    stamp = data["stamp_ns"] if "stamp_ns" in data else _stamp_of(record.data, 0)
+                    messages.append(RecordedMessage(topic, int(stamp), record.log_time, data, record.publish_time))
+                else:
+                    messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data,
+                                                    record.log_time))
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
+            sim_time = sim_time or (record.name == TIME_BASE_RECORD and record.metadata.get("log_time") == "sim")
         elif isinstance(record, _Truncated):
             truncated = True
             break

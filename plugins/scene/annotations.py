@@ -1,0 +1,120 @@
+"""What a person at the microscope wants drawn on the camera image, as ``foxglove.ImageAnnotations``.
+
+The swarm as the outline of its ribbon with a heading arrow, every target as a circle with its id (orange
+while active, grey once tracked), every candidate path (grey), the selected path (green, thicker) and the
+collision buffer sigma_h around the walls (blue), all in the image's pixels through a :class:`CameraModel`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from swarmbus.contract.foxglove import (
+    CircleAnnotation,
+    Color,
+    ImageAnnotations,
+    Point2,
+    PointsAnnotation,
+    TextAnnotation,
+)
+from swarmbus.contract.messages import Candidates, SelectedPath, Swarm, Targets, Time
+
+from .camera import CameraModel
+
+LINE_LOOP, LINE_STRIP, LINE_LIST = 2, 3, 4
+CLEAR = Color(0.0, 0.0, 0.0, 0.0)
+SWARM = Color(0.15, 0.45, 1.0)
+LOST = Color(0.6, 0.6, 0.6)
+ACTIVE = Color(1.0, 0.55, 0.0)
+TRACKED = Color(0.6, 0.6, 0.6)
+SELECTED = Color(0.1, 0.8, 0.2)
+CANDIDATE = Color(0.55, 0.55, 0.55, 0.9)
+BUFFER = Color(0.2, 0.4, 1.0, 0.8)
+BUFFER_FILL = Color(0.2, 0.4, 1.0, 0.18)
+LABEL_BG = Color(0.0, 0.0, 0.0, 0.55)
+WHITE = Color(1.0, 1.0, 1.0)
+
+
+def _pts(model: CameraModel, xy_um: Any) -> list[Point2]:
+    return [Point2(float(u), float(v)) for u, v in model.points(np.asarray(xy_um, float))]
+
+
+def swarm_outline_um(swarm: Swarm, width_um: float) -> np.ndarray:
+    """The four corners (um) of the swarm's ribbon: ``length_um`` along its heading, ``width_um`` across."""
+    c, s = math.cos(swarm.heading_rad), math.sin(swarm.heading_rad)
+    half_l, half_w = max(swarm.length_um, 1.0) / 2.0, width_um / 2.0
+    along, across = np.array([c, s]) * half_l, np.array([-s, c]) * half_w
+    centre = np.array([swarm.x_um, swarm.y_um])
+    return np.array([centre + along + across, centre - along + across, centre - along - across,
+                     centre + along - across])
+
+
+def heading_arrow_um(swarm: Swarm) -> np.ndarray:
+    """Line-list segments (um) of an arrow from the swarm's centre along its heading, head included."""
+    length = max(swarm.length_um, 1.0) * 0.9
+    c, s = math.cos(swarm.heading_rad), math.sin(swarm.heading_rad)
+    tip = np.array([swarm.x_um + c * length, swarm.y_um + s * length])
+    head = length * 0.3
+    left = tip - head * np.array([math.cos(swarm.heading_rad - 0.45), math.sin(swarm.heading_rad - 0.45)])
+    right = tip - head * np.array([math.cos(swarm.heading_rad + 0.45), math.sin(swarm.heading_rad + 0.45)])
+    centre = np.array([swarm.x_um, swarm.y_um])
+    return np.array([centre, tip, tip, left, tip, right])
+
+
+def buffer_rings_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
+    """Outlines (um) of the walls grown by the collision buffer sigma_h (eq. 1), merged where they meet."""
+    if sigma_h_um <= 0 or not walls:
+        return []
+    grown = shapely.union_all([Polygon(w).buffer(sigma_h_um, quad_segs=4) for w in walls if len(w) >= 3])
+    polys = getattr(grown, "geoms", [grown])
+    return [np.asarray(p.exterior.coords) for p in polys if not p.is_empty]
+
+
+def image_annotations(model: CameraModel, stamp: Time, swarm: Swarm | None, targets: Targets | None,
+                      candidates: Candidates | None, path: SelectedPath | None, buffer_rings: list[np.ndarray],
+                      swarm_width_um: float) -> ImageAnnotations:
+    """The annotations of one camera image; lengths (thickness, font) in pixels."""
+    points: list[PointsAnnotation] = []
+    circles: list[CircleAnnotation] = []
+    texts: list[TextAnnotation] = []
+    for ring in buffer_rings:
+        points.append(PointsAnnotation(timestamp=stamp, type=LINE_LOOP, points=_pts(model, ring),
+                                       outline_color=BUFFER, fill_color=BUFFER_FILL, thickness=1.0))
+    if candidates is not None:
+        for p in candidates.paths:
+            if p.success and len(p.points_um) >= 2:
+                points.append(PointsAnnotation(timestamp=stamp, type=LINE_STRIP, points=_pts(model, p.points_um),
+                                               outline_color=CANDIDATE, thickness=1.5))
+    if path is not None and len(path.points_um) >= 2:
+        points.append(PointsAnnotation(timestamp=stamp, type=LINE_STRIP, points=_pts(model, path.points_um),
+                                       outline_color=SELECTED, thickness=3.0))
+    if targets is not None:
+        for t in targets.targets:
+            (u, v), = model.points([[t.x_um, t.y_um]])
+            colour = ACTIVE if t.active else TRACKED
+            circles.append(CircleAnnotation(timestamp=stamp, position=Point2(float(u), float(v)),
+                                            diameter=2.0 * t.radius_um / model.um_per_px, thickness=2.0,
+                                            fill_color=CLEAR, outline_color=colour))
+            label = f"{t.id}" + (" (next)" if path is not None and path.target_id == t.id else "")
+            texts.append(TextAnnotation(timestamp=stamp, text=label, font_size=14.0, text_color=colour,
+                                        background_color=LABEL_BG,
+                                        position=Point2(float(u) + t.radius_um / model.um_per_px * 0.75,
+                                                        float(v) - t.radius_um / model.um_per_px * 0.75)))
+    if swarm is not None:
+        colour = LOST if swarm.lost else SWARM
+        points.append(PointsAnnotation(timestamp=stamp, type=LINE_LOOP,
+                                       points=_pts(model, swarm_outline_um(swarm, swarm_width_um)),
+                                       outline_color=colour, thickness=2.0))
+        points.append(PointsAnnotation(timestamp=stamp, type=LINE_LIST, points=_pts(model, heading_arrow_um(swarm)),
+                                       outline_color=colour, thickness=2.0))
+        if swarm.lost:
+            (u, v), = model.points([[swarm.x_um, swarm.y_um]])
+            texts.append(TextAnnotation(timestamp=stamp, position=Point2(float(u), float(v)), text="swarm lost",
+                                        font_size=14.0, text_color=WHITE, background_color=LABEL_BG))
+    return ImageAnnotations(stamp_ns=stamp.sec * 1_000_000_000 + stamp.nsec, circles=circles, points=points,
+                            texts=texts)
