@@ -231,3 +231,22 @@ def test_live_view_refuses_a_port_in_use_with_a_clear_error(tmp_path):
                       "--port", str(free_port()), timeout=120)
     assert out.returncode != 0
     assert "Foxglove WebSocket server cannot listen" in out.stdout + out.stderr
+
+
+def test_the_shipped_layout_shows_topics_and_fields_the_recording_has(demo_recording):
+    layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove-layout.json").read_text())
+    _, decoded = viewer_decode(demo_recording)
+
+    def panels(node):
+        return [node] if isinstance(node, str) else panels(node["first"]) + panels(node["second"])
+
+    shown = panels(layout["layout"])
+    assert set(shown) == set(layout["configById"])
+    assert {p.split("!")[0] for p in shown} == {"Image", "3D", "Plot"}
+    image = layout["configById"]["Image!camera"]["imageMode"]
+    assert {image["imageTopic"], image["calibrationTopic"], *image["annotations"]} <= set(decoded)
+    plotted = [p["value"] for k, c in layout["configById"].items() if k.startswith("Plot") for p in c["paths"]]
+    assert {"motion.distance_error_um", "motion.speed_um_s", "command.alpha_d_rad", "command.gamma_v_rad"} <= set(plotted)
+    for value in plotted:
+        topic, field = value.split(".", 1)
+        assert all(isinstance(v[field], float | int) for _, _, v in decoded[topic]), value

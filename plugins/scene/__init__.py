@@ -44,7 +44,7 @@ from swarmbus.contract.hookspecs import hookimpl
 from swarmbus.contract.messages import Candidates, Frame, SelectedPath, Swarm, Targets, Time
 from swarmbus.contract.plugin import Plugin, param
 
-from .annotations import buffer_rings_um, image_annotations
+from .annotations import buffer_pieces_um, buffer_rings_um, image_annotations
 from .camera import CameraModel
 from .motion import Motion, SpeedWindow, distance_to_polyline
 
@@ -140,7 +140,7 @@ class Scene(Plugin):
         self.speed = SpeedWindow(self.params.speed_window_s)
         self.last_speed = 0.0
         self._buffer_key: float | None = None
-        self._buffer_rings: list[np.ndarray] = []
+        self._buffer_shapes: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "frame":
@@ -186,16 +186,17 @@ class Scene(Plugin):
             timestamp=stamp, parent_frame_id=FRAME, child_frame_id=self.frame_id,
             translation=Vector3(tx, ty, tz), rotation=Quaternion(qx, qy, qz, qw))]))
 
-    def _buffer(self) -> list[np.ndarray]:
-        """The walls grown by the latest sigma_h, recomputed only when sigma_h changes by a micrometre."""
+    def _buffer(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The walls grown by the latest sigma_h (pieces, rings), recomputed when sigma_h changes by 1 um."""
         sigma = self.candidates.sigma_h_um if self.candidates is not None else 0.0
         world = self.node.world
         if world is None or sigma <= 0:
-            return []
+            return [], []
         if self._buffer_key is None or abs(sigma - self._buffer_key) >= 1.0:
             self._buffer_key = sigma
-            self._buffer_rings = buffer_rings_um(list(world.walls), sigma)
-        return self._buffer_rings
+            walls = list(world.walls)
+            self._buffer_shapes = (buffer_pieces_um(walls, sigma), buffer_rings_um(walls, sigma))
+        return self._buffer_shapes
 
     def on_tick(self, now_ns: int) -> None:
         stamp = Time.from_ns(now_ns)

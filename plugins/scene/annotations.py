@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Polygon
+from shapely.ops import split
 
 from swarmbus.contract.foxglove import (
     CircleAnnotation,
@@ -34,8 +35,8 @@ ACTIVE = Color(1.0, 0.55, 0.0)
 TRACKED = Color(0.6, 0.6, 0.6)
 SELECTED = Color(0.1, 0.8, 0.2)
 CANDIDATE = Color(0.55, 0.55, 0.55, 0.9)
-BUFFER = Color(0.2, 0.4, 1.0, 0.8)
-BUFFER_FILL = Color(0.2, 0.4, 1.0, 0.18)
+BUFFER = Color(0.2, 0.4, 1.0, 0.7)
+BUFFER_FILL = Color(0.2, 0.4, 1.0, 0.12)
 LABEL_BG = Color(0.0, 0.0, 0.0, 0.55)
 WHITE = Color(1.0, 1.0, 1.0)
 
@@ -66,25 +67,76 @@ def heading_arrow_um(swarm: Swarm) -> np.ndarray:
     return np.array([centre, tip, tip, left, tip, right])
 
 
-def buffer_rings_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
-    """Outlines (um) of the walls grown by the collision buffer sigma_h (eq. 1), merged where they meet."""
+def _grown_walls(walls: list[np.ndarray], sigma_h_um: float) -> list[Polygon]:
     if sigma_h_um <= 0 or not walls:
         return []
     grown = shapely.union_all([Polygon(w).buffer(sigma_h_um, quad_segs=4) for w in walls if len(w) >= 3])
-    polys = getattr(grown, "geoms", [grown])
-    return [np.asarray(p.exterior.coords) for p in polys if not p.is_empty]
+    return [p for p in getattr(grown, "geoms", [grown]) if not p.is_empty]
+
+
+def buffer_rings_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
+    """Outlines (um) of the walls grown by the collision buffer sigma_h (eq. 1), merged where they meet.
+
+    Every boundary is one ring: the outer outline of each grown region and the outline of each hole in it.
+    """
+    rings = []
+    for poly in _grown_walls(walls, sigma_h_um):
+        rings.append(np.asarray(poly.exterior.coords))
+        rings += [np.asarray(hole.coords) for hole in poly.interiors]
+    return rings
+
+
+def buffer_pieces_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
+    """The grown walls as hole-free pieces (um) that tile them, so a viewer can fill them as plain polygons.
+
+    An image annotation fills a line loop without holes; a region that encloses a hole is cut by a vertical
+    line through the hole until no piece has one.
+    """
+    todo, pieces = _grown_walls(walls, sigma_h_um), []
+    while todo:
+        poly = todo.pop()
+        if not poly.interiors:
+            pieces.append(np.asarray(poly.exterior.coords))
+            continue
+        x = Polygon(poly.interiors[0]).representative_point().x
+        _, y0, _, y1 = poly.bounds
+        for part in getattr(split(poly, LineString([(x, y0 - 1), (x, y1 + 1)])), "geoms", []):
+            if isinstance(part, Polygon) and not part.is_empty:
+                todo.append(part)
+    return pieces
+
+
+LABEL_PX = 14.0
+
+
+def _label_position(model: CameraModel, u: float, v: float, r_px: float, label: str) -> Point2:
+    """Top-right of a circle, or top-left where the label would run off the image's right edge."""
+    rows, cols = model.shape
+    width = 0.6 * LABEL_PX * len(label)  # about a glyph's advance in the viewers' sans-serif fonts
+    x = u + 0.75 * r_px
+    if x + width > cols:
+        x = u - 0.75 * r_px - width
+    y = max(v - 0.75 * r_px, LABEL_PX)
+    return Point2(float(max(x, 0.0)), float(min(y, rows)))
 
 
 def image_annotations(model: CameraModel, stamp: Time, swarm: Swarm | None, targets: Targets | None,
-                      candidates: Candidates | None, path: SelectedPath | None, buffer_rings: list[np.ndarray],
-                      swarm_width_um: float) -> ImageAnnotations:
-    """The annotations of one camera image; lengths (thickness, font) in pixels."""
+                      candidates: Candidates | None, path: SelectedPath | None,
+                      buffer: tuple[list[np.ndarray], list[np.ndarray]], swarm_width_um: float) -> ImageAnnotations:
+    """The annotations of one camera image; ``buffer`` is (hole-free pieces, rings) of the grown walls in um.
+
+    Lengths (thickness, font size) are in pixels.
+    """
     points: list[PointsAnnotation] = []
     circles: list[CircleAnnotation] = []
     texts: list[TextAnnotation] = []
-    for ring in buffer_rings:
+    pieces, rings = buffer
+    for piece in pieces:  # filled without an outline: the cuts between pieces stay invisible
+        points.append(PointsAnnotation(timestamp=stamp, type=LINE_LOOP, points=_pts(model, piece),
+                                       outline_color=CLEAR, fill_color=BUFFER_FILL, thickness=0.0))
+    for ring in rings:
         points.append(PointsAnnotation(timestamp=stamp, type=LINE_LOOP, points=_pts(model, ring),
-                                       outline_color=BUFFER, fill_color=BUFFER_FILL, thickness=1.0))
+                                       outline_color=BUFFER, thickness=1.0))
     if candidates is not None:
         for p in candidates.paths:
             if p.success and len(p.points_um) >= 2:
@@ -101,10 +153,9 @@ def image_annotations(model: CameraModel, stamp: Time, swarm: Swarm | None, targ
                                             diameter=2.0 * t.radius_um / model.um_per_px, thickness=2.0,
                                             fill_color=CLEAR, outline_color=colour))
             label = f"{t.id}" + (" (next)" if path is not None and path.target_id == t.id else "")
-            texts.append(TextAnnotation(timestamp=stamp, text=label, font_size=14.0, text_color=colour,
+            texts.append(TextAnnotation(timestamp=stamp, text=label, font_size=LABEL_PX, text_color=colour,
                                         background_color=LABEL_BG,
-                                        position=Point2(float(u) + t.radius_um / model.um_per_px * 0.75,
-                                                        float(v) - t.radius_um / model.um_per_px * 0.75)))
+                                        position=_label_position(model, u, v, t.radius_um / model.um_per_px, label)))
     if swarm is not None:
         colour = LOST if swarm.lost else SWARM
         points.append(PointsAnnotation(timestamp=stamp, type=LINE_LOOP,
