@@ -250,3 +250,28 @@ def test_the_shipped_layout_shows_topics_and_fields_the_recording_has(demo_recor
     for value in plotted:
         topic, field = value.split(".", 1)
         assert all(isinstance(v[field], float | int) for _, _, v in decoded[topic]), value
+
+
+def test_recorder_time_base_under_each_clock(tmp_path):
+    """Sim: log_time = epoch + stamp, publish_time = receipt. Wall: log_time = receipt, publish_time = stamp."""
+    from swarmbus_plugins.recorder import sim_epoch_ns
+
+    from swarmbus.contract.messages import Swarm, encode
+    from swarmbus.record.mcap_file import McapRecorder
+
+    epoch = 1_797_000_000_000_000_000
+    for clock, path in (("sim", tmp_path / "sim.mcap"), ("wall", tmp_path / "wall.mcap")):
+        started = datetime.fromtimestamp(epoch / 1e9).astimezone().isoformat()
+        rec = McapRecorder(path, sim_epoch_ns=sim_epoch_ns({"run": {"clock": clock, "started": started}}))
+        for i in range(3):
+            rec.write("swarm", encode(Swarm(stamp_ns=i * 100_000_000)), log_time_ns=epoch + 5_000_000_000 + i)
+        rec.finish()
+        back = read_recording(path).topic("swarm")
+        assert [m.stamp_ns for m in back] == [0, 100_000_000, 200_000_000]
+        assert [m.receipt_ns for m in back] == [epoch + 5_000_000_000 + i for i in range(3)]
+        with open(path, "rb") as f:
+            raw = [(m.log_time, m.publish_time) for _, _, m in make_reader(f).iter_messages()]
+        if clock == "sim":
+            assert raw == [(epoch + i * 100_000_000, epoch + 5_000_000_000 + i) for i in range(3)]
+        else:
+            assert raw == [(epoch + 5_000_000_000 + i, i * 100_000_000) for i in range(3)]

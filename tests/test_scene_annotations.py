@@ -125,3 +125,13 @@ def test_swarm_outline_spans_length_along_heading_and_width_across():
     corners = swarm_outline_um(Swarm(stamp_ns=0, x_um=10.0, y_um=20.0, heading_rad=math.pi / 2, length_um=200.0), 60.0)
     np.testing.assert_allclose(corners.mean(axis=0), [10.0, 20.0])
     np.testing.assert_allclose(np.ptp(corners, axis=0), [60.0, 200.0], atol=1e-9)
+
+
+def test_the_arena_border_keeps_the_buffer_too_as_the_planners_treat_it():
+    walls = [np.array([[400, 400], [600, 400], [600, 600], [400, 600]])]
+    pieces = shapely.union_all([Polygon(p) for p in buffer_pieces_um(walls, 50.0, (1000.0, 1000.0))])
+    assert pieces.contains(Point(20, 500)) and pieces.contains(Point(500, 980)) and pieces.contains(Point(370, 500))
+    assert not pieces.contains(Point(200, 200)) and pieces.within(Polygon([(0, 0), (1000, 0), (1000, 1000),
+                                                                          (0, 1000)]).buffer(1e-6))
+    assert pieces.area == pytest.approx(1000 * 1000 - 900 * 900 + 300 * 300 - 4 * 50 * 50 * (1 - math.pi / 4),
+                                        rel=0.01)

@@ -52,16 +52,28 @@ def _draw(image: np.ndarray, alpha: float, paint: Any) -> None:
 
 def draw_annotations(image: np.ndarray, notes: dict[str, Any], scale: float) -> np.ndarray:
     """``image`` (BGR, already scaled by ``scale``) with a ``foxglove.ImageAnnotations`` message drawn on it."""
-    for p in notes.get("points", []):
+    points = notes.get("points", [])
+    i = 0
+    while i < len(points):
+        p = points[i]
         pts = np.array([_fixed(q["x"], q["y"], scale) for q in p["points"]], np.int32)
+        i += 1
         if len(pts) == 0:
             continue
         thick = max(1, int(round(p.get("thickness", 1.0) * scale)))
         colour, kind = p["outline_color"], p["type"]
         fill = p.get("fill_color", {"a": 0.0})
         if kind == LINE_LOOP and fill.get("a", 0.0) > 0:
-            _draw(image, fill["a"], lambda im, pts=pts, fill=fill: cv2.fillPoly(
-                im, [pts], _bgr(fill), cv2.LINE_AA, SHIFT))
+            # Consecutive loops of one fill are one translucent layer (pieces of a region show no seams).
+            polys = [pts]
+            while (i < len(points) and points[i]["type"] == LINE_LOOP and points[i].get("fill_color") == fill
+                   and points[i]["outline_color"].get("a", 1.0) == 0 and colour.get("a", 1.0) == 0):
+                polys.append(np.array([_fixed(q["x"], q["y"], scale) for q in points[i]["points"]], np.int32))
+                i += 1
+            _draw(image, fill["a"], lambda im, polys=polys, fill=fill: cv2.fillPoly(
+                im, polys, _bgr(fill), cv2.LINE_8, SHIFT))
+        if colour.get("a", 1.0) == 0:
+            continue
         if kind in (LINE_LOOP, LINE_STRIP):
             _draw(image, colour.get("a", 1.0), lambda im, pts=pts, kind=kind, colour=colour, thick=thick: cv2.polylines(
                 im, [pts], kind == LINE_LOOP, _bgr(colour), thick, cv2.LINE_AA, SHIFT))

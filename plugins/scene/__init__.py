@@ -194,8 +194,8 @@ class Scene(Plugin):
             return [], []
         if self._buffer_key is None or abs(sigma - self._buffer_key) >= 1.0:
             self._buffer_key = sigma
-            walls = list(world.walls)
-            self._buffer_shapes = (buffer_pieces_um(walls, sigma), buffer_rings_um(walls, sigma))
+            walls, arena = list(world.walls), (float(world.size_um[0]), float(world.size_um[1]))
+            self._buffer_shapes = (buffer_pieces_um(walls, sigma, arena), buffer_rings_um(walls, sigma, arena))
         return self._buffer_shapes
 
     def on_tick(self, now_ns: int) -> None:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import LineString, Polygon, box
 from shapely.ops import split
 
 from swarmbus.contract.foxglove import (
@@ -67,32 +67,44 @@ def heading_arrow_um(swarm: Swarm) -> np.ndarray:
     return np.array([centre, tip, tip, left, tip, right])
 
 
-def _grown_walls(walls: list[np.ndarray], sigma_h_um: float) -> list[Polygon]:
-    if sigma_h_um <= 0 or not walls:
+def _grown_walls(walls: list[np.ndarray], sigma_h_um: float,
+                 arena_um: tuple[float, float] | None = None) -> list[Polygon]:
+    """The walls grown by sigma_h; with ``arena_um`` (W, H) also the band along the border, clipped to it."""
+    if sigma_h_um <= 0 or (not walls and arena_um is None):
         return []
-    grown = shapely.union_all([Polygon(w).buffer(sigma_h_um, quad_segs=4) for w in walls if len(w) >= 3])
-    return [p for p in getattr(grown, "geoms", [grown]) if not p.is_empty]
+    parts = [Polygon(w).buffer(sigma_h_um, quad_segs=4) for w in walls if len(w) >= 3]
+    if arena_um is not None:
+        arena = box(0.0, 0.0, *arena_um)
+        parts.append(arena.difference(arena.buffer(-sigma_h_um, join_style="mitre")))
+    grown = shapely.union_all(parts)
+    if arena_um is not None:
+        grown = grown.intersection(box(0.0, 0.0, *arena_um))
+    return [p for p in getattr(grown, "geoms", [grown]) if isinstance(p, Polygon) and not p.is_empty]
 
 
-def buffer_rings_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
+def buffer_rings_um(walls: list[np.ndarray], sigma_h_um: float,
+                    arena_um: tuple[float, float] | None = None) -> list[np.ndarray]:
     """Outlines (um) of the walls grown by the collision buffer sigma_h (eq. 1), merged where they meet.
+
+    With ``arena_um`` the arena's border counts as a wall too, as it does for the planners.
 
     Every boundary is one ring: the outer outline of each grown region and the outline of each hole in it.
     """
     rings = []
-    for poly in _grown_walls(walls, sigma_h_um):
+    for poly in _grown_walls(walls, sigma_h_um, arena_um):
         rings.append(np.asarray(poly.exterior.coords))
         rings += [np.asarray(hole.coords) for hole in poly.interiors]
     return rings
 
 
-def buffer_pieces_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndarray]:
+def buffer_pieces_um(walls: list[np.ndarray], sigma_h_um: float,
+                     arena_um: tuple[float, float] | None = None) -> list[np.ndarray]:
     """The grown walls as hole-free pieces (um) that tile them, so a viewer can fill them as plain polygons.
 
     An image annotation fills a line loop without holes; a region that encloses a hole is cut by a vertical
     line through the hole until no piece has one.
     """
-    todo, pieces = _grown_walls(walls, sigma_h_um), []
+    todo, pieces = _grown_walls(walls, sigma_h_um, arena_um), []
     while todo:
         poly = todo.pop()
         if not poly.interiors:
@@ -101,7 +113,7 @@ def buffer_pieces_um(walls: list[np.ndarray], sigma_h_um: float) -> list[np.ndar
         x = Polygon(poly.interiors[0]).representative_point().x
         _, y0, _, y1 = poly.bounds
         for part in getattr(split(poly, LineString([(x, y0 - 1), (x, y1 + 1)])), "geoms", []):
-            if isinstance(part, Polygon) and not part.is_empty:
+            if isinstance(part, Polygon) and not part.is_empty and part.area > 0:
                 todo.append(part)
     return pieces
 
