@@ -275,3 +275,44 @@ def test_recorder_time_base_under_each_clock(tmp_path):
             assert raw == [(epoch + i * 100_000_000, epoch + 5_000_000_000 + i) for i in range(3)]
         else:
             assert raw == [(epoch + 5_000_000_000 + i, i * 100_000_000) for i in range(3)]
+
+
+HEADER_FIELDS = {"stamp_ns", "source", "seq", "parents", "wall_ns"}  # swarmbus's; Foxglove ignores them
+
+
+def _unknown_fields(value: object, type_name: str, types: dict, where: str) -> list[str]:
+    """Paths of JSON keys that Foxglove's schema of ``type_name`` does not define, recursively."""
+    if type_name in ("google.protobuf.Timestamp", "google.protobuf.Duration"):  # {sec, nsec} in JSON
+        return [] if isinstance(value, dict) and set(value) == {"sec", "nsec"} else [f"{where} (not sec/nsec)"]
+    if isinstance(value, list):
+        return [p for i, v in enumerate(value) for p in _unknown_fields(v, type_name, types, f"{where}[{i}]")]
+    if not isinstance(value, dict):
+        return []
+    fields = types[type_name]
+    out = []
+    for key, sub in value.items():
+        if key not in fields:
+            out.append(f"{where}.{key}")
+        elif fields[key] is not None:
+            out += _unknown_fields(sub, fields[key], types, f"{where}.{key}")
+    return out
+
+
+def test_recorded_foxglove_messages_use_foxglove_field_names(demo_recording):
+    """Every foxglove.* message has only Foxglove's field names and nesting (from foxglove-sdk's schemas)."""
+    from support.foxglove_schemas import foxglove_fields
+
+    names, decoded = viewer_decode(demo_recording)
+    checked = set()
+    for topic, schema_name in names.items():
+        if not schema_name.startswith("foxglove."):
+            continue
+        types = foxglove_fields(schema_name.removeprefix("foxglove."))
+        for _, _, value in decoded[topic][:20]:
+            value = {k: v for k, v in value.items() if k not in HEADER_FIELDS}
+            if "data" in value and isinstance(value["data"], bytes):
+                value["data"] = None  # bytes after the viewer's decoding; the field name is what counts
+            assert _unknown_fields(value, schema_name, types, topic) == []
+        checked.add(schema_name)
+    assert checked == {"foxglove.CompressedImage", "foxglove.SceneUpdate", "foxglove.ImageAnnotations",
+                       "foxglove.CameraCalibration", "foxglove.FrameTransforms"}
