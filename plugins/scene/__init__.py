@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.foxglove import (
     ArrowPrimitive,
     CameraCalibration,
@@ -128,6 +129,9 @@ class Scene(Plugin):
     reactive = False
 
     def start(self) -> None:
+        if len(self.params.camera_origin_um) != 2:
+            raise SwarmbusError(f"nodes.{self.node.name}.params.camera_origin_um must be [x, y] in um, not "
+                                f"{self.params.camera_origin_um!r}.")
         self.swarm: Swarm | None = None
         self.targets: Targets | None = None
         self.candidates: Candidates | None = None
