@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     image = annotated_frame(args.recording, args.time, args.scale)
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(args.output, image):
+    if not cv2.imwrite(args.output, image, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
         print(f"{args.output}: cannot write the PNG", file=sys.stderr)
         return 1
     print(f"{args.output}: {image.shape[1]} x {image.shape[0]} px")
