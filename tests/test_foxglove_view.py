@@ -316,3 +316,27 @@ def test_recorded_foxglove_messages_use_foxglove_field_names(demo_recording):
         checked.add(schema_name)
     assert checked == {"foxglove.CompressedImage", "foxglove.SceneUpdate", "foxglove.ImageAnnotations",
                        "foxglove.CameraCalibration", "foxglove.FrameTransforms"}
+
+
+def test_the_annotated_frame_figure_is_drawn_from_the_recording(demo_recording, tmp_path):
+    """tools/render_annotated_frame.py draws the recorded annotations where they belong on the decoded frame."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("render_annotated_frame", Path(__file__).parents[1] / "tools" /
+                                                  "render_annotated_frame.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = tmp_path / "frame.png"
+    assert tool.main([str(demo_recording), "-o", str(out), "--time", "3", "--scale", "2"]) == 0
+    image = cv2.imread(str(out))
+    rec = read_recording(demo_recording, topics={"frame", "annotations"})
+    frame = [f for f in rec.topic("frame") if f.stamp_ns <= 3e9][-1]
+    notes = ([n for n in rec.topic("annotations") if n.stamp_ns == frame.stamp_ns]
+             or [n for n in rec.topic("annotations") if n.stamp_ns <= frame.stamp_ns])[-1].data
+    assert image.shape[:2] == (2 * 600, 2 * 600)
+    for circle in notes["circles"]:  # the outline's colour on the circle's rim, on the right of its centre
+        x = int(2 * (circle["position"]["x"] + circle["diameter"] / 2))
+        y = int(2 * circle["position"]["y"])
+        b, g, r = image[y, x - 3:x + 3].astype(int).mean(axis=0)
+        expect = circle["outline_color"]
+        assert abs(r - 255 * expect["r"]) < 60 and abs(g - 255 * expect["g"]) < 60 and abs(b - 255 * expect["b"]) < 60
