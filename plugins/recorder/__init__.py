@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
 from swarmbus.contract.hookspecs import hookimpl
@@ -28,7 +29,9 @@ class McapParams:
 class McapRecorderPlugin(Plugin):
     """Records every data topic of the rig to MCAP with each topic's JSON Schema and the run's metadata.
 
-    publish_time is the message's ``stamp_ns`` (sim or wall), log_time the wall time of receipt.
+    Under the wall clock publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt.
+    Under the sim clock log_time is the run's wall start plus ``stamp_ns`` (a viewer plays the run at the
+    simulated rate, on the day it ran) and publish_time the wall time of receipt.
     """
 
     name = "mcap"
@@ -41,7 +44,8 @@ class McapRecorderPlugin(Plugin):
                     for name, table in self.params.metadata.items()}
         schemas = {t: (v[0], v[1]) for t, v in self.params.schemas.items()}
         self.recorder = McapRecorder(self.params.path, metadata, self.params.chunk_size, self.params.compression,
-                                     schemas=schemas, continue_run=self.params.continue_run)
+                                     schemas=schemas, continue_run=self.params.continue_run,
+                                     sim_epoch_ns=sim_epoch_ns(self.params.metadata))
         if self.recorder.continued is not None:
             self.node.log.warning("continued the recording %s after a restart: %d message(s) kept; lost: %s",
                                   self.params.path, self.recorder.continued.messages,
@@ -52,6 +56,21 @@ class McapRecorderPlugin(Plugin):
 
     def close(self) -> None:
         self.recorder.finish()
+
+
+def sim_epoch_ns(metadata: dict[str, Any]) -> int | None:
+    """Where simulated time 0 lies on the wall clock: the run's start (``run.started``) under the sim clock.
+
+    None under the wall clock. The start comes from the run's metadata rather than this process's clock, so
+    a recorder restarted mid-run keeps the same timeline.
+    """
+    run = metadata.get("run", {})
+    if run.get("clock") != "sim":
+        return None
+    try:
+        return int(datetime.fromisoformat(str(run["started"])).timestamp() * 1e6) * 1000
+    except (KeyError, ValueError):
+        return time.time_ns()
 
 
 @hookimpl

@@ -1,7 +1,9 @@
 """Recording runs to MCAP and reading them back, truncated and damaged files included.
 
 Each topic becomes a channel with the JSON Schema of its message type (Foxglove's schema name where one
-fits); publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt. The run's resolved
+fits). Under the wall clock publish_time is the message's ``stamp_ns`` and log_time the wall time of receipt;
+under the sim clock log_time is the simulated time on the run's real date (wall start plus ``stamp_ns``), so
+viewers play at the simulated rate, and publish_time keeps the wall time of receipt. The run's resolved
 profile, plugin versions, seeds and git revision are written as metadata first, so even a truncated file
 explains itself. Completed chunks go straight to the file, so a recorder killed outright loses at most the
 chunk it was filling, and a recorder restarted in the same run (``continue_run``) copies what its file holds
@@ -37,6 +39,8 @@ from mcap.writer import CompressionType, Writer
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.messages import TOPICS, json_schema, schema_name
 
+#: The metadata record that says a recording's log_time is simulated time (written under the sim clock).
+TIME_BASE_RECORD = "time_base"
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -46,8 +50,10 @@ class McapRecorder:
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 256 * 1024, compression: str = "zstd",
                  schemas: dict[str, tuple[str, str]] | None = None, chunk_seconds: float = 1.0,
-                 continue_run: bool = False) -> None:
+                 continue_run: bool = False, sim_epoch_ns: int | None = None) -> None:
         self.path = Path(path)
+        #: Under the sim clock, the wall time at which simulated time 0 is placed (log_time = this + stamp_ns).
+        self.sim_epoch_ns = sim_epoch_ns
         self.path.parent.mkdir(parents=True, exist_ok=True)
         #: With ``continue_run`` (a restarted recorder), what the file held before: moved aside, then copied in.
         earlier = self._set_aside() if continue_run else None
@@ -68,6 +74,9 @@ class McapRecorder:
         else:
             for name, data in (metadata or {}).items():
                 self._writer.add_metadata(name, data)
+            if sim_epoch_ns is not None:
+                self._writer.add_metadata(TIME_BASE_RECORD, {"log_time": "sim", "sim_epoch_ns": str(sim_epoch_ns),
+                                                             "publish_time": "wall time of receipt"})
         self._finished = False
         self._chunk_started = time.monotonic()
         self.chunk_seconds = chunk_seconds
@@ -109,11 +118,14 @@ class McapRecorder:
         return channel
 
     def write(self, topic: str, data: bytes, log_time_ns: int, stamp_ns: int | None = None) -> None:
-        """Add one message; ``stamp_ns`` (publish time) is read from the JSON when not given."""
+        """Add one message received at wall time ``log_time_ns``; ``stamp_ns`` is read from the JSON when not given."""
         if stamp_ns is None:
             stamp_ns = _stamp_of(data, log_time_ns)
+        log_time, publish_time = log_time_ns, stamp_ns
+        if self.sim_epoch_ns is not None:
+            log_time, publish_time = self.sim_epoch_ns + stamp_ns, log_time_ns
         seq = self.counts.get(topic, 0)
-        self._writer.add_message(self._channel(topic), log_time=log_time_ns, data=data, publish_time=stamp_ns,
+        self._writer.add_message(self._channel(topic), log_time=log_time, data=data, publish_time=publish_time,
                                  sequence=seq)
         self.counts[topic] = seq + 1
         if time.monotonic() - self._chunk_started > self.chunk_seconds:
@@ -314,12 +326,14 @@ def _chunk_ahead(data: mmap.mmap, start: int, size: int) -> int | None:
 
 @dataclass
 class RecordedMessage:
-    """One message read back: its topic, stamp, receipt time and decoded JSON."""
+    """One message read back: its topic, stamp, log time, decoded JSON and the wall time of its receipt."""
 
     topic: str
     stamp_ns: int
     log_time_ns: int
     data: dict[str, Any]
+    #: Wall time at which the recorder received it (log_time under the wall clock, publish_time under sim).
+    receipt_ns: int = 0
 
 
 @dataclass
@@ -361,6 +375,7 @@ def read_recording(path: str | Path, decode: bool = True, topics: set[str] | Non
     metadata: dict[str, dict[str, str]] = {}
     invalid: dict[str, int] = {}
     orphans: list[Message] = []  # messages whose channel was in a damaged chunk; its summary copy may follow
+    sim_time = False
     for record in iter_records(path, salvage):
         if isinstance(record, Schema):
             schemas[record.id] = record
@@ -370,12 +385,13 @@ def read_recording(path: str | Path, decode: bool = True, topics: set[str] | Non
             if record.channel_id not in channels:
                 orphans.append(record)
                 continue
-            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics)
+            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics, sim_time)
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
+            sim_time = sim_time or (record.name == TIME_BASE_RECORD and record.metadata.get("log_time") == "sim")
     for record in orphans:
         if record.channel_id in channels:
-            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics)
+            _add(messages, invalid, channels[record.channel_id].topic, record, decode, topics, sim_time)
         elif salvage.lost_messages is not None:
             salvage.lost_messages += 1
     if orphans:
@@ -389,11 +405,21 @@ _any_json = msgspec.json.Decoder()
 
 
 def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, record: Message, decode: bool,
-         topics: set[str] | None) -> None:
+         topics: set[str] | None, sim_time: bool) -> None:
+    """Append one message read back; under the sim time base (log_time simulated, publish_time the wall time of
+    receipt) its stamp is the JSON's."""
     if topics is not None and topic not in topics:
         return
+
+    def keep(data: dict[str, Any]) -> None:
+        if sim_time:
+            stamp = data.get("stamp_ns") if isinstance(data.get("stamp_ns"), int) else _stamp_of(record.data, 0)
+            messages.append(RecordedMessage(topic, int(stamp), record.log_time, data, record.publish_time))
+        else:
+            messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data, record.log_time))
+
     if not decode:
-        messages.append(RecordedMessage(topic, record.publish_time, record.log_time, {"_raw": record.data}))
+        keep({"_raw": record.data})
         return
     try:
         validator = _validators.get(topic)
@@ -415,7 +441,7 @@ def _add(messages: list[RecordedMessage], invalid: dict[str, int], topic: str, r
     except msgspec.DecodeError:
         invalid[topic] = invalid.get(topic, 0) + 1
         return
-    messages.append(RecordedMessage(topic, record.publish_time, record.log_time, data))
+    keep(data)
 
 
 def recover(src: str | Path, dst: str | Path, drop_topics: set[str] | frozenset[str] = frozenset()
