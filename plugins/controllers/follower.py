@@ -15,24 +15,35 @@ from typing import Protocol
 import numpy as np
 from swarmbus_plugins.controllers import geometry, laws
 
+from swarmbus.contract.params import param
+
 
 @dataclass(frozen=True)
 class Shaping:
-    """The parameters shared by every law: path iteration, cases, saturations and the pitch law."""
+    """The parameters shared by every law: path iteration, cases, saturations and the pitch law.
 
-    lambda_um: float = 5.0
-    switch_on_pass: bool = True
-    locate_tol_um: float = 20.0
-    e_far_um: float = 150.0
-    e_on_um: float = 1.0
-    c_d: float = 0.02
-    alpha_c_max_rad: float = math.pi / 2
-    c_v: float = 0.005
-    gamma_m_rad: float = 1.0
-    gamma_min_rad: float = 0.2
-    pitch_law: str = "slow_on_error"
-    integral_limit_um_s: float = 200.0
-    max_dt_s: float = 0.5
+    Declared once with their docs and bounds: the controller nodes' params extend this class, so a profile's
+    keys, ``swarmbus plugins`` and the follower all read the same fields.
+    """
+
+    lambda_um: float = param(5.0, "eq. 7: switch to the next segment within this distance of its end point (um)",
+                             ge=0.0)
+    switch_on_pass: bool = param(True, "also switch once the swarm's projection has passed the segment's end")
+    locate_tol_um: float = param(20.0, "a new path is entered at the earliest segment at most this farther from "
+                                 "the swarm than the nearest one (um)", ge=0.0)
+    e_far_um: float = param(150.0, "Case I (alpha_c = pi/2 toward the segment) when |e| exceeds this (um)", ge=0.0)
+    e_on_um: float = param(1.0, "Case III (alpha_c = 0, on the segment) when |e| is at most this (um)", ge=0.0)
+    c_d: float = param(0.02, "eq. 17: compensation angle per unit of u, alpha_c = c_d * u (rad)", ge=0.0)
+    alpha_c_max_rad: float = param(math.pi / 2, "limit of |alpha_c| in Case II (rad)", ge=0.0, le=math.pi / 2)
+    c_v: float = param(0.005, "eq. 20: pitch change per unit of |u| (rad)", ge=0.0)
+    gamma_m_rad: float = param(1.0, "eq. 20: largest pitch at which the swarm stays stable (rad)", ge=0.0,
+                               le=math.pi / 2)
+    gamma_min_rad: float = param(0.2, "smallest commanded pitch while following, keeps the swarm moving (rad)",
+                                 ge=0.0, le=math.pi / 2)
+    pitch_law: str = param("slow_on_error", "reading of eq. 20: slow_on_error (min(gamma_m - c_v|u|, gamma_m)) or "
+                           "paper (min(c_v|u|, gamma_m))", choices=("slow_on_error", "paper"))
+    integral_limit_um_s: float = param(200.0, "anti-windup: clamp of |integral(e dt)| (um s)", ge=0.0)
+    max_dt_s: float = param(0.5, "longest stamp interval integrated at once (s); longer gaps are capped", ge=0.0)
 
 
 @dataclass(frozen=True)

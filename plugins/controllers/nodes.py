@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -44,35 +43,14 @@ _READING = """
 """
 
 
-@dataclass
-class SharedParams:
-    """Path iteration, case thresholds, saturations and the pitch law, the same for every law."""
+@dataclass(frozen=True)
+class SharedParams(Shaping):
+    """The :class:`Shaping` every law shares, and what the node does once the path is finished."""
 
-    lambda_um: float = param(5.0, "eq. 7: switch to the next segment within this distance of its end point (um)",
-                             ge=0.0)
-    switch_on_pass: bool = param(True, "also switch once the swarm's projection has passed the segment's end")
-    locate_tol_um: float = param(20.0, "a new path is entered at the earliest segment at most this farther from "
-                                 "the swarm than the nearest one (um)", ge=0.0)
-    e_far_um: float = param(150.0, "Case I (alpha_c = pi/2 toward the segment) when |e| exceeds this (um)", ge=0.0)
-    e_on_um: float = param(1.0, "Case III (alpha_c = 0, on the segment) when |e| is at most this (um)", ge=0.0)
-    c_d: float = param(0.02, "eq. 17: compensation angle per unit of u, alpha_c = c_d * u (rad)", ge=0.0)
-    alpha_c_max_rad: float = param(math.pi / 2, "limit of |alpha_c| in Case II (rad)", ge=0.0, le=math.pi / 2)
-    c_v: float = param(0.005, "eq. 20: pitch change per unit of |u| (rad)", ge=0.0)
-    gamma_m_rad: float = param(1.0, "eq. 20: largest pitch at which the swarm stays stable (rad)", ge=0.0,
-                               le=math.pi / 2)
-    gamma_min_rad: float = param(0.2, "smallest commanded pitch while following, keeps the swarm moving (rad)",
-                                 ge=0.0, le=math.pi / 2)
-    pitch_law: str = param("slow_on_error", "reading of eq. 20: slow_on_error (min(gamma_m - c_v|u|, gamma_m)) or "
-                           "paper (min(c_v|u|, gamma_m))", choices=("slow_on_error", "paper"))
-    integral_limit_um_s: float = param(200.0, "anti-windup: clamp of |integral(e dt)| (um s)", ge=0.0)
-    max_dt_s: float = param(0.5, "longest stamp interval integrated at once (s); longer gaps are capped", ge=0.0)
     stop_at_end: bool = param(False, "ask the host to end the run once the path is finished (path studies)")
 
-    def shaping(self) -> Shaping:
-        return Shaping(**{f.name: getattr(self, f.name) for f in fields(SharedParams) if f.name != "stop_at_end"})
 
-
-@dataclass
+@dataclass(frozen=True)
 class SMParams(SharedParams):
     """Parameters of the sliding-mode controller."""
 
@@ -83,8 +61,12 @@ class SMParams(SharedParams):
     boundary_um: float = param(5.0, "boundary layer: sat(s / boundary_um) instead of sgn(s); 0 = the pure sign "
                                "function", ge=0.0)
 
+    def follower_parts(self) -> tuple[Law, Shaping, float]:
+        """The law, the shaping (these params) and the derivative filter (none) of a ``sm`` follower."""
+        return SlidingMode(self.c_m, self.c_i, self.eps, self.k, self.boundary_um), self, 0.0
 
-@dataclass
+
+@dataclass(frozen=True)
 class PIDParams(SharedParams):
     """Parameters of the PID controller."""
 
@@ -94,6 +76,10 @@ class PIDParams(SharedParams):
     derivative_tau_s: float = param(0.2, "time constant of the first-order filter on e' (s); 0 = raw difference",
                                     ge=0.0)
 
+    def follower_parts(self) -> tuple[Law, Shaping, float]:
+        """The law, the shaping (these params) and the derivative filter of a ``pid`` follower."""
+        return Pid(self.kp, self.ki, self.kd), self, self.derivative_tau_s
+
 
 class _Controller(Plugin):
     kind: ClassVar[str] = "controller"
@@ -102,13 +88,10 @@ class _Controller(Plugin):
     default_rate_hz: ClassVar[float] = 0.0
 
     def start(self) -> None:
-        self.follower = self.make_follower()
+        self.follower = PathFollower(*self.params.follower_parts())
         self._path: SelectedPath | None = None
         self._points: np.ndarray | None = None
         self._stopped = False
-
-    def make_follower(self) -> PathFollower:
-        raise NotImplementedError
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "path":
@@ -153,10 +136,6 @@ class SMController(_Controller):
     name: ClassVar[str] = "sm"
     Params: ClassVar[type] = SMParams
 
-    def make_follower(self) -> PathFollower:
-        p: SMParams = self.params
-        return PathFollower(SlidingMode(p.c_m, p.c_i, p.eps, p.k, p.boundary_um), p.shaping())
-
 
 class PIDController(_Controller):
     __doc__ = """The PID baseline motion controller, identical to ``sm`` except for the control law.
@@ -170,17 +149,10 @@ class PIDController(_Controller):
     name: ClassVar[str] = "pid"
     Params: ClassVar[type] = PIDParams
 
-    def make_follower(self) -> PathFollower:
-        p: PIDParams = self.params
-        return PathFollower(Pid(p.kp, p.ki, p.kd), p.shaping(), derivative_tau_s=p.derivative_tau_s)
-
 
 def law_of(plugin: str, params: dict[str, Any]) -> tuple[Law, Shaping, float]:
-    """The law, shaping and derivative filter a ``sm`` or ``pid`` node builds from a params table."""
+    """The law, shaping and derivative filter a ``sm`` or ``pid`` node builds from a params table (checked)."""
     from swarmbus.contract.params import build_params
 
-    cls = {"sm": SMController, "pid": PIDController}[plugin]
-    p = build_params(cls, params, where=f"{plugin}.params")
-    if plugin == "sm":
-        return SlidingMode(p.c_m, p.c_i, p.eps, p.k, p.boundary_um), p.shaping(), 0.0
-    return Pid(p.kp, p.ki, p.kd), p.shaping(), p.derivative_tau_s
+    cls = {c.name: c for c in (SMController, PIDController)}[plugin]
+    return build_params(cls, params, where=f"{plugin}.params").follower_parts()
