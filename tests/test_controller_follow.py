@@ -12,6 +12,7 @@ from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import FixedPath, circle
 
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.geometry import point_polyline_distance
 from swarmbus.contract.messages import SelectedPath, Swarm
 from swarmbus.contract.testing import make_plugin
 
@@ -47,7 +48,7 @@ def test_locate_picks_the_nearest_segment_and_the_earlier_of_ties() -> None:
     pts = circle((0.0, 0.0), 100.0, 8)
     assert geometry.locate(pts, 100.0, 0.0) == 0  # the closed circle's start: segments 0 and 7 tie
     assert geometry.locate(pts, 0.0, -110.0) == 5
-    assert geometry.distance_to_path(pts, 0.0, 0.0) == pytest.approx(100.0 * math.cos(math.pi / 8))
+    assert point_polyline_distance([(0.0, 0.0)], pts)[0] == pytest.approx(100.0 * math.cos(math.pi / 8))
 
 
 @pytest.mark.parametrize("dx", [-8.0, -3.0, 0.0, 3.0])

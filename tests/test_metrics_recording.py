@@ -7,14 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from swarmbus.analysis.metrics import (
     compute_metrics,
     eta_pairs,
     metrics_of,
-    point_polyline_distance,
     windowed_speed,
 )
 from swarmbus.config.profile import load_profile
@@ -91,17 +88,6 @@ def test_eta_within_one_recording(tmp_path: Path) -> None:
     m = compute_metrics(r)
     assert m.flat()["eta_median"] == pytest.approx(1.75)
     assert m.flat()["planner_rate_hz"] == pytest.approx(2.0)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)), min_size=2, max_size=8),
-       st.floats(0, 1), st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)))
-def test_polyline_distance(points: list[tuple[float, float]], f: float, q: tuple[float, float]) -> None:
-    poly = np.array(points)
-    on = poly[0] + f * (poly[1] - poly[0])
-    assert point_polyline_distance(on[None], poly)[0] == pytest.approx(0.0, abs=1e-6)
-    d = point_polyline_distance(np.array([q]), poly)[0]
-    assert 0 <= d <= np.min(np.hypot(*(poly - np.array(q)).T)) + 1e-9
 
 
 def test_windowed_speed_of_uniform_motion() -> None:

@@ -28,12 +28,13 @@ from typing import Any
 import numpy as np
 from swarmbus_plugins.controllers import loop, tuning
 from swarmbus_plugins.detectors.truth import TruthDetector
-from swarmbus_plugins.paths.fixed import FixedPath, build_points, path_length
+from swarmbus_plugins.paths.fixed import FixedPath, build_points
 from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
 from swarmbus.config.profile import load_raw
 from swarmbus.config.world_source import resolve_world
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.geometry import polyline_length
 from swarmbus.contract.params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +64,7 @@ def study_from_profile(base: Path, duration_s: float, max_weight: float) -> tuni
     pts = build_points(build_params(FixedPath, path_spec.get("params", {}), where=f"{base}: fixed_path.params"),
                        world)
     shared = dict(next((n.get("params", {}) for k, n in nodes.items() if k == "controller"), {}))
-    nominal_s = path_length(pts) / model.v_max_um_s
+    nominal_s = polyline_length(pts) / model.v_max_um_s
     return tuning.Study(pts, rig, duration_s=duration_s, shared=shared, max_weight=max_weight,
                         time_budget_s=1.5 * nominal_s, world=world,
                         start_um=tuple(sp.start_um) if sp.start_um else None,

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import tempfile
@@ -21,30 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmbus.analysis.metrics import point_polyline_distance
+from swarmbus.analysis.metrics import compute_metrics
 from swarmbus.record.mcap_file import read_recording
+from swarmbus.runtime.bus import free_port
 
 
 def errors_of(mcap: Path) -> np.ndarray:
-    """Distance (um) of each recorded true swarm position to the latest path stamped at or before it."""
-    rec = read_recording(mcap, topics={"truth", "path"})
-    paths = sorted((m.data for m in rec.topic("path")), key=lambda p: p["stamp_ns"])
-    stamps = np.array([p["stamp_ns"] for p in paths])
-    out = []
-    for m in rec.topic("truth"):
-        k = int(np.searchsorted(stamps, m.data["stamp_ns"], side="right")) - 1
-        if k < 0 or not paths[k]["points_um"]:
-            continue
-        xy = np.array([[m.data["swarm"]["x_um"], m.data["swarm"]["y_um"]]])
-        out.append(float(point_polyline_distance(xy, np.asarray(paths[k]["points_um"], dtype=float))[0]))
-    return np.asarray(out)
-
-
-def free_port() -> int:
-    """A loopback TCP port nobody listens on now (other runs on this machine use the default 7447)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """Distance (um) of each recorded true swarm position to the latest path: the metrics' distance error."""
+    m = compute_metrics(read_recording(mcap, topics={"truth", "path"}))
+    if "error_um" not in m.series:
+        raise SystemExit(f"{mcap}: no distance error: {'; '.join(m.problems)}")
+    return m.series["error_um"][1]
 
 
 def run_one(profile: Path, seed: int, out_dir: Path, duration_s: float, keep_frames: bool) -> dict[str, float]:

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmbus.contract.geometry import segment_distances
+
 
 @dataclass(frozen=True)
 class SegmentError:
@@ -46,23 +48,6 @@ def segment_error(p0: np.ndarray, p1: np.ndarray, x: float, y: float) -> Segment
                         alpha_l_rad=math.atan2(dy, dx))
 
 
-def distance_to_segments(points: np.ndarray, x: float, y: float) -> np.ndarray:
-    """Euclidean distance from (x, y) to each segment of the polyline (length N-1)."""
-    p0, p1 = points[:-1], points[1:]
-    d = p1 - p0
-    len2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-24)
-    t = np.clip(((x - p0[:, 0]) * d[:, 0] + (y - p0[:, 1]) * d[:, 1]) / len2, 0.0, 1.0)
-    fx, fy = p0[:, 0] + t * d[:, 0], p0[:, 1] + t * d[:, 1]
-    return np.hypot(x - fx, y - fy)
-
-
-def distance_to_path(points: np.ndarray, x: float, y: float) -> float:
-    """Distance from (x, y) to the nearest point of the polyline (the paper's distance error for a metric)."""
-    if len(points) == 1:
-        return float(math.hypot(x - points[0, 0], y - points[0, 1]))
-    return float(distance_to_segments(points, x, y).min())
-
-
 def locate(points: np.ndarray, x: float, y: float, tol_um: float = 0.0) -> int:
     """Index of the segment nearest to (x, y); the first of the segments at most ``tol_um`` farther.
 
@@ -71,7 +56,7 @@ def locate(points: np.ndarray, x: float, y: float, tol_um: float = 0.0) -> int:
     """
     if len(points) < 2:
         return 0
-    dist = distance_to_segments(points, x, y)
+    dist = segment_distances(((x, y),), points)[0]
     return int(np.flatnonzero(dist <= dist.min() + max(tol_um, 0.0) + 1e-9)[0])
 
 

@@ -23,6 +23,7 @@ from swarmbus_plugins.simulator.node import command_effect_ns
 from swarmbus_plugins.simulator.physics import FIELD_OFF, Drive, Setup, Simulation, SwarmModel
 
 from swarmbus.config.world import World
+from swarmbus.contract.geometry import point_polyline_distance
 
 
 @dataclass(frozen=True)
@@ -113,5 +114,5 @@ def run(law: Law, shaping: Shaping, path_um: object, *, seed: int, duration_s: f
                 break
         sim.advance(now + step_ns)
     xy = np.stack([xs, ys], axis=1)
-    err = np.array([geometry.distance_to_path(pts, x, y) for x, y in xy])
+    err = point_polyline_distance(xy, pts)
     return LoopResult(np.asarray(ts), xy, err, finished, finish_s, cmds)

@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.geometry import polyline_length
 from swarmbus.contract.messages import SelectedPath
 from swarmbus.contract.plugin import Plugin, param
 
@@ -35,11 +36,6 @@ def repeat(points: np.ndarray, laps: int) -> np.ndarray:
     if laps <= 1:
         return points
     return np.concatenate([points] + [points[1:]] * (laps - 1))
-
-
-def path_length(points: np.ndarray) -> float:
-    """Length of a polyline, um."""
-    return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
 
 
 @dataclass
@@ -74,7 +70,7 @@ class FixedPath(Plugin):
 
     def start(self) -> None:
         self.points = build_points(self.params, self.node.world)
-        self.length_um = path_length(self.points)
+        self.length_um = polyline_length(self.points)
 
     def on_tick(self, now_ns: int) -> None:
         pts = [(float(x), float(y)) for x, y in self.points]

@@ -16,6 +16,8 @@ import shapely
 import shapely.ops
 from shapely.geometry.polygon import orient
 
+from swarmbus.contract.geometry import polyline_length as path_length  # noqa: F401 (the planners' eq. 5)
+
 #: Numerical slack in micrometres: a clearance of sigma_h - TOL_UM still counts as respecting the buffer.
 TOL_UM = 1e-6
 
@@ -23,14 +25,6 @@ TOL_UM = 1e-6
 def buffer_threshold(sigma_um: float) -> float:
     """The distance below which a geometry violates a buffer of ``sigma_um`` (touching a wall always does)."""
     return max(sigma_um - TOL_UM, 0.0)
-
-
-def path_length(points: np.ndarray) -> float:
-    """Length of a polyline (the paper's eq. 5): the sum of its segment lengths."""
-    pts = np.asarray(points, float)
-    if len(pts) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
 def blocked_by_points(p: np.ndarray, q: np.ndarray, points: np.ndarray, sigma_um: float) -> np.ndarray:

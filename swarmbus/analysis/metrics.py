@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmbus.contract.geometry import point_polyline_distance, polyline_length
 from swarmbus.record.mcap_file import Recording, read_recording
 
 #: Topics any metric reads; reading only these keeps reports of long runs fast.
@@ -71,29 +72,7 @@ class MissingTopic(Exception):
     """A metric group needs a topic the recording does not hold."""
 
 
-# --- pure geometry ---------------------------------------------------------------------------------------
-def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """Distance of each point (N x 2) to a polyline (M x 2; one vertex = a point), in the points' unit."""
-    p = np.atleast_2d(np.asarray(points, dtype=float))
-    poly = np.atleast_2d(np.asarray(polyline, dtype=float))
-    if len(poly) == 1:
-        return np.hypot(*(p - poly[0]).T)
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    denom = np.where(denom > 0, denom, 1.0)
-    ap = p[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("nij,ij->ni", ap, ab) / denom, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.min(np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1)), axis=1)
-
-
-def polyline_length(points: np.ndarray) -> float:
-    """Summed segment lengths of a polyline (0 for fewer than two vertices)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
-
-
+# --- pure functions of samples ----------------------------------------------------------------------------
 def windowed_speed(t_s: np.ndarray, xy: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Speed at the centre of each window: |xy(t) - xy(t - window)| / window, for t from the first t + window."""
     t_s = np.asarray(t_s, dtype=float)
