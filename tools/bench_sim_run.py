@@ -14,27 +14,12 @@ the whole ``--duration`` (issue 7's target: a 240 s Fig. 8 run in < 20 s of wall
 from __future__ import annotations
 
 import argparse
-import re
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-PROFILE = """
-rig = "bench"
-seed = 3
-[clock]
-mode = "sim"
-[world]
-name = "maze-default"
-[nodes.sim]
-plugin = "simulator"
-[nodes.sim.params]
-n_targets = 3
-stop_when_done = false
-"""
+from up_run import VIRTUAL_RIG, run_up
 
 CLOSED_LOOP = """
 [nodes.detector]
@@ -65,28 +50,23 @@ def main() -> None:
 
 def run_once(args: argparse.Namespace) -> float:
     """One run as the options say; prints its line and returns its wall time (s)."""
-    swarmbus = str(Path(sys.executable).with_name("swarmbus"))
     with tempfile.TemporaryDirectory() as tmp:
         profile = Path(args.profile) if args.profile else Path(tmp) / "rig.toml"
         if not args.profile:
-            profile.write_text(PROFILE + (CLOSED_LOOP if args.closed_loop else ""))
+            profile.write_text(VIRTUAL_RIG + (CLOSED_LOOP if args.closed_loop else ""))
         elif args.full:
             profile = Path(tmp) / profile.name
             profile.write_text(f'extends = "{Path(args.profile).resolve()}"\n[nodes.sim.params]\nstop_when_done = false\n')
         record = Path(tmp) / "run.mcap"
-        t0 = time.monotonic()
-        out = subprocess.run([swarmbus, "up", str(profile), "--duration", str(args.duration), "--record", str(record)],
-                             capture_output=True, text=True)
-        wall = time.monotonic() - t0
-        text = " ".join(out.stderr.split())
-        if out.returncode != 0:
-            sys.exit(f"run failed ({out.returncode}): {text}")
+        run = run_up(profile, args.duration, record)
+        if run.returncode != 0:
+            sys.exit(f"run failed ({run.returncode}): {run.output}")
         size = record.stat().st_size / 1e6
-    sim = re.search(r"([0-9.]+) s simulated", text)
-    ready = re.search(r"nodes ready after ([0-9.]+) s", text)
-    print(f"{profile.name}: {sim.group(1) if sim else '?'} s simulated in {wall:.1f} s wall "
-          f"(nodes ready after {ready.group(1) if ready else '?'} s), recording {size:.0f} MB", flush=True)
-    return wall
+    sim = "?" if run.simulated_s is None else f"{run.simulated_s:g}"
+    ready = "?" if run.ready_s is None else f"{run.ready_s:.2f}"
+    print(f"{profile.name}: {sim} s simulated in {run.wall_s:.1f} s wall (nodes ready after {ready} s), "
+          f"recording {size:.0f} MB", flush=True)
+    return run.wall_s
 
 
 if __name__ == "__main__":
