@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from swarmbus.analysis.latency import latency_chain, summarize
+from swarmbus.analysis.lineage import Lineage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from support.netns import TwoHostRig, unavailable  # noqa: E402
@@ -34,11 +35,11 @@ TARGETS = ((850, 1000), (1500, 1600), (600, 1700), (1600, 500))
 
 def hop_breakdown(rec: Recording, window: tuple[int, int]) -> dict[str, dict[str, float]]:
     """Per hop of the swarm chain (frame -> detector -> controller) within a window of frame times, in ms."""
-    wall = {f"{m.data['source']}/{m.data['seq']}": m.data.get("wall_ns", 0) for m in rec.messages}
+    msgs = Lineage(rec).messages
     detect, control = [], []
     for c in latency_chain(rec):
         if len(c.chain) == 3 and c.planning_s == 0:
-            f, d, k = (wall[i] for i in c.chain)
+            f, d, k = (msgs[i].wall_ns for i in c.chain)
             if not window[0] <= f < window[1]:
                 continue
             detect.append((d - f) * 1e-6)
@@ -85,10 +86,9 @@ def run(cuts: int, workdir: Path) -> dict[str, Any]:
     finally:
         rig.close()
     rec = read_recording(workdir / "microscope.mcap")
-    frame_ns = {f"{m.data['source']}/{m.data['seq']}": m.data.get("wall_ns", 0) for m in rec.messages
-                if m.topic == "frame"}
+    msgs = Lineage(rec).messages
     every = latency_chain(rec)
-    lat = [c for c in every if steady[0] <= frame_ns.get(c.frame, 0) < steady[1]]
+    lat = [c for c in every if steady[0] <= msgs[c.frame].wall_ns < steady[1]]
     offs = [t["field_off_ms"] for t in trials if t["field_off_ms"] is not None]
     return {"camera_to_command": summarize(lat, "to_command_s"),
             "camera_to_command_received": summarize(lat, "to_receipt_s"),

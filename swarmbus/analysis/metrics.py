@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmbus.analysis.lineage import Lineage, Traced, receipt_clock
 from swarmbus.contract.geometry import point_polyline_distance, polyline_length
 from swarmbus.record.mcap_file import Recording, read_recording
 
@@ -242,61 +243,34 @@ def _latency(v: _View, out: RunMetrics) -> None:
     commands = v.need("command", "camera-to-command latency")
     if not (v.by_topic.get("frame") or v.by_topic.get("truth")):
         v.need("frame", "camera-to-command latency")
-    index: dict[str, _Entry] = {}
-    for m in v.rec.messages:
-        d = m.data
-        if d.get("source"):
-            index[f"{d['source']}/{d.get('seq', 0)}"] = (m.topic, d, m.log_time_ns)
+    lineage = Lineage(v.rec)
     use_wall = any(d.get("wall_ns") for d in commands)
-    clock = "wall_ns" if use_wall else "recorder receipt times"
-
-    def when(entry: _Entry) -> int:
-        return int(entry[1].get("wall_ns") or 0) if use_wall else entry[2]
-
+    clock: Callable[[Traced], int] = (lambda m: m.wall_ns) if use_wall else receipt_clock
+    clock_name = "wall_ns" if use_wall else "recorder receipt times"
     ends: list[float] = []
     hops: dict[str, list[float]] = {}
     # The camera's frames where the detector worked on them, else the simulator's truth (truth detector).
     for origin in ("frame", "truth"):
-        memo: dict[str, list[_Entry] | None] = {}
-        chains = [_chain_to(f"{c.get('source')}/{c.get('seq', 0)}", origin, index, when, memo) for c in commands]
+        freshest = lineage.freshest(origin, clock, max_depth=32)
+        chains = [freshest(f"{c.get('source')}/{c.get('seq', 0)}") for c in commands]
         chains = [c for c in chains if c is not None]
         if chains:
             break
     for chain in chains:
-        for child, parent in zip(chain, chain[1:], strict=False):
-            hops.setdefault(f"{parent[0]}->{child[0]}", []).append((when(child) - when(parent)) / 1e9)
-        ends.append((when(chain[0]) - when(chain[-1])) / 1e9)
+        msgs = chain.messages[::-1]  # from the command back to the origin
+        for child, parent in zip(msgs, msgs[1:], strict=False):
+            hops.setdefault(f"{parent.topic}->{child.topic}", []).append((clock(child) - clock(parent)) / 1e9)
+        ends.append((clock(msgs[0]) - clock(msgs[-1])) / 1e9)
     if not ends:
         raise MissingTopic("camera-to-command latency: no 'command' descends from a recorded 'frame' (or "
                            "'truth') through its parents")
     g = "latency"
     arr = np.array(ends)
-    out.add("latency_mean_s", f"{origin}-to-command latency, mean ({clock})", float(arr.mean()), "s", g)
+    out.add("latency_mean_s", f"{origin}-to-command latency, mean ({clock_name})", float(arr.mean()), "s", g)
     out.add("latency_p95_s", f"{origin}-to-command latency, 95th percentile", float(np.percentile(arr, 95)), "s", g)
     out.add("latency_max_s", f"{origin}-to-command latency, maximum", float(arr.max()), "s", g)
     for hop, vals in sorted(hops.items()):
         out.add(f"latency_{hop.replace('->', '_to_')}_s", f"latency {hop}, mean", float(np.mean(vals)), "s", g)
-
-
-_Entry = tuple[str, dict[str, Any], int]
-
-
-def _chain_to(mid: str, origin: str, index: dict[str, _Entry], when: Callable[[_Entry], int],
-              memo: dict[str, list[_Entry] | None], depth: int = 0) -> list[_Entry] | None:
-    """The ancestry of message ``mid`` back to its most recent ``origin``-topic ancestor (``mid`` first)."""
-    if mid in memo:
-        return memo[mid]
-    entry = index.get(mid)
-    best: list[_Entry] | None = None
-    if entry is not None and entry[0] == origin:
-        best = [entry]
-    elif entry is not None and depth < 32:
-        for pid in entry[1].get("parents", []):
-            sub = _chain_to(pid, origin, index, when, memo, depth + 1)
-            if sub is not None and (best is None or (when(sub[-1]), -len(sub)) > (when(best[-1]), 1 - len(best))):
-                best = [entry, *sub]
-    memo[mid] = best
-    return best
 
 
 # --- eta: the same situation planned twice ---------------------------------------------------------------
