@@ -75,19 +75,26 @@ def test_truncated_recording_is_read_as_far_as_it_goes(circle_run: Path, tmp_pat
     assert any("truncated" in p for p in m.problems)
 
 
-def test_eta_within_one_recording(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("base", "other"), [("orrt_star", "rrt_star"), ("mine", "theirs")])
+def test_eta_within_one_recording(tmp_path: Path, base: str, other: str) -> None:
+    """Planners are told apart by the recorded ``planner`` field, whatever their names; the caller names A."""
     path = tmp_path / "two-planners.mcap"
     rec = McapRecorder(path)
     for i, (lo, lr) in enumerate([(1000.0, 1500.0), (900.0, 1800.0)]):
-        paths = [PlannedPath(target_id=0, points_um=[(0, 0), (lo, 0)], length_um=lo, plan_time_s=0.1, planner="orrt_star"),
-                 PlannedPath(target_id=0, points_um=[(0, 0), (lr, 0)], length_um=lr, plan_time_s=0.5, planner="rrt_star")]
+        paths = [PlannedPath(target_id=0, points_um=[(0, 0), (lo, 0)], length_um=lo, plan_time_s=0.1, planner=base),
+                 PlannedPath(target_id=0, points_um=[(0, 0), (lr, 0)], length_um=lr, plan_time_s=0.5, planner=other)]
         rec.write("candidates", encode(Candidates(stamp_ns=i * 500_000_000, paths=paths, source="p", seq=i + 1)), i)
     rec.finish()
     r = read_recording(path)
-    assert [p.ratio for p in eta_pairs(r)] == [1.5, 2.0]
-    m = compute_metrics(r)
+    assert [p.ratio for p in eta_pairs(r, planner_a=base, planner_b=other)] == [1.5, 2.0]
+    assert [p.ratio for p in eta_pairs(r, planner_a=other, planner_b=base)] == [1 / 1.5, 0.5]
+    m = compute_metrics(r, eta_baseline=base)
     assert m.flat()["eta_median"] == pytest.approx(1.75)
     assert m.flat()["planner_rate_hz"] == pytest.approx(2.0)
+    assert compute_metrics(r, eta_baseline=other).flat()["eta_median"] == pytest.approx((1 / 1.5 + 0.5) / 2)
+    assert "eta_median" not in compute_metrics(r).flat()  # no baseline named: no ratio of unknown direction
+    with pytest.raises(ValueError, match="planner_a and planner_b"):
+        eta_pairs(r)
 
 
 def test_windowed_speed_of_uniform_motion() -> None:

@@ -10,9 +10,11 @@ the missing topic, and every other group is still computed. Definitions:
 - **trajectory length**: the summed segment lengths of the same position samples.
 - **planned paths**: every successful path of ``candidates`` (count, mean, first) and of ``path``.
 - **eta**: l_B / l_A over plans made for the same situation (:func:`eta_pairs`): the same stamp and target,
-  and the swarm and target positions the planners saw agree within a tolerance. Within one recording, plans
-  by two planners at one stamp; across two recordings (two profiles run with one seed, or a run and its
-  replay), plans at the same stamp from matching inputs.
+  and the swarm and target positions the planners saw agree within a tolerance. Planners are told apart by
+  what the recording says (each planned path's ``planner``, else the ``candidates`` message's source), never
+  by builtin names; the caller names the baseline A. Within one recording (``eta_baseline`` given), plans
+  by every other planner against the baseline's at one stamp; across two recordings (two profiles run with
+  one seed, or a run and its replay), plans at the same stamp from matching inputs.
 - **targets**: the time each target turned inactive in ``truth`` (``targets`` when no truth was recorded),
   and the time until all were.
 - **collisions**: the last ``truth.collisions`` (wall contacts so far).
@@ -87,8 +89,8 @@ def windowed_speed(t_s: np.ndarray, xy: np.ndarray, window_s: float) -> tuple[np
     return (t_s[i] + t_s[j]) / 2, speed
 
 
-def summary(values: np.ndarray) -> dict[str, float]:
-    """Mean, RMS, median, 95th percentile and maximum of a sample."""
+def sample_stats(values: np.ndarray) -> dict[str, float]:
+    """Mean, RMS, median (p50), 95th percentile and maximum of a sample, by those keys."""
     v = np.asarray(values, dtype=float)
     return {"mean": float(v.mean()), "rms": float(np.sqrt((v ** 2).mean())), "p50": float(np.median(v)),
             "p95": float(np.percentile(v, 95)), "max": float(v.max())}
@@ -150,7 +152,7 @@ def _following(v: _View, out: RunMetrics) -> None:
     g = "path following"
     if not ok.any():
         raise MissingTopic(f"{why}: no '{source}' sample falls while a 'path' was selected")
-    s = summary(err[ok])
+    s = sample_stats(err[ok])
     out.add("error_mean_um", f"distance error, mean ({source})", s["mean"], "um", g)
     out.add("error_rms_um", "distance error, RMS", s["rms"], "um", g)
     out.add("error_p50_um", "distance error, median", s["p50"], "um", g)
@@ -177,7 +179,7 @@ def _plans(v: _View, out: RunMetrics) -> None:
     for c in cands:
         for p in c.get("paths", []):
             length = p.get("length_um") or polyline_length(np.asarray(p.get("points_um", []), dtype=float))
-            out.plans.append({"t_s": c["stamp_ns"] / 1e9, "planner": p.get("planner") or c.get("source", ""),
+            out.plans.append({"t_s": c["stamp_ns"] / 1e9, "planner": _planner_of(p, c),
                               "target_id": p["target_id"], "length_um": float(length),
                               "plan_time_s": float(p.get("plan_time_s", 0.0)), "success": bool(p.get("success", True)),
                               "tree_size": int(p.get("tree_size", 0)),
@@ -288,14 +290,19 @@ class PlanPair:
         return self.length_b_um / self.length_a_um
 
 
+def _planner_of(path: dict[str, Any], candidates: dict[str, Any]) -> str:
+    """Who planned a path, as the recording says: its ``planner`` field, else the planning node."""
+    return path.get("planner") or candidates.get("source", "")
+
+
 def _plans_by_key(rec: Recording, planner: str | None = None) -> dict[tuple[int, int], float]:
     out: dict[tuple[int, int], float] = {}
     for m in rec.messages:
         if m.topic != "candidates":
             continue
         for p in m.data.get("paths", []):
-            name = p.get("planner") or m.data.get("source", "")
-            if p.get("success", True) and (planner is None or name == planner) and p.get("length_um", 0) > 0:
+            if p.get("success", True) and (planner is None or _planner_of(p, m.data) == planner) \
+                    and p.get("length_um", 0) > 0:
                 out[(m.stamp_ns, int(p["target_id"]))] = float(p["length_um"])
     return out
 
@@ -323,20 +330,24 @@ def _inputs_at(rec: Recording) -> dict[int, tuple[np.ndarray, dict[int, np.ndarr
     return out
 
 
-def eta_pairs(a: Recording, b: Recording | None = None, planner_a: str = "orrt_star", planner_b: str = "rrt_star",
-              tol_um: float = 1.0) -> list[PlanPair]:
+def eta_pairs(a: Recording, b: Recording | None = None, *, planner_a: str | None = None,
+              planner_b: str | None = None, tol_um: float = 1.0) -> list[PlanPair]:
     """Plans made for the same situation by A and B; eta = l_B / l_A is :attr:`PlanPair.ratio`.
 
-    With one recording, plans by ``planner_a`` and ``planner_b`` with the same stamp and target (the same
-    inputs by construction). With two, every successful plan of ``a`` and of ``b`` with the same stamp and
-    target whose swarm and target positions (latest ``swarm`` and ``targets`` at the stamp) agree within
-    ``tol_um``: the first plans of two profiles run with one seed, or every plan of a run and its replay.
+    With one recording, plans by ``planner_a`` and ``planner_b`` (both required: names as recorded in each
+    planned path's ``planner``) with the same stamp and target, the same inputs by construction. With two,
+    every successful plan of ``a`` and of ``b`` (of ``planner_a`` / ``planner_b`` only, where given) with the
+    same stamp and target whose swarm and target positions (latest ``swarm`` and ``targets`` at the stamp)
+    agree within ``tol_um``: the first plans of two profiles run with one seed, or every plan of a run and
+    its replay.
     """
     if b is None:
+        if planner_a is None or planner_b is None:
+            raise ValueError("eta_pairs within one recording needs planner_a and planner_b")
         la, lb = _plans_by_key(a, planner_a), _plans_by_key(a, planner_b)
         keys = sorted(la.keys() & lb.keys())
     else:
-        la, lb = _plans_by_key(a), _plans_by_key(b)
+        la, lb = _plans_by_key(a, planner_a), _plans_by_key(b, planner_b)
         ia, ib = _inputs_at(a), _inputs_at(b)
         keys = []
         for key in sorted(la.keys() & lb.keys()):
@@ -350,20 +361,31 @@ def eta_pairs(a: Recording, b: Recording | None = None, planner_a: str = "orrt_s
     return [PlanPair(k[0] / 1e9, k[1], la[k], lb[k]) for k in keys]
 
 
-def _eta_within(rec: Recording, out: RunMetrics) -> None:
+def _eta_within(rec: Recording, out: RunMetrics, baseline: str | None) -> None:
+    """eta of every other planner of the recording against ``baseline`` (none without a baseline)."""
     names = {p["planner"] for p in out.plans}
-    if {"orrt_star", "rrt_star"} <= names:
-        pairs = eta_pairs(rec)
-        if pairs:
-            r = np.array([p.ratio for p in pairs])
-            out.add("eta_median", "eta = l_RRT*/l_ORRT*, median (same situations)", float(np.median(r)), "", "planning")
-            out.add("eta_min", "eta, minimum", float(r.min()), "", "planning")
-            out.add("eta_max", "eta, maximum", float(r.max()), "", "planning")
+    if baseline is None or baseline not in names:
+        return
+    others = sorted(names - {baseline})
+    for other in others:
+        pairs = eta_pairs(rec, planner_a=baseline, planner_b=other)
+        if not pairs:
+            continue
+        r = np.array([p.ratio for p in pairs])
+        key = "eta" if len(others) == 1 else f"eta_{other}"
+        g = "planning"
+        out.add(f"{key}_median", f"eta = l_{other}/l_{baseline}, median (same situations)", float(np.median(r)), "", g)
+        out.add(f"{key}_min", f"eta {other}, minimum", float(r.min()), "", g)
+        out.add(f"{key}_max", f"eta {other}, maximum", float(r.max()), "", g)
 
 
 # --- entry points ----------------------------------------------------------------------------------------
-def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
-    """Every metric that the recording's topics allow; the others are listed in ``problems``."""
+def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: str | None = None) -> RunMetrics:
+    """Every metric that the recording's topics allow; the others are listed in ``problems``.
+
+    ``eta_baseline`` names the planner (as recorded) that the recording's other planners are measured
+    against; without it a recording with several planners reports no eta.
+    """
     v = _view(rec)
     out = RunMetrics(truncated=rec.truncated)
     if rec.truncated:
@@ -371,7 +393,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
         lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
-        lambda: _eta_within(rec, out), lambda: _selected(v, out), lambda: _targets(v, out),
+        lambda: _eta_within(rec, out, eta_baseline), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))
     for group in groups:
         try:
@@ -381,7 +403,8 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
     return out
 
 
-def metrics_of(path: str, speed_window_s: float = 1.0) -> tuple[Recording, RunMetrics]:
+def metrics_of(path: str, speed_window_s: float = 1.0,
+               eta_baseline: str | None = None) -> tuple[Recording, RunMetrics]:
     """Read a recording (only the topics metrics use) and compute its metrics."""
     rec = read_recording(path, topics=METRIC_TOPICS)
-    return rec, compute_metrics(rec, speed_window_s)
+    return rec, compute_metrics(rec, speed_window_s, eta_baseline)

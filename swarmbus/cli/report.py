@@ -51,10 +51,13 @@ def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:
 def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a truncated one is read as far as it goes."),
            out: Path = typer.Option(None, "--out", help="Folder for the PNG figures and metrics CSV (default: beside the run)."),
            no_figures: bool = typer.Option(False, "--no-figures", help="Print the table only."),
-           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s).")) -> None:
+           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s)."),
+           eta_baseline: str = typer.Option(None, "--eta-baseline",
+                                            help="For a run with several planners: the planner (as recorded in "
+                                                 "its paths) the others' path lengths are divided by (eta).")) -> None:
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
     console = Console()
-    rec, metrics = metrics_of(str(run), speed_window)
+    rec, metrics = metrics_of(str(run), speed_window, eta_baseline)
     console.print(metrics_table(metrics, title=f"{run}{' (truncated)' if rec.truncated else ''}"))
     for problem in metrics.problems:
         console.print(f"[yellow]not reported[/yellow]: {escape(problem)}", highlight=False)
