@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from swarmbus.analysis.latency import latency_chain, summarize
+from swarmbus.analysis.latency import latency_chain, percentiles_ms
 from swarmbus.cli.status import status_rows
 from swarmbus.config.profile import load_profile
 from swarmbus.config.zenoh import hub_settings, node_settings
@@ -289,5 +289,5 @@ def test_latency_chain_follows_parents_and_excludes_planning(tmp_path: Path) -> 
     assert one.to_coil_s == pytest.approx(0.006)
     assert two.chain == ("sim/1", "det/1", "plan/1", "sel/1", "ctl/2") and two.planning_s == pytest.approx(0.24)
     assert two.to_command_s == pytest.approx(0.252 - 0.24) and two.to_coil_s is None
-    assert summarize([one, two])["n"] == 2 and summarize([one, two])["max_ms"] == pytest.approx(12.0)
+    assert percentiles_ms([one, two])["n"] == 2 and percentiles_ms([one, two])["max_ms"] == pytest.approx(12.0)
 

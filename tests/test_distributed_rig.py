@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 from support.netns import TwoHostRig, unavailable
 
-from swarmbus.analysis.latency import latency_chain, summarize
+from swarmbus.analysis.latency import latency_chain, percentiles_ms
 
 WATCHDOG_S = 0.3
 REASON = unavailable()
@@ -127,6 +127,6 @@ def test_recording_holds_the_latency_chain_across_hosts(run: dict[str, Any]) -> 
     lat = latency_chain(run["rig"].dir / "microscope.mcap")
     assert lat, "no command could be traced back to a frame"
     assert all(c.chain[0].startswith("sim/") and c.chain[-1].startswith("controller/") for c in lat)
-    stats = summarize(lat)
+    stats = percentiles_ms(lat)
     assert 0 < stats["p50_ms"] < 1000, stats
     print(f"camera-to-command latency across namespaces: {stats}", file=sys.stderr)

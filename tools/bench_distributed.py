@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmbus.analysis.latency import latency_chain, summarize
+from swarmbus.analysis.latency import latency_chain, percentiles_ms
 from swarmbus.analysis.lineage import Lineage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
@@ -90,11 +90,11 @@ def run(cuts: int, workdir: Path) -> dict[str, Any]:
     every = latency_chain(rec)
     lat = [c for c in every if steady[0] <= msgs[c.frame].wall_ns < steady[1]]
     offs = [t["field_off_ms"] for t in trials if t["field_off_ms"] is not None]
-    return {"camera_to_command": summarize(lat, "to_command_s"),
-            "camera_to_command_received": summarize(lat, "to_receipt_s"),
-            "camera_to_coil": summarize(lat, "to_coil_s"),
+    return {"camera_to_command": percentiles_ms(lat, "to_command_s"),
+            "camera_to_command_received": percentiles_ms(lat, "to_receipt_s"),
+            "camera_to_coil": percentiles_ms(lat, "to_coil_s"),
             "hops": hop_breakdown(rec, steady),
-            "all_commands_incl_outages": summarize(every, "to_command_s"),
+            "all_commands_incl_outages": percentiles_ms(every, "to_command_s"),
             "link_loss": trials,
             "field_off_max_ms": max(offs) if offs else None}
 

@@ -91,7 +91,8 @@ def profile_text(plugin: str, base_name: str, gains: dict[str, float], tuned: tu
     return "\n".join(lines) + "\n"
 
 
-def summary(score: tuning.Score) -> dict[str, Any]:
+def score_figures(score: tuning.Score) -> dict[str, Any]:
+    """Pooled and per-seed error figures, finish times and cost of a score, for the report."""
     return {"mean_um": float(np.mean(score.mean_um)), "max_um": float(np.max(score.max_um)),
             "mean_of_max_um": float(np.mean(score.max_um)), "per_seed_mean_um": score.mean_um,
             "per_seed_max_um": score.max_um, "finish_s": score.finish_s, "cost": score.cost}
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         res = tuning.tune(plugin, study, tune_seeds, args.n_global, args.n_local, args.search_seed, args.jobs)
         scored = tuning.evaluate(plugin, res.gains, study, eval_seeds)
-        s = summary(scored)
+        s = score_figures(scored)
         print(f"{plugin:>4}: gains {json.dumps({k: float(f'{v:.4g}') for k, v in res.gains.items()})}")
         print(f"      tuning cost {res.score.cost:.3f} ({len(res.history)} evaluations, "
               f"{time.perf_counter() - t0:.0f} s); over {len(eval_seeds)} seeds: mean error {s['mean_um']:.2f} um,"

@@ -69,8 +69,8 @@ def latency_chain(recording: Recording | str | Path, frame_topic: str = "frame",
     return sorted(out, key=lambda c: lineage.messages[c.command].wall_ns)
 
 
-def summarize(latencies: list[CommandLatency], field: str = "to_command_s") -> dict[str, float]:
-    """Count, p50, p90, p99 and max of one figure, in milliseconds."""
+def percentiles_ms(latencies: list[CommandLatency], field: str = "to_command_s") -> dict[str, float]:
+    """Count (n), p50, p90, p99 and max of one figure of the latencies, in milliseconds (just n when none)."""
     values = np.array([getattr(c, field) for c in latencies if getattr(c, field) is not None], float) * 1e3
     if values.size == 0:
         return {"n": 0}

@@ -376,7 +376,7 @@ class SummaryRow:
     tests: dict[str, Paired]
 
 
-def summarise(result: StudyResult) -> list[SummaryRow]:
+def summary_rows(result: StudyResult) -> list[SummaryRow]:
     """Per-metric medians with 95 % intervals, and every variant against the baseline."""
     rows = []
     labels = [v.label for v in result.variants]
@@ -545,7 +545,7 @@ def write_markdown(result: StudyResult, summary: list[SummaryRow], figures: Sequ
 
 def write_report(result: StudyResult, command: str, sweep_params: Sequence[str] = ()) -> tuple[list[SummaryRow], Path]:
     """Statistics, figures, CSV and the Markdown report into the study folder."""
-    summary = summarise(result)
+    summary = summary_rows(result)
     write_csv(result, result.out / "runs.csv")
     figs = study_figures(result, summary)
     if sweep_params:
