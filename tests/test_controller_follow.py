@@ -108,11 +108,13 @@ def test_anti_windup_clamps_the_integral_and_freezes_it_in_case_one() -> None:
 
 
 def _swarm(t_s: float, x: float, y: float, lost: bool = False) -> Swarm:
-    return Swarm(stamp_ns=int(t_s * 1e9), x_um=x, y_um=y, length_um=200.0, confidence=1.0, lost=lost)
+    """A detected swarm as the detector node publishes it (id detector/N, N = tenths of a second + 1)."""
+    return Swarm(stamp_ns=int(t_s * 1e9), x_um=x, y_um=y, length_um=200.0, confidence=1.0, lost=lost,
+                 source="detector", seq=round(t_s * 10) + 1)
 
 
 def _path(points: list[tuple[float, float]], target_id: int = 0) -> SelectedPath:
-    return SelectedPath(stamp_ns=0, target_id=target_id, points_um=points, length_um=0.0)
+    return SelectedPath(stamp_ns=0, target_id=target_id, points_um=points, length_um=0.0, source="selector", seq=1)
 
 
 @pytest.mark.parametrize("cls", [SMController, PIDController])
@@ -132,7 +134,8 @@ def test_node_publishes_one_command_per_swarm_message_with_internals(cls: type) 
     assert cmd.e_um == pytest.approx(19.0)
     assert cmd.u < 0 and cmd.alpha_d_rad < 0  # left of the path: steered right
     assert cmd.s != 0.0
-    assert len(cmd.parents) == 2
+    assert cmd.parents == ["detector/3", "selector/1"]  # the swarm it answers and the path it follows
+    assert first.parents == ["detector/1"]  # no path yet: the swarm alone
 
 
 @pytest.mark.parametrize("cls", [SMController, PIDController])

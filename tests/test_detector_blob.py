@@ -58,7 +58,10 @@ def _scene(n_frames: int, seed: int) -> list[tuple[Swarm, list[Target]]]:
 
 
 def _frame(cam: Camera, swarm: Swarm | None, targets: list[Target], stamp_ns: int) -> Frame:
-    return Frame.from_bytes(stamp_ns, encode_frame(cam.render(swarm, targets)), "jpeg")
+    """A rendered frame as the simulator node publishes it: its id is sim/(step + 1)."""
+    frame = Frame.from_bytes(stamp_ns, encode_frame(cam.render(swarm, targets)), "jpeg")
+    frame.source, frame.seq = "sim", stamp_ns // STEP_NS + 1
+    return frame
 
 
 def _evaluate(options: RenderOptions, n_frames: int, seed: int = 3) -> dict[str, float]:
@@ -119,7 +122,7 @@ def test_lost_is_explicit_and_recovers() -> None:
     plugin.on_message("frame", _frame(cam, None, [], STEP_NS))
     lost = node.last("swarm")
     assert lost.lost and lost.confidence == 0.0 and lost.stamp_ns == STEP_NS
-    assert lost.parents == [node.last("targets").parents[0]]
+    assert lost.parents == node.last("targets").parents == ["sim/2"]  # both computed from the second frame
     plugin.on_message("frame", _frame(cam, swarm, [], 2 * STEP_NS))
     assert not node.last("swarm").lost and node.last("swarm").confidence > 0.9
 

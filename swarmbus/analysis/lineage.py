@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from swarmbus.contract.messages import message_id as _id
 from swarmbus.record.mcap_file import Recording
 
 
@@ -56,7 +57,7 @@ class Chain:
 def message_id(data: dict[str, Any]) -> str | None:
     """``"source/seq"`` of a published message (None for one that was never published by a node)."""
     source, seq = data.get("source"), data.get("seq")
-    return f"{source}/{seq}" if source and seq else None
+    return _id(source, seq) if source and seq else None
 
 
 def wall_clock(m: Traced) -> int | None:

@@ -9,6 +9,7 @@ ids (``"node/seq"``) of the messages it was computed from.
 from __future__ import annotations
 
 import base64
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import msgspec
@@ -23,6 +24,28 @@ class Header(msgspec.Struct, kw_only=True):
     parents: list[str] = []
     #: Wall time at publication under the wall clock; 0 under the sim clock so runs stay deterministic.
     wall_ns: int = 0
+
+
+def message_id(source: str, seq: int) -> str:
+    """The id by which other messages name a message in their ``parents``: ``"source/seq"``."""
+    return f"{source}/{seq}"
+
+
+def fill_header(msg: Any, source: str, seq: int, parents: Sequence[Any] = (), wall_ns: int | None = None) -> None:
+    """The publish rule, the same on the bus and in :class:`~swarmbus.contract.testing.LocalNode`.
+
+    A message (a Struct with a ``source`` field) gets the publishing node's name, its sequence number and
+    the ids of the ``parents`` that were themselves published (a parent without a source has no id and is
+    left out); ``wall_ns`` is set where given (publication time under the wall clock), else left as it is.
+    Anything else is published untouched.
+    """
+    if not (isinstance(msg, msgspec.Struct) and hasattr(msg, "source")):
+        return
+    msg.source = source
+    msg.seq = seq
+    msg.parents = [message_id(p.source, p.seq) for p in parents if getattr(p, "source", "")]
+    if wall_ns is not None:
+        msg.wall_ns = wall_ns
 
 
 class Swarm(Header, kw_only=True):

@@ -10,6 +10,7 @@ import logging
 from collections.abc import Sequence
 from typing import Any
 
+from swarmbus.contract.messages import fill_header
 from swarmbus.contract.params import build_params
 from swarmbus.contract.plugin import Plugin
 
@@ -37,9 +38,7 @@ class LocalNode:
 
     def publish(self, topic: str, msg: Any, parents: Sequence[Any] = ()) -> None:
         self._seq += 1
-        if hasattr(msg, "source"):
-            msg.source, msg.seq = self.name, self._seq
-            msg.parents = [f"{p.source}/{p.seq}" for p in parents if hasattr(p, "source")]
+        fill_header(msg, self.name, self._seq, parents)
         self.published.append((topic, msg))
 
     def request_stop(self, reason: str) -> None:

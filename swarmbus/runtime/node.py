@@ -26,11 +26,9 @@ from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-import msgspec
-
 from swarmbus.config.registry import registry
 from swarmbus.config.zenoh import node_settings
-from swarmbus.contract.messages import TOPICS, decoder_for, encode
+from swarmbus.contract.messages import TOPICS, decoder_for, encode, fill_header
 from swarmbus.contract.params import build_params
 from swarmbus.runtime.bus import Bus, data_key, open_session, sys_key
 from swarmbus.runtime.presence import declare_node
@@ -108,12 +106,7 @@ class NodeRuntime:
 
     def publish(self, topic: str, msg: Any, parents: Sequence[Any] = ()) -> None:
         self._seq += 1
-        if isinstance(msg, msgspec.Struct) and hasattr(msg, "source"):
-            msg.source = self.name
-            msg.seq = self._seq
-            msg.parents = [f"{p.source}/{p.seq}" for p in parents if getattr(p, "source", "")]
-            if self.clock_mode == "wall":
-                msg.wall_ns = time.time_ns()
+        fill_header(msg, self.name, self._seq, parents, time.time_ns() if self.clock_mode == "wall" else None)
         assert self.bus is not None
         payload, attachment = encode(msg), f"{self.name}:{self._seq}".encode()
         if self._outbox_step is not None:  # background work of a node with latency_s: published at that step
