@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from swarmbus.analysis.latency import latency_chain, summarize
+from swarmbus.analysis.latency import latency_chain, percentiles_ms
 from swarmbus.cli.status import status_rows
 from swarmbus.config.profile import load_profile
 from swarmbus.config.zenoh import hub_settings, node_settings
@@ -265,23 +265,30 @@ def test_router_routes_between_clients() -> None:
 
 
 # --- latency chain -----------------------------------------------------------------------------------------
-def _msg(source: str, seq: int, wall_ms: float, parents: list[str] = (), **extra: object) -> bytes:  # type: ignore[assignment]
+#: The fields each topic's type requires besides the header, so the reader keeps the messages.
+REQUIRED: dict[str, dict[str, object]] = {
+    "frame": {"timestamp": {"sec": 0, "nsec": 0}}, "command": {"alpha_d_rad": 0.0, "gamma_v_rad": 0.0},
+    "path": {"target_id": 0, "points_um": [], "length_um": 0.0},
+    "coil": {"field_mT": [0.0, 0.0, 0.0], "currents_A": [0.0, 0.0, 0.0]}}
+
+
+def _msg(topic: str, source: str, seq: int, wall_ms: float, parents: list[str] = (), **extra: object) -> bytes:  # type: ignore[assignment]
     return json.dumps({"stamp_ns": 0, "source": source, "seq": seq, "parents": list(parents),
-                       "wall_ns": int(wall_ms * 1e6), **extra}).encode()
+                       "wall_ns": int(wall_ms * 1e6), **REQUIRED.get(topic, {}), **extra}).encode()
 
 
 def test_latency_chain_follows_parents_and_excludes_planning(tmp_path: Path) -> None:
     rec = McapRecorder(tmp_path / "r.mcap")
-    rec.write("frame", _msg("sim", 1, 1000.0), int(1000.2e6))
-    rec.write("swarm", _msg("det", 1, 1003.0, ["sim/1"]), int(1003.1e6))
-    rec.write("candidates", _msg("plan", 1, 1250.0, ["det/1"], paths=[{"plan_time_s": 0.2}, {"plan_time_s": 0.04}]),
+    rec.write("frame", _msg("frame", "sim", 1, 1000.0), int(1000.2e6))
+    rec.write("swarm", _msg("swarm", "det", 1, 1003.0, ["sim/1"]), int(1003.1e6))
+    rec.write("candidates", _msg("candidates", "plan", 1, 1250.0, ["det/1"], paths=[{"target_id": 0, "points_um": [], "length_um": 0.0, "plan_time_s": 0.2}, {"target_id": 1, "points_um": [], "length_um": 0.0, "plan_time_s": 0.04}]),
               int(1250.1e6))
-    rec.write("path", _msg("sel", 1, 1251.0, ["plan/1"]), int(1251.1e6))
+    rec.write("path", _msg("path", "sel", 1, 1251.0, ["plan/1"]), int(1251.1e6))
     # Command 1 acts on the fresh swarm: 4 ms after the frame. Command 2 has only the planner's branch.
-    rec.write("command", _msg("ctl", 1, 1004.0, ["det/1"]), int(1004.5e6))
-    rec.write("command", _msg("ctl", 2, 1252.0, ["sel/1"]), int(1252.5e6))
-    rec.write("coil", _msg("coil", 1, 1006.0, ["ctl/1"]), int(1006.1e6))
-    rec.write("frame", _msg("sim", 2, 0.0), 0)  # a sim-clock message: no wall time, never a chain start
+    rec.write("command", _msg("command", "ctl", 1, 1004.0, ["det/1"]), int(1004.5e6))
+    rec.write("command", _msg("command", "ctl", 2, 1252.0, ["sel/1"]), int(1252.5e6))
+    rec.write("coil", _msg("coil", "coil", 1, 1006.0, ["ctl/1"]), int(1006.1e6))
+    rec.write("frame", _msg("frame", "sim", 2, 0.0), 0)  # a sim-clock message: no wall time, never a chain start
     rec.finish()
     one, two = latency_chain(tmp_path / "r.mcap")
     assert one.chain == ("sim/1", "det/1", "ctl/1") and one.planning_s == 0.0
@@ -289,5 +296,5 @@ def test_latency_chain_follows_parents_and_excludes_planning(tmp_path: Path) -> 
     assert one.to_coil_s == pytest.approx(0.006)
     assert two.chain == ("sim/1", "det/1", "plan/1", "sel/1", "ctl/2") and two.planning_s == pytest.approx(0.24)
     assert two.to_command_s == pytest.approx(0.252 - 0.24) and two.to_coil_s is None
-    assert summarize([one, two])["n"] == 2 and summarize([one, two])["max_ms"] == pytest.approx(12.0)
+    assert percentiles_ms([one, two])["n"] == 2 and percentiles_ms([one, two])["max_ms"] == pytest.approx(12.0)
 

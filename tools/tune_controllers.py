@@ -28,12 +28,13 @@ from typing import Any
 import numpy as np
 from swarmbus_plugins.controllers import loop, tuning
 from swarmbus_plugins.detectors.truth import TruthDetector
-from swarmbus_plugins.paths.fixed import FixedPath, build_points, path_length
+from swarmbus_plugins.paths.fixed import FixedPath, build_points
 from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
 from swarmbus.config.profile import load_raw
 from swarmbus.config.world_source import resolve_world
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.geometry import polyline_length
 from swarmbus.contract.params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +64,7 @@ def study_from_profile(base: Path, duration_s: float, max_weight: float) -> tuni
     pts = build_points(build_params(FixedPath, path_spec.get("params", {}), where=f"{base}: fixed_path.params"),
                        world)
     shared = dict(next((n.get("params", {}) for k, n in nodes.items() if k == "controller"), {}))
-    nominal_s = path_length(pts) / model.v_max_um_s
+    nominal_s = polyline_length(pts) / model.v_max_um_s
     return tuning.Study(pts, rig, duration_s=duration_s, shared=shared, max_weight=max_weight,
                         time_budget_s=1.5 * nominal_s, world=world,
                         start_um=tuple(sp.start_um) if sp.start_um else None,
@@ -90,7 +91,8 @@ def profile_text(plugin: str, base_name: str, gains: dict[str, float], tuned: tu
     return "\n".join(lines) + "\n"
 
 
-def summary(score: tuning.Score) -> dict[str, Any]:
+def score_figures(score: tuning.Score) -> dict[str, Any]:
+    """Pooled and per-seed error figures, finish times and cost of a score, for the report."""
     return {"mean_um": float(np.mean(score.mean_um)), "max_um": float(np.max(score.max_um)),
             "mean_of_max_um": float(np.mean(score.max_um)), "per_seed_mean_um": score.mean_um,
             "per_seed_max_um": score.max_um, "finish_s": score.finish_s, "cost": score.cost}
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         res = tuning.tune(plugin, study, tune_seeds, args.n_global, args.n_local, args.search_seed, args.jobs)
         scored = tuning.evaluate(plugin, res.gains, study, eval_seeds)
-        s = summary(scored)
+        s = score_figures(scored)
         print(f"{plugin:>4}: gains {json.dumps({k: float(f'{v:.4g}') for k, v in res.gains.items()})}")
         print(f"      tuning cost {res.score.cost:.3f} ({len(res.history)} evaluations, "
               f"{time.perf_counter() - t0:.0f} s); over {len(eval_seeds)} seeds: mean error {s['mean_um']:.2f} um,"

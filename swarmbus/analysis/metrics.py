@@ -10,9 +10,11 @@ the missing topic, and every other group is still computed. Definitions:
 - **trajectory length**: the summed segment lengths of the same position samples.
 - **planned paths**: every successful path of ``candidates`` (count, mean, first) and of ``path``.
 - **eta**: l_B / l_A over plans made for the same situation (:func:`eta_pairs`): the same stamp and target,
-  and the swarm and target positions the planners saw agree within a tolerance. Within one recording, plans
-  by two planners at one stamp; across two recordings (two profiles run with one seed, or a run and its
-  replay), plans at the same stamp from matching inputs.
+  and the swarm and target positions the planners saw agree within a tolerance. Planners are told apart by
+  what the recording says (each planned path's ``planner``, else the ``candidates`` message's source), never
+  by builtin names; the caller names the baseline A. Within one recording (``eta_baseline`` given), plans
+  by every other planner against the baseline's at one stamp; across two recordings (two profiles run with
+  one seed, or a run and its replay), plans at the same stamp from matching inputs.
 - **targets**: the time each target turned inactive in ``truth`` (``targets`` when no truth was recorded),
   and the time until all were.
 - **collisions**: the last ``truth.collisions`` (wall contacts so far).
@@ -32,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from swarmbus.analysis.lineage import Lineage, Traced, receipt_clock
+from swarmbus.contract.geometry import point_polyline_distance, polyline_length
 from swarmbus.record.mcap_file import Recording, read_recording
 
 #: Topics any metric reads; reading only these keeps reports of long runs fast.
@@ -71,29 +75,7 @@ class MissingTopic(Exception):
     """A metric group needs a topic the recording does not hold."""
 
 
-# --- pure geometry ---------------------------------------------------------------------------------------
-def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """Distance of each point (N x 2) to a polyline (M x 2; one vertex = a point), in the points' unit."""
-    p = np.atleast_2d(np.asarray(points, dtype=float))
-    poly = np.atleast_2d(np.asarray(polyline, dtype=float))
-    if len(poly) == 1:
-        return np.hypot(*(p - poly[0]).T)
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    denom = np.where(denom > 0, denom, 1.0)
-    ap = p[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("nij,ij->ni", ap, ab) / denom, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.min(np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1)), axis=1)
-
-
-def polyline_length(points: np.ndarray) -> float:
-    """Summed segment lengths of a polyline (0 for fewer than two vertices)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
-
-
+# --- pure functions of samples ----------------------------------------------------------------------------
 def windowed_speed(t_s: np.ndarray, xy: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Speed at the centre of each window: |xy(t) - xy(t - window)| / window, for t from the first t + window."""
     t_s = np.asarray(t_s, dtype=float)
@@ -107,8 +89,8 @@ def windowed_speed(t_s: np.ndarray, xy: np.ndarray, window_s: float) -> tuple[np
     return (t_s[i] + t_s[j]) / 2, speed
 
 
-def summary(values: np.ndarray) -> dict[str, float]:
-    """Mean, RMS, median, 95th percentile and maximum of a sample."""
+def sample_stats(values: np.ndarray) -> dict[str, float]:
+    """Mean, RMS, median (p50), 95th percentile and maximum of a sample, by those keys."""
     v = np.asarray(values, dtype=float)
     return {"mean": float(v.mean()), "rms": float(np.sqrt((v ** 2).mean())), "p50": float(np.median(v)),
             "p95": float(np.percentile(v, 95)), "max": float(v.max())}
@@ -170,7 +152,7 @@ def _following(v: _View, out: RunMetrics) -> None:
     g = "path following"
     if not ok.any():
         raise MissingTopic(f"{why}: no '{source}' sample falls while a 'path' was selected")
-    s = summary(err[ok])
+    s = sample_stats(err[ok])
     out.add("error_mean_um", f"distance error, mean ({source})", s["mean"], "um", g)
     out.add("error_rms_um", "distance error, RMS", s["rms"], "um", g)
     out.add("error_p50_um", "distance error, median", s["p50"], "um", g)
@@ -197,7 +179,7 @@ def _plans(v: _View, out: RunMetrics) -> None:
     for c in cands:
         for p in c.get("paths", []):
             length = p.get("length_um") or polyline_length(np.asarray(p.get("points_um", []), dtype=float))
-            out.plans.append({"t_s": c["stamp_ns"] / 1e9, "planner": p.get("planner") or c.get("source", ""),
+            out.plans.append({"t_s": c["stamp_ns"] / 1e9, "planner": _planner_of(p, c),
                               "target_id": p["target_id"], "length_um": float(length),
                               "plan_time_s": float(p.get("plan_time_s", 0.0)), "success": bool(p.get("success", True)),
                               "tree_size": int(p.get("tree_size", 0)),
@@ -263,61 +245,34 @@ def _latency(v: _View, out: RunMetrics) -> None:
     commands = v.need("command", "camera-to-command latency")
     if not (v.by_topic.get("frame") or v.by_topic.get("truth")):
         v.need("frame", "camera-to-command latency")
-    index: dict[str, _Entry] = {}
-    for m in v.rec.messages:
-        d = m.data
-        if d.get("source"):
-            index[f"{d['source']}/{d.get('seq', 0)}"] = (m.topic, d, m.receipt_ns)
+    lineage = Lineage(v.rec)
     use_wall = any(d.get("wall_ns") for d in commands)
-    clock = "wall_ns" if use_wall else "recorder receipt times"
-
-    def when(entry: _Entry) -> int:
-        return int(entry[1].get("wall_ns") or 0) if use_wall else entry[2]
-
+    clock: Callable[[Traced], int] = (lambda m: m.wall_ns) if use_wall else receipt_clock
+    clock_name = "wall_ns" if use_wall else "recorder receipt times"
     ends: list[float] = []
     hops: dict[str, list[float]] = {}
     # The camera's frames where the detector worked on them, else the simulator's truth (truth detector).
     for origin in ("frame", "truth"):
-        memo: dict[str, list[_Entry] | None] = {}
-        chains = [_chain_to(f"{c.get('source')}/{c.get('seq', 0)}", origin, index, when, memo) for c in commands]
+        freshest = lineage.freshest(origin, clock, max_depth=32)
+        chains = [freshest(f"{c.get('source')}/{c.get('seq', 0)}") for c in commands]
         chains = [c for c in chains if c is not None]
         if chains:
             break
     for chain in chains:
-        for child, parent in zip(chain, chain[1:], strict=False):
-            hops.setdefault(f"{parent[0]}->{child[0]}", []).append((when(child) - when(parent)) / 1e9)
-        ends.append((when(chain[0]) - when(chain[-1])) / 1e9)
+        msgs = chain.messages[::-1]  # from the command back to the origin
+        for child, parent in zip(msgs, msgs[1:], strict=False):
+            hops.setdefault(f"{parent.topic}->{child.topic}", []).append((clock(child) - clock(parent)) / 1e9)
+        ends.append((clock(msgs[0]) - clock(msgs[-1])) / 1e9)
     if not ends:
         raise MissingTopic("camera-to-command latency: no 'command' descends from a recorded 'frame' (or "
                            "'truth') through its parents")
     g = "latency"
     arr = np.array(ends)
-    out.add("latency_mean_s", f"{origin}-to-command latency, mean ({clock})", float(arr.mean()), "s", g)
+    out.add("latency_mean_s", f"{origin}-to-command latency, mean ({clock_name})", float(arr.mean()), "s", g)
     out.add("latency_p95_s", f"{origin}-to-command latency, 95th percentile", float(np.percentile(arr, 95)), "s", g)
     out.add("latency_max_s", f"{origin}-to-command latency, maximum", float(arr.max()), "s", g)
     for hop, vals in sorted(hops.items()):
         out.add(f"latency_{hop.replace('->', '_to_')}_s", f"latency {hop}, mean", float(np.mean(vals)), "s", g)
-
-
-_Entry = tuple[str, dict[str, Any], int]
-
-
-def _chain_to(mid: str, origin: str, index: dict[str, _Entry], when: Callable[[_Entry], int],
-              memo: dict[str, list[_Entry] | None], depth: int = 0) -> list[_Entry] | None:
-    """The ancestry of message ``mid`` back to its most recent ``origin``-topic ancestor (``mid`` first)."""
-    if mid in memo:
-        return memo[mid]
-    entry = index.get(mid)
-    best: list[_Entry] | None = None
-    if entry is not None and entry[0] == origin:
-        best = [entry]
-    elif entry is not None and depth < 32:
-        for pid in entry[1].get("parents", []):
-            sub = _chain_to(pid, origin, index, when, memo, depth + 1)
-            if sub is not None and (best is None or (when(sub[-1]), -len(sub)) > (when(best[-1]), 1 - len(best))):
-                best = [entry, *sub]
-    memo[mid] = best
-    return best
 
 
 # --- eta: the same situation planned twice ---------------------------------------------------------------
@@ -335,14 +290,19 @@ class PlanPair:
         return self.length_b_um / self.length_a_um
 
 
+def _planner_of(path: dict[str, Any], candidates: dict[str, Any]) -> str:
+    """Who planned a path, as the recording says: its ``planner`` field, else the planning node."""
+    return path.get("planner") or candidates.get("source", "")
+
+
 def _plans_by_key(rec: Recording, planner: str | None = None) -> dict[tuple[int, int], float]:
     out: dict[tuple[int, int], float] = {}
     for m in rec.messages:
         if m.topic != "candidates":
             continue
         for p in m.data.get("paths", []):
-            name = p.get("planner") or m.data.get("source", "")
-            if p.get("success", True) and (planner is None or name == planner) and p.get("length_um", 0) > 0:
+            if p.get("success", True) and (planner is None or _planner_of(p, m.data) == planner) \
+                    and p.get("length_um", 0) > 0:
                 out[(m.stamp_ns, int(p["target_id"]))] = float(p["length_um"])
     return out
 
@@ -370,20 +330,24 @@ def _inputs_at(rec: Recording) -> dict[int, tuple[np.ndarray, dict[int, np.ndarr
     return out
 
 
-def eta_pairs(a: Recording, b: Recording | None = None, planner_a: str = "orrt_star", planner_b: str = "rrt_star",
-              tol_um: float = 1.0) -> list[PlanPair]:
+def eta_pairs(a: Recording, b: Recording | None = None, *, planner_a: str | None = None,
+              planner_b: str | None = None, tol_um: float = 1.0) -> list[PlanPair]:
     """Plans made for the same situation by A and B; eta = l_B / l_A is :attr:`PlanPair.ratio`.
 
-    With one recording, plans by ``planner_a`` and ``planner_b`` with the same stamp and target (the same
-    inputs by construction). With two, every successful plan of ``a`` and of ``b`` with the same stamp and
-    target whose swarm and target positions (latest ``swarm`` and ``targets`` at the stamp) agree within
-    ``tol_um``: the first plans of two profiles run with one seed, or every plan of a run and its replay.
+    With one recording, plans by ``planner_a`` and ``planner_b`` (both required: names as recorded in each
+    planned path's ``planner``) with the same stamp and target, the same inputs by construction. With two,
+    every successful plan of ``a`` and of ``b`` (of ``planner_a`` / ``planner_b`` only, where given) with the
+    same stamp and target whose swarm and target positions (latest ``swarm`` and ``targets`` at the stamp)
+    agree within ``tol_um``: the first plans of two profiles run with one seed, or every plan of a run and
+    its replay.
     """
     if b is None:
+        if planner_a is None or planner_b is None:
+            raise ValueError("eta_pairs within one recording needs planner_a and planner_b")
         la, lb = _plans_by_key(a, planner_a), _plans_by_key(a, planner_b)
         keys = sorted(la.keys() & lb.keys())
     else:
-        la, lb = _plans_by_key(a), _plans_by_key(b)
+        la, lb = _plans_by_key(a, planner_a), _plans_by_key(b, planner_b)
         ia, ib = _inputs_at(a), _inputs_at(b)
         keys = []
         for key in sorted(la.keys() & lb.keys()):
@@ -397,20 +361,31 @@ def eta_pairs(a: Recording, b: Recording | None = None, planner_a: str = "orrt_s
     return [PlanPair(k[0] / 1e9, k[1], la[k], lb[k]) for k in keys]
 
 
-def _eta_within(rec: Recording, out: RunMetrics) -> None:
+def _eta_within(rec: Recording, out: RunMetrics, baseline: str | None) -> None:
+    """eta of every other planner of the recording against ``baseline`` (none without a baseline)."""
     names = {p["planner"] for p in out.plans}
-    if {"orrt_star", "rrt_star"} <= names:
-        pairs = eta_pairs(rec)
-        if pairs:
-            r = np.array([p.ratio for p in pairs])
-            out.add("eta_median", "eta = l_RRT*/l_ORRT*, median (same situations)", float(np.median(r)), "", "planning")
-            out.add("eta_min", "eta, minimum", float(r.min()), "", "planning")
-            out.add("eta_max", "eta, maximum", float(r.max()), "", "planning")
+    if baseline is None or baseline not in names:
+        return
+    others = sorted(names - {baseline})
+    for other in others:
+        pairs = eta_pairs(rec, planner_a=baseline, planner_b=other)
+        if not pairs:
+            continue
+        r = np.array([p.ratio for p in pairs])
+        key = "eta" if len(others) == 1 else f"eta_{other}"
+        g = "planning"
+        out.add(f"{key}_median", f"eta = l_{other}/l_{baseline}, median (same situations)", float(np.median(r)), "", g)
+        out.add(f"{key}_min", f"eta {other}, minimum", float(r.min()), "", g)
+        out.add(f"{key}_max", f"eta {other}, maximum", float(r.max()), "", g)
 
 
 # --- entry points ----------------------------------------------------------------------------------------
-def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
-    """Every metric that the recording's topics allow; the others are listed in ``problems``."""
+def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: str | None = None) -> RunMetrics:
+    """Every metric that the recording's topics allow; the others are listed in ``problems``.
+
+    ``eta_baseline`` names the planner (as recorded) that the recording's other planners are measured
+    against; without it a recording with several planners reports no eta.
+    """
     v = _view(rec)
     out = RunMetrics(truncated=rec.truncated)
     if rec.truncated:
@@ -418,7 +393,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
         lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
-        lambda: _eta_within(rec, out), lambda: _selected(v, out), lambda: _targets(v, out),
+        lambda: _eta_within(rec, out, eta_baseline), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))
     for group in groups:
         try:
@@ -428,7 +403,8 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
     return out
 
 
-def metrics_of(path: str, speed_window_s: float = 1.0) -> tuple[Recording, RunMetrics]:
+def metrics_of(path: str, speed_window_s: float = 1.0,
+               eta_baseline: str | None = None) -> tuple[Recording, RunMetrics]:
     """Read a recording (only the topics metrics use) and compute its metrics."""
     rec = read_recording(path, topics=METRIC_TOPICS)
-    return rec, compute_metrics(rec, speed_window_s)
+    return rec, compute_metrics(rec, speed_window_s, eta_baseline)
