@@ -214,8 +214,11 @@ def drive_for(sim: Simulation, alpha: float, gamma: float, seconds: float) -> No
 
 
 def test_the_new_effects_are_off_by_default_and_leave_the_trajectory_as_it_was():
-    # Recorded with the physics before these effects existed (same model, setup, seed and drives).
-    sim = Simulation(World("open", (3000.0, 3000.0)), SwarmModel(drift_um_s=(3.0, -2.0), swirl_um_s=4.0),
+    # Recorded with the physics before these effects existed (same model, setup, seed and drives). The
+    # head-tail symmetry (on by default since, as every ribbon has it) is switched off here: the second drive
+    # is 1.7 rad off the heading, which a symmetric ribbon answers by reversing its rolling sense.
+    sim = Simulation(World("open", (3000.0, 3000.0)),
+                     SwarmModel(drift_um_s=(3.0, -2.0), swirl_um_s=4.0, head_tail_symmetric=False),
                      Setup(start_um=(1500.0, 1500.0), n_targets=2), seed=7)
     assert not sim.model.varies and sim.model.max_turn_rate_rad_s == 0 and sim.model.turn_deadband_rad == 0
     for alpha, gamma, n in [(0.3, 0.8, 150), (2.0, 1.2, 100), (-1.0, 0.5, 120)]:

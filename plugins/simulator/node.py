@@ -53,6 +53,32 @@ class SimulatorParams:
     slip_max_um_s: float = param(0.0, "bound of a lateral slip velocity perpendicular to the heading, "
                                  "slip_max * tanh(unit Ornstein-Uhlenbeck) (um/s); 0 = none", ge=0.0)
     slip_tau_s: float = param(1.0, "correlation time of the lateral slip (s)", ge=1e-3)
+    head_tail_symmetric: bool = param(True, "the ribbon's axis is mod pi: a command more than pi/2 off its motion "
+                                      "reverses the rolling sense instead of a half turn")
+    speed_exponent: float = param(1.0, "speed curve v = v_max * (|gamma| / gamma_m) ** this below gamma_m",
+                                  ge=0.1, le=5.0)
+    field_hz: float = param(10.0, "rotation frequency of the field (Hz), for the step-out", ge=0.0)
+    step_out_hz: float = param(0.0, "step-out frequency: above it the speed falls to (f - sqrt(f^2 - f_so^2)) / f "
+                               "of itself (Hz); 0 = none", ge=0.0)
+    motion_bias_rad: float = param(0.0, "constant angle between the field direction and the motion (rad)",
+                                   ge=-math.pi / 2, le=math.pi / 2)
+    mobility_patch_std: float = param(0.0, "relative std of a smooth seeded spatial mobility map; 0 = uniform",
+                                      ge=0.0, le=1.0)
+    mobility_patch_um: float = param(600.0, "wavelength of the spatial mobility map (um)", ge=10.0)
+    gradient_pull_um_s: float = param(0.0, "pull of the field gradient toward gradient_toward_um (um/s)", ge=0.0)
+    gradient_toward_um: list[float] = param([], "where the gradient pulls [x, y] (um); empty = no pull")
+    gradient_reach_um: float = param(1000.0, "the pull grows linearly with the distance up to this (um)", ge=1.0)
+    bend_follow: float = param(1.0, "the ribbon bends with this * turn rate / speed (1 = along its own path); "
+                               "rendered in the frames; 0 = straight", ge=0.0, le=5.0)
+    bend_tau_s: float = param(0.5, "time constant of the bend (s)", ge=1e-3)
+    length_std: float = param(0.0, "relative std of the ribbon's length (Ornstein-Uhlenbeck); 0 = constant",
+                              ge=0.0, le=0.5)
+    length_tau_s: float = param(10.0, "correlation time of the length (s)", ge=1e-3)
+    length_pitch_gain: float = param(0.0, "length factor 1 + this * (|gamma| / gamma_m - 0.5)", ge=-1.0, le=1.0)
+    end_exchange_um: float = param(0.0, "std of the particle exchange at the ends, which shifts the visible "
+                                   "ribbon along its axis (um); 0 = none", ge=0.0)
+    end_tau_s: float = param(2.0, "correlation time of the end exchange (s)", ge=1e-3)
+    break_up: bool = param(True, "past gamma_m the rendered ribbon breaks into pieces")
     start_um: list[float] = param([], "swarm start [x, y] (um); empty = the world's start_um, else the centre")
     start_heading_rad: float = param(0.0, "initial heading of the swarm (rad)")
     # targets
@@ -99,7 +125,15 @@ class Simulator(Plugin):
     the drift. Plant effects, all off by default (see :class:`~.physics.SwarmModel`): a largest turn rate
     ``max_turn_rate_rad_s`` and a stiction band ``turn_deadband_rad`` of the reorientation, a slowly varying
     mobility factor on v_max (``mobility_std``, ``mobility_tau_s``) and a bounded lateral slip velocity
-    (``slip_max_um_s``, ``slip_tau_s``), drawn from a stream of their own.
+    (``slip_max_um_s``, ``slip_tau_s``), drawn from a stream of their own. Ribbon physics (each field's
+    physical reason is in :class:`~.physics.SwarmModel`): the axis is head-tail symmetric
+    (``head_tail_symmetric``, on), the ribbon bends along its turn (``bend_follow``, on) and breaks up past
+    gamma_m (``break_up``, on) in the frames, the bend low-passed with ``bend_tau_s``; off by default: a speed
+    curve exponent ``speed_exponent``, a step-out (``field_hz``, ``step_out_hz``), a ``motion_bias_rad``, a
+    spatial mobility map (``mobility_patch_std``, ``mobility_patch_um``), a gradient pull
+    (``gradient_pull_um_s`` toward ``gradient_toward_um`` within ``gradient_reach_um``), and fluctuations of
+    the length (``length_std``, ``length_tau_s``, with the pitch ``length_pitch_gain``) and of the ends
+    (``end_exchange_um``, ``end_tau_s``).
 
     Walls: the swarm centre never comes within ``contact_radius_um`` (default half the swarm length, the
     ribbon's reach) of a wall or the arena border, up to one pixel of the clearance raster the physics
@@ -194,7 +228,7 @@ class Simulator(Plugin):
                 sim.set_drive(FIELD_OFF)
             sim.advance(now_ns)
         parents = [self._command] if self._command is not None else []
-        self.node.publish("truth", truth_message(now_ns, sim.swarm, sim.targets, sim.model.length_um), parents)
+        self.node.publish("truth", truth_message(now_ns, sim.swarm, sim.targets, sim.length_um), parents)
         if self.camera is not None and (self._next_frame_ns is None or now_ns >= self._next_frame_ns):
             self._publish_frame(now_ns, parents)
             base = now_ns if self._next_frame_ns is None else self._next_frame_ns
@@ -209,8 +243,8 @@ class Simulator(Plugin):
         sim = self.sim
         s = sim.swarm
         pose = Swarm(stamp_ns=now_ns, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad,
-                     length_um=sim.model.length_um)
-        image = self.camera.render(pose, [target_message(t) for t in sim.targets])
+                     length_um=sim.length_um)
+        image = self.camera.render(pose, [target_message(t) for t in sim.targets], sim.shape)
         data = encode_frame(image, self.params.frame_format, self.params.jpeg_quality)
         self.node.publish("frame", Frame.from_bytes(now_ns, data, self.params.frame_format), parents)
 
@@ -230,7 +264,13 @@ def swarm_model(p: SimulatorParams) -> SwarmModel:
         contact_radius_um=p.contact_radius_um or p.swarm_length_um / 2.0,
         max_turn_rate_rad_s=p.max_turn_rate_rad_s, turn_deadband_rad=p.turn_deadband_rad,
         mobility_std=p.mobility_std, mobility_tau_s=p.mobility_tau_s, slip_max_um_s=p.slip_max_um_s,
-        slip_tau_s=p.slip_tau_s)
+        slip_tau_s=p.slip_tau_s, head_tail_symmetric=p.head_tail_symmetric, speed_exponent=p.speed_exponent,
+        field_hz=p.field_hz, step_out_hz=p.step_out_hz, motion_bias_rad=p.motion_bias_rad,
+        mobility_patch_std=p.mobility_patch_std, mobility_patch_um=p.mobility_patch_um,
+        gradient_pull_um_s=p.gradient_pull_um_s, gradient_toward_um=tuple(p.gradient_toward_um),
+        gradient_reach_um=p.gradient_reach_um, bend_follow=p.bend_follow, bend_tau_s=p.bend_tau_s,
+        length_std=p.length_std, length_tau_s=p.length_tau_s, length_pitch_gain=p.length_pitch_gain,
+        end_exchange_um=p.end_exchange_um, end_tau_s=p.end_tau_s, break_up=p.break_up)
 
 
 def command_effect_ns(stamp_ns: int, latency_s: float) -> int:

@@ -61,6 +61,53 @@ class SwarmModel:
     #: bounded, fast-varying disturbance entering exactly where the steering acts (matched).
     slip_max_um_s: float = 0.0
     slip_tau_s: float = 1.0
+    #: The ribbon's axis is defined mod pi and it rolls either way along it (the field's rotation sense picks
+    #: which), so a command more than pi/2 off the current direction of motion reverses the rolling sense
+    #: instead of turning the ribbon through a half turn: it turns by at most pi/2. Always true of a ribbon,
+    #: hence on by default; off gives a body with a head that has to turn round (the rig before this field).
+    head_tail_symmetric: bool = True
+    #: Speed curve: v = v_max * (|gamma| / gamma_m) ** speed_exponent below gamma_m (1 = linear). A rolling
+    #: ribbon's speed follows the rolling component of the field, which grows with the pitch but not
+    #: necessarily linearly (slip on the substrate at small pitch makes it convex, exponent > 1).
+    speed_exponent: float = 1.0
+    #: Step-out: the field rotates at field_hz; a ribbon whose magnetic torque cannot follow rotations beyond
+    #: step_out_hz slips behind the field and its mean rolling rate falls to f - sqrt(f^2 - f_so^2) (the
+    #: asynchronous regime of a rotating magnetic body), so the speed is scaled by that over f. 0 = no step-out.
+    field_hz: float = 10.0
+    step_out_hz: float = 0.0
+    #: Constant angle (rad, counter-clockwise) between the field direction and the direction of motion: a
+    #: ribbon rolling on a tilted or anisotropic substrate, or one of slightly helical shape, does not roll
+    #: exactly where the field points. 0 = none.
+    motion_bias_rad: float = 0.0
+    #: Relative std of a smooth spatial mobility map (a seeded sum of eight plane waves of wavelength about
+    #: mobility_patch_um): the substrate's roughness and adhesion vary over the arena. 0 = uniform.
+    mobility_patch_std: float = 0.0
+    mobility_patch_um: float = 600.0
+    #: Pull (um/s) toward gradient_toward_um (empty: no pull) by the field gradient of an imperfect coil
+    #: system, growing linearly with the distance up to gradient_reach_um and constant beyond. 0 = none.
+    gradient_pull_um_s: float = 0.0
+    gradient_toward_um: tuple[float, ...] = ()
+    gradient_reach_um: float = 1000.0
+    #: Shape dynamics. The ribbon's centre line bends with curvature bend_follow * (turn rate / speed),
+    #: limited to 1.5 / l_s, low-passed with bend_tau_s: a ribbon turning while it rolls follows the arc its
+    #: ends roll along (bend_follow = 1: it lies on its own path), always so for a body of this size, hence
+    #: on by default. Rendered in the frames, so the detected centre moves toward the inside of the turn.
+    bend_follow: float = 1.0
+    bend_tau_s: float = 0.5
+    #: Relative std of the ribbon's length, an Ornstein-Uhlenbeck process of correlation time length_tau_s
+    #: (particles join and leave the chain); 0 = constant. The length also changes with the pitch as
+    #: 1 + length_pitch_gain * (|gamma| / gamma_m - 0.5): a steeper field stretches the rolling chain.
+    length_std: float = 0.0
+    length_tau_s: float = 10.0
+    length_pitch_gain: float = 0.0
+    #: Std (um) of the exchange of particles at the ends, an Ornstein-Uhlenbeck process of correlation time
+    #: end_tau_s: one end grows while the other sheds, which moves the ribbon's visible centre along its axis
+    #: (loose clumps are drawn beyond the shedding end); 0 = none.
+    end_exchange_um: float = 0.0
+    end_tau_s: float = 2.0
+    #: Past gamma_m the ribbon breaks into 1 + floor(2 * (|gamma| - gamma_m) / gamma_decay) fragments in the
+    #: frames (at most 4) and rejoins when the pitch comes back; always so for a ribbon, hence on by default.
+    break_up: bool = True
 
     def mobility(self, z: float) -> float:
         """The factor on v_max for the mobility process's unit value ``z`` (at least 0.1)."""
@@ -71,15 +118,40 @@ class SwarmModel:
         """True when a random plant variation (mobility or slip) is on, which draws from its own stream."""
         return self.mobility_std > 0 or self.slip_max_um_s > 0
 
+    @property
+    def shape_varies(self) -> bool:
+        """True when the ribbon's length or ends fluctuate, which draws from a stream of its own."""
+        return self.length_std > 0 or self.end_exchange_um > 0
+
     def commanded_speed(self, gamma_v_rad: float) -> tuple[float, float]:
         """Speed (signed: a negative pitch drives backwards) and noise factor for a pitch angle."""
         g = abs(gamma_v_rad)
+        v_max = self.v_max_um_s * step_out_factor(self.field_hz, self.step_out_hz)
         if g <= self.gamma_m_rad:
-            speed, factor = self.v_max_um_s * g / self.gamma_m_rad if self.gamma_m_rad > 0 else 0.0, 1.0
+            ratio = g / self.gamma_m_rad if self.gamma_m_rad > 0 else 0.0
+            speed, factor = v_max * ratio ** self.speed_exponent, 1.0
         else:
             excess = (g - self.gamma_m_rad) / self.gamma_decay_rad
-            speed, factor = self.v_max_um_s * math.exp(-excess), 1.0 + excess
+            speed, factor = v_max * math.exp(-excess), 1.0 + excess
         return math.copysign(speed, gamma_v_rad), factor
+
+    def fragments(self, gamma_v_rad: float) -> int:
+        """How many pieces the ribbon is in at this pitch (1 up to gamma_m; see break_up)."""
+        g = abs(gamma_v_rad)
+        if not self.break_up or g <= self.gamma_m_rad:
+            return 1
+        return min(4, 1 + int(2.0 * (g - self.gamma_m_rad) / self.gamma_decay_rad))
+
+    def gradient(self, x_um: float, y_um: float) -> tuple[float, float]:
+        """The field gradient's pull (um/s) at a point."""
+        if not self.gradient_pull_um_s or len(self.gradient_toward_um) != 2:
+            return 0.0, 0.0
+        dx, dy = self.gradient_toward_um[0] - x_um, self.gradient_toward_um[1] - y_um
+        d = math.hypot(dx, dy)
+        if d <= 0:
+            return 0.0, 0.0
+        scale = self.gradient_pull_um_s * min(1.0, d / self.gradient_reach_um) / d
+        return dx * scale, dy * scale
 
     def drift(self, x_um: float, y_um: float) -> tuple[float, float]:
         """The fluid flow's velocity (um/s) at a point."""
@@ -89,6 +161,31 @@ class SwarmModel:
             vx += self.swirl_um_s * math.sin(k * x_um) * math.cos(k * y_um)
             vy -= self.swirl_um_s * math.cos(k * x_um) * math.sin(k * y_um)
         return vx, vy
+
+
+def step_out_factor(field_hz: float, step_out_hz: float) -> float:
+    """The mean rolling rate over the field's rate: 1 up to step-out, (f - sqrt(f^2 - f_so^2)) / f beyond."""
+    if step_out_hz <= 0 or field_hz <= step_out_hz:
+        return 1.0
+    return (field_hz - math.sqrt(field_hz * field_hz - step_out_hz * step_out_hz)) / field_hz
+
+
+class MobilityMap:
+    """A smooth, seeded spatial mobility factor: 1 + std * (a sum of eight plane waves) / 2, at least 0.1."""
+
+    def __init__(self, std: float, wavelength_um: float, rng: np.random.Generator) -> None:
+        self.std = std
+        angles = rng.uniform(0.0, math.pi, 8)
+        k = 2.0 * math.pi / wavelength_um * rng.uniform(0.7, 1.3, 8)
+        self.kx, self.ky = k * np.cos(angles), k * np.sin(angles)
+        self.phase = rng.uniform(0.0, 2.0 * math.pi, 8)
+
+    def __call__(self, x_um: float, y_um: float) -> float:
+        if self.std <= 0:
+            return 1.0
+        # eight unit-amplitude cosines with random phases have variance 4: / 2 gives unit variance
+        wave = float(np.cos(self.kx * x_um + self.ky * y_um + self.phase).sum()) / 2.0
+        return max(0.1, 1.0 + self.std * wave)
 
 
 @dataclass
@@ -104,6 +201,41 @@ class SwarmState:
     #: The unit processes behind the mobility factor and the slip (see SwarmModel.mobility_std, slip_max_um_s).
     mobility_z: float = 0.0
     slip_z: float = 0.0
+    #: Shape: centre-line curvature (1/um, positive = bending to the left), the unit processes behind the
+    #: length and the end exchange (see SwarmModel.bend_follow, length_std, end_exchange_um), the pitch.
+    curvature_per_um: float = 0.0
+    length_z: float = 0.0
+    end_z: float = 0.0
+    gamma_v_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class RibbonShape:
+    """What the camera needs of the ribbon beyond its pose: bend, visible shift of the ends, pieces."""
+
+    curvature_per_um: float = 0.0
+    #: Shift of the visible ribbon along its axis (um, positive toward the heading) by the end exchange.
+    end_shift_um: float = 0.0
+    fragments: int = 1
+    #: Loose clumps beyond the shedding end.
+    loose: int = 0
+
+
+def ribbon_length(swarm: SwarmState, model: SwarmModel) -> float:
+    """The ribbon's current length (um): its nominal length with the pitch stretch and the fluctuation."""
+    factor = 1.0
+    if model.length_pitch_gain and model.gamma_m_rad > 0:
+        factor += model.length_pitch_gain * (min(abs(swarm.gamma_v_rad), model.gamma_m_rad) / model.gamma_m_rad - 0.5)
+    if model.length_std > 0:
+        factor += model.length_std * swarm.length_z
+    return model.length_um * max(0.3, factor)
+
+
+def ribbon_shape(swarm: SwarmState, model: SwarmModel) -> RibbonShape:
+    """The ribbon's shape now, for the camera."""
+    shift = model.end_exchange_um * swarm.end_z
+    loose = min(3, int(max(0.0, abs(swarm.end_z) - 0.5) * 2.0)) if model.end_exchange_um > 0 else 0
+    return RibbonShape(swarm.curvature_per_um, shift, model.fragments(swarm.gamma_v_rad), loose)
 
 
 @dataclass
@@ -173,20 +305,30 @@ def _wrap(angle: float) -> float:
 
 
 def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls, dt: float,
-               noise: tuple[float, float, float]) -> None:
+               noise: tuple[float, float, float], space_factor: float = 1.0) -> None:
     """Advance the swarm by ``dt`` in place; ``noise`` holds three standard normal draws (x, y, heading).
 
     The heading turns toward alpha_d and the speed toward the pitch's speed with first-order lags; with the
     field off the commanded speed is 0, there is no motion noise, and only the drift moves a stopped swarm.
     The model's optional effects enter here: the turn is cut by the stiction band and limited to the largest
-    turn rate, the speed scaled by the mobility factor, and the lateral slip added to the drift.
+    turn rate, the speed scaled by the mobility factor (and ``space_factor``, the mobility map's value here),
+    the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift.
+    A head-tail symmetric ribbon commanded more than pi/2 off its direction of motion reverses its rolling
+    sense (heading + pi, speed negated, so its velocity is continuous) and turns the rest; the bend follows
+    the commanded turn rate over the speed.
     A move that would bring the centre within the contact radius of a wall slides along the wall (its
     component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
     """
+    turn = 0.0
     if drive.enabled:
         v_cmd, factor = model.commanded_speed(drive.gamma_v_rad)
-        v_cmd *= model.mobility(swarm.mobility_z)
+        v_cmd *= model.mobility(swarm.mobility_z) * space_factor
+        swarm.gamma_v_rad = drive.gamma_v_rad
         off = _wrap(drive.alpha_d_rad - swarm.heading_rad)
+        if model.head_tail_symmetric and abs(off) > 0.5 * math.pi:
+            swarm.heading_rad = _wrap(swarm.heading_rad + math.pi)
+            swarm.speed_um_s = -swarm.speed_um_s
+            off = _wrap(off - math.pi)
         if model.turn_deadband_rad > 0:
             off = math.copysign(max(abs(off) - model.turn_deadband_rad, 0.0), off)
         turn = off * (1.0 - math.exp(-dt / model.tau_heading_s))
@@ -199,11 +341,19 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
         v_cmd, sigma = 0.0, 0.0
     swarm.speed_um_s += (v_cmd - swarm.speed_um_s) * (1.0 - math.exp(-dt / model.tau_speed_s))
     fx, fy = model.drift(swarm.x_um, swarm.y_um)
+    gx, gy = model.gradient(swarm.x_um, swarm.y_um)
+    fx, fy = fx + gx, fy + gy
     if drive.enabled and model.slip_max_um_s > 0:
         slip = model.slip_max_um_s * math.tanh(swarm.slip_z)
         fx, fy = fx - slip * math.sin(swarm.heading_rad), fy + slip * math.cos(swarm.heading_rad)
-    dx = (swarm.speed_um_s * math.cos(swarm.heading_rad) + fx) * dt + sigma * noise[0]
-    dy = (swarm.speed_um_s * math.sin(swarm.heading_rad) + fy) * dt + sigma * noise[1]
+    move = swarm.heading_rad + model.motion_bias_rad
+    dx = (swarm.speed_um_s * math.cos(move) + fx) * dt + sigma * noise[0]
+    dy = (swarm.speed_um_s * math.sin(move) + fy) * dt + sigma * noise[1]
+    if model.bend_follow > 0:
+        rate = turn / dt  # the commanded turn only: the heading noise does not bend the ribbon
+        limit = 1.5 / model.length_um
+        target = max(-limit, min(limit, model.bend_follow * rate / max(abs(swarm.speed_um_s), 5.0)))
+        swarm.curvature_per_um += (target - swarm.curvature_per_um) * (1.0 - math.exp(-dt / model.bend_tau_s))
     _move_swarm(swarm, dx, dy, model, walls)
 
 
@@ -219,6 +369,14 @@ def step_variation(swarm: SwarmState, model: SwarmModel, dt: float, draws: tuple
         swarm.mobility_z = _ou(swarm.mobility_z, model.mobility_tau_s, dt, draws[0])
     if model.slip_max_um_s > 0:
         swarm.slip_z = _ou(swarm.slip_z, model.slip_tau_s, dt, draws[1])
+
+
+def step_shape(swarm: SwarmState, model: SwarmModel, dt: float, draws: tuple[float, float]) -> None:
+    """Advance the ribbon's length and end-exchange processes by ``dt``; ``draws`` are two standard normals."""
+    if model.length_std > 0:
+        swarm.length_z = _ou(swarm.length_z, model.length_tau_s, dt, draws[0])
+    if model.end_exchange_um > 0:
+        swarm.end_z = _ou(swarm.end_z, model.end_tau_s, dt, draws[1])
 
 
 def _move_swarm(swarm: SwarmState, dx: float, dy: float, model: SwarmModel, walls: Walls) -> None:
@@ -305,10 +463,14 @@ class Simulation:
     def __post_init__(self) -> None:
         self.walls = Walls(self.world, self.setup.physics_um_per_px)
         # A third stream for the plant variations, so the others stay as they were when those are off.
-        init_seq, motion_seq, variation_seq = np.random.SeedSequence(self.seed).spawn(3)
+        # A fourth for the shape and the mobility map (children keep their index, so the first three are as
+        # they were before it existed).
+        init_seq, motion_seq, variation_seq, shape_seq = np.random.SeedSequence(self.seed).spawn(4)
         init_rng = np.random.default_rng(init_seq)
         self.motion_rng = np.random.default_rng(motion_seq)
         self.variation_rng = np.random.default_rng(variation_seq)
+        self.shape_rng = np.random.default_rng(shape_seq)
+        self.mobility_map = MobilityMap(self.model.mobility_patch_std, self.model.mobility_patch_um, self.shape_rng)
         self.substep_ns = int(round(self.setup.substep_s * 1e9))
         self.time_ns = 0
         self.drive = FIELD_OFF
@@ -319,6 +481,8 @@ class Simulation:
         self.swarm = SwarmState(x, y, heading_rad=self.setup.start_heading_rad)
         if self.model.varies:  # start the processes from their stationary laws: each seed a different swarm
             self.swarm.mobility_z, self.swarm.slip_z = self.variation_rng.standard_normal(2).tolist()
+        if self.model.shape_varies:
+            self.swarm.length_z, self.swarm.end_z = self.shape_rng.standard_normal(2).tolist()
         self.targets = self._initial_targets(init_rng)
 
     def _valid_start(self) -> tuple[float, float]:
@@ -382,7 +546,10 @@ class Simulation:
         noise = tuple(self.motion_rng.standard_normal(3).tolist()) if self.drive.enabled else (0.0, 0.0, 0.0)
         if self.model.varies:
             step_variation(self.swarm, self.model, dt, tuple(self.variation_rng.standard_normal(2).tolist()))
-        step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise)
+        if self.model.shape_varies:
+            step_shape(self.swarm, self.model, dt, tuple(self.shape_rng.standard_normal(2).tolist()))
+        step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise,
+                   self.mobility_map(self.swarm.x_um, self.swarm.y_um) if self.model.mobility_patch_std > 0 else 1.0)
         for t in self.targets:
             step_target(t, self.walls, dt)
         self.time_ns += self.substep_ns
@@ -394,6 +561,16 @@ class Simulation:
         while self.time_ns + self.substep_ns <= to_ns:
             hit += self.step()
         return hit
+
+    @property
+    def length_um(self) -> float:
+        """The ribbon's current length (um)."""
+        return ribbon_length(self.swarm, self.model)
+
+    @property
+    def shape(self) -> RibbonShape:
+        """The ribbon's current shape, for the camera."""
+        return ribbon_shape(self.swarm, self.model)
 
     @property
     def done(self) -> bool:

@@ -47,6 +47,15 @@ class SwarmLike(Protocol):
     length_um: float
 
 
+class ShapeLike(Protocol):
+    """The ribbon's shape beyond its pose, e.g. :class:`swarmbus_plugins.simulator.physics.RibbonShape`."""
+
+    curvature_per_um: float
+    end_shift_um: float
+    fragments: int
+    loose: int
+
+
 class TargetLike(Protocol):
     """Anything with a target's circle, e.g. :class:`swarmbus.messages.Target`."""
 
@@ -108,15 +117,26 @@ class Camera:
         illum = self._illum if illum is None else illum
         return img if illum is None else cv2.multiply(img, illum, scale=1.0 / 255.0)
 
-    def render(self, swarm: SwarmLike | None, targets: Sequence[TargetLike] = ()) -> np.ndarray:
-        """A (rows, cols) uint8 frame showing the walls, the targets and the swarm (None: no swarm in view)."""
+    def render(self, swarm: SwarmLike | None, targets: Sequence[TargetLike] = (),
+               shape: ShapeLike | None = None) -> np.ndarray:
+        """A (rows, cols) uint8 frame showing the walls, the targets and the swarm (None: no swarm in view).
+
+        Without ``shape`` the swarm is a straight stadium; with it, a ribbon bent along an arc, shifted along
+        its axis, in pieces past break-up and with loose clumps beyond its shedding end (see
+        :func:`_draw_ribbon`), so a detector's centre, length and heading errors come from the picture.
+        """
         opt = self.options
         canvas = self._canvas
         np.copyto(canvas, self._sharp)
         boxes = []
         for t in targets:
             boxes.append(_draw_target(canvas, t, opt.um_per_px, self.world.height_um))
-        if swarm is not None:
+        if shape is not None and not (shape.curvature_per_um or shape.end_shift_um or shape.loose
+                                      or shape.fragments > 1):
+            shape = None  # a straight, whole ribbon: the stadium, exactly as without a shape
+        if swarm is not None and shape is not None:
+            boxes.append(_draw_ribbon(canvas, swarm, shape, opt.swarm_width_um, opt.um_per_px, self.world.height_um))
+        elif swarm is not None:
             boxes.append(_draw_swarm(canvas, swarm, opt.swarm_width_um, opt.um_per_px, self.world.height_um))
         img = self._lit.copy()
         rows, cols = self.shape
@@ -215,6 +235,59 @@ def _draw_swarm(img: np.ndarray, swarm: SwarmLike, width_um: float, um_per_px: f
     cv2.line(img, pa, pb, SWARM_CORE, thickness=max(1, thick // 3), lineType=cv2.LINE_AA, shift=_SHIFT)
     cx, cy = _px(swarm.x_um, swarm.y_um, um_per_px, height_um)
     reach = (half + width_um) / um_per_px
+    return _box(cx, cy, reach, reach)
+
+
+def ribbon_centreline(swarm: SwarmLike, shape: ShapeLike, n: int = 24) -> np.ndarray:
+    """Points (um, shape (n, 2)) of the ribbon's centre line: an arc of the shape's curvature through the
+    swarm centre, tangent to the heading there, shifted by ``end_shift_um`` along itself."""
+    half = max(swarm.length_um, 1.0) / 2.0
+    s = np.linspace(-half, half, n) + shape.end_shift_um
+    k = shape.curvature_per_um
+    h = swarm.heading_rad
+    if abs(k) < 1e-9:
+        along, across = s, np.zeros_like(s)
+    else:
+        along, across = np.sin(k * s) / k, (1.0 - np.cos(k * s)) / k
+    return np.stack([swarm.x_um + along * math.cos(h) - across * math.sin(h),
+                     swarm.y_um + along * math.sin(h) + across * math.cos(h)], axis=1)
+
+
+def _draw_ribbon(img: np.ndarray, swarm: SwarmLike, shape: ShapeLike, width_um: float, um_per_px: float,
+                 height_um: float) -> Box:
+    """The ribbon as a thick polyline along its bent centre line: in ``fragments`` pieces with gaps of a
+    width between (past break-up), and ``loose`` clumps beyond the tail end when it sheds (shift > 0)."""
+    width_um = min(width_um, swarm.length_um)
+    line = ribbon_centreline(swarm, shape, 25)
+    thick = max(1, int(round(width_um / um_per_px)))
+    cut = width_um / 2.0  # the stadium's caps: the drawn line ends half a width in from each end
+    seg = np.hypot(*np.diff(line, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    total = arc[-1]
+    pieces = max(1, int(shape.fragments))
+    gap = width_um if pieces > 1 else 0.0
+    piece_len = (total - 2 * cut - gap * (pieces - 1)) / pieces
+    for i in range(pieces):
+        a0 = cut + i * (piece_len + gap)
+        a1 = a0 + max(piece_len, 0.0)
+        xs = np.interp(np.linspace(a0, a1, 12), arc, line[:, 0])
+        ys = np.interp(np.linspace(a0, a1, 12), arc, line[:, 1])
+        px = np.array([[_fixed(u) for u in _px(x, y, um_per_px, height_um)] for x, y in zip(xs, ys, strict=True)],
+                      np.int32)
+        cv2.polylines(img, [px], False, SWARM, thickness=thick, lineType=cv2.LINE_AA, shift=_SHIFT)
+        cv2.polylines(img, [px], False, SWARM_CORE, thickness=max(1, thick // 3), lineType=cv2.LINE_AA,
+                      shift=_SHIFT)
+    end = line[0] if shape.end_shift_um >= 0 else line[-1]
+    away = (line[0] - line[1]) if shape.end_shift_um >= 0 else (line[-1] - line[-2])
+    away = away / max(float(np.hypot(*away)), 1e-9)
+    r_px = max(1, int(round(0.25 * width_um / um_per_px)))
+    for j in range(int(shape.loose)):
+        x, y = end + away * (0.5 * width_um + (j + 1) * 0.8 * width_um)
+        c = _px(float(x), float(y), um_per_px, height_um)
+        cv2.circle(img, (_fixed(c[0]), _fixed(c[1])), _fixed(r_px), SWARM, thickness=-1, lineType=cv2.LINE_AA,
+                   shift=_SHIFT)
+    cx, cy = _px(swarm.x_um, swarm.y_um, um_per_px, height_um)
+    reach = (swarm.length_um / 2.0 + abs(shape.end_shift_um) + 4.0 * width_um) / um_per_px
     return _box(cx, cy, reach, reach)
 
 
