@@ -13,3 +13,10 @@ def register_plugins(register: Callable[[type[Plugin]], None]) -> None:
     from swarmbus_plugins.simulator.node import Simulator
 
     register(Simulator)
+
+
+@hookimpl
+def register_fitters(register: Callable[[str, Callable[..., object]], None]) -> None:
+    from swarmbus_plugins.simulator.fitter import fit_simulator
+
+    register("simulator", fit_simulator)

@@ -8,6 +8,7 @@ is special. A function marked ``@hookimpl`` whose name is not a hook here is ref
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import pluggy
@@ -43,4 +44,41 @@ def register_topics(register: Callable[[str, type[Any]], None]) -> None:
 
     Called once when the plugin manager loads. ``register(topic, struct_type)`` with a ``msgspec.Struct``
     subclass deriving from :class:`swarmbus.contract.messages.Header`; its JSON Schema is registered in recordings.
+    """
+
+
+@dataclass
+class FittedPlant:
+    """What a fitter identified from a recording (see :func:`register_fitters`).
+
+    ``values`` and ``stderr`` hold each identified parameter with its standard error (units in the names);
+    ``prediction`` the prediction errors on the held-out part of the recording (``*_rms_um``, and
+    ``horizon_s``); ``nodes`` the parameter tables the twin sets, ``{node name: {param: value}}``, written as
+    ``[nodes.<name>.params]`` into the twin profile that extends the base; ``notes`` sentences for the user.
+    """
+
+    values: dict[str, float]
+    stderr: dict[str, float]
+    prediction: dict[str, float]
+    nodes: dict[str, dict[str, Any]]
+    notes: list[str] = field(default_factory=list)
+
+
+@hookspec
+def register_fitters(register: Callable[[str, Callable[..., FittedPlant]], None]) -> None:
+    """Register plant identifiers for ``swarmbus fit RUN.mcap --base P.toml --out TWIN.toml``.
+
+    Called when ``swarmbus fit`` starts. ``register(actuator, fitter)`` names the actuator plugin whose
+    plant the fitter identifies (the base profile's actuator node picks it, e.g. ``"simulator"``) and a
+    callable ``fitter(commands, swarm, base_nodes, options) -> FittedPlant``:
+
+    - ``commands``: the recording's ``command`` topic as numpy arrays ``t_s``, ``alpha_rad``, ``gamma_rad``,
+      ``enabled``; ``swarm``: its ``swarm`` topic as ``t_s``, ``x_um``, ``y_um``, ``heading_rad``, ``lost``
+      (stamps in seconds; nothing else of the recording, so a coil rig's recording without truth works);
+    - ``base_nodes``: the base profile's merged ``[nodes]`` table (the fitter reads the known structure, such
+      as gamma_m, from it and names the nodes to set);
+    - ``options``: ``holdout`` (fraction held out at the end) and ``horizon_s`` (prediction horizon).
+
+    A recording the fitter cannot use (too little excitation) raises :class:`swarmbus.contract.errors.
+    SwarmbusError` with a sentence saying what is missing and what to record instead.
     """

@@ -1,0 +1,46 @@
+"""The simulator's fitter for `swarmbus fit`: from recorded arrays and the base profile to a FittedPlant.
+
+The node glue of :mod:`.identify`: it reads the known structure from the base profile's simulator node
+(gamma_m, head-tail symmetry), runs the fit and names what the twin sets: the simulator node's plant
+parameters and, when the base detects with the ``truth`` detector, its noise as the identified jitter (with
+the ``blob`` detector the jitter comes from the rendered picture and is only reported).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, fit, simulator_params
+
+from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.hookspecs import FittedPlant
+
+
+def _node_of(nodes: dict[str, Any], plugins: tuple[str, ...]) -> str | None:
+    return next((name for name, spec in nodes.items() if spec.get("plugin") in plugins), None)
+
+
+def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
+                  options: dict[str, Any]) -> FittedPlant:
+    """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
+    sim = _node_of(base_nodes, ("simulator",))
+    if sim is None:
+        raise SwarmbusError("the base profile has no simulator node; the twin is a simulator, so --base must be a "
+                            "profile with one (e.g. profiles/rig/paper.toml or profiles/ab/fig8-base.toml).")
+    params = base_nodes[sim].get("params", {})
+    opt = FitOptions(gamma_m_rad=float(params.get("gamma_m_rad", 1.0)),
+                     head_tail_symmetric=bool(params.get("head_tail_symmetric", True)),
+                     mobility_tau_s=float(params.get("mobility_tau_s", 20.0)),
+                     holdout=float(options.get("holdout", 0.25)), horizon_s=float(options.get("horizon_s", 2.0)))
+    result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
+                 Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]), opt)
+    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, opt.gamma_m_rad)}
+    notes = list(result.notes)
+    det = _node_of(base_nodes, ("truth",))
+    if det is not None:
+        nodes[det] = {"noise_um": round(result.values["detection_jitter_um"], 4)}
+    elif _node_of(base_nodes, ("blob",)) is not None:
+        notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
+                     f"not set: the base's blob detector gets its jitter from the rendered frames")
+    return FittedPlant(result.values, result.stderr, result.prediction, nodes, notes)

@@ -1,0 +1,482 @@
+"""Identify the simulator's plant from a recording's commands and detections alone (no truth needed).
+
+Pure functions over numpy arrays. The model is the simulator's :class:`~.physics.SwarmModel` as the swarm
+feels it: a command stamped t acts from t + latency; the heading turns toward alpha_d with a first-order lag
+(``tau_heading_s``) capped at ``max_turn_rate_rad_s``, head-tail symmetric (a command more than pi/2 off the
+motion reverses the rolling sense); the speed follows v_max * (|gamma| / gamma_m) ** speed_exponent with a
+lag ``tau_speed_s``; the motion is turned by ``motion_bias_rad`` off the axis and a uniform drift is added.
+
+The estimation is multiple shooting: from every few detections a short window (``horizon_s``) of the model
+is run from the detected position and axis through the delayed commands, and the predicted positions are
+compared with the detected ones. ``scipy.optimize.least_squares`` (trust-region reflective, bounds, a
+soft-L1 loss so wall contacts and detector glitches do not drag the fit) minimises those residuals; the
+latency, which moves the commands in whole substeps and so is not differentiable, is profiled over a grid
+around the best value. Why scipy: a maintained, bounded, robust nonlinear least-squares solver with the
+Jacobian that the uncertainties need; a Kalman smoother would need the same model written as a state space
+with a hand-derived Jacobian of the turn-rate cap and the head-tail flip, for no gain in what is identified.
+
+Uncertainties are cluster-robust (sandwich) standard errors with each window a cluster, because residuals
+inside one window share its initial error. The noise is split in two: the detection jitter (white, per axis)
+is minus the lag-1 autocovariance of the one-step prediction errors, and the position diffusion the rest of
+their variance. The mobility's std is the spread of a per-window speed factor beyond its estimation noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from swarmbus.contract.errors import SwarmbusError
+
+#: The parameters fitted by least squares, in this order, with their bounds.
+NAMES = ("tau_heading_s", "max_turn_rate_rad_s", "v_max_um_s", "speed_exponent", "tau_speed_s",
+         "motion_bias_rad", "drift_x_um_s", "drift_y_um_s")
+LOWER = np.array([0.02, 0.05, 1.0, 0.3, 0.02, -0.5, -30.0, -30.0])
+UPPER = np.array([3.0, 8.0, 300.0, 3.0, 3.0, 0.5, 30.0, 30.0])
+#: A fitted turn rate at or above this is reported as unlimited (0): the lag alone explains the turns.
+UNLIMITED_TURN_RATE = 6.0
+
+#: What to record instead, named in every excitation error.
+RECORD_INSTEAD = ("record an identification run instead: `swarmbus up profiles/rig/identify.toml` drives steps "
+                  "and sweeps of alpha_d and gamma_v for a few minutes")
+
+
+@dataclass(frozen=True)
+class Commands:
+    """The ``command`` topic as arrays: stamps (s), direction and pitch (rad), field on."""
+
+    t_s: np.ndarray
+    alpha_rad: np.ndarray
+    gamma_rad: np.ndarray
+    enabled: np.ndarray
+
+
+@dataclass(frozen=True)
+class Detections:
+    """The ``swarm`` topic as arrays: stamps (s), centre (um), axis heading (rad, mod pi), lost."""
+
+    t_s: np.ndarray
+    x_um: np.ndarray
+    y_um: np.ndarray
+    heading_rad: np.ndarray
+    lost: np.ndarray
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How the fit is done; the defaults suit a 10 Hz camera and a few minutes of excitation."""
+
+    #: Known structure from the base profile: the stability limit of the pitch and the head-tail symmetry.
+    gamma_m_rad: float = 1.0
+    head_tail_symmetric: bool = True
+    #: Correlation time of the mobility factor (the base's mobility_tau_s): how many independent values of it
+    #: a recording holds, for the mobility std's error.
+    mobility_tau_s: float = 20.0
+    #: Prediction window and the stride between window starts (s).
+    horizon_s: float = 2.0
+    stride_s: float = 0.5
+    #: Integration substep of the fit (s); also the latency's resolution.
+    substep_s: float = 0.02
+    #: Each window's model starts this long before it (from the detection then) so that its speed and
+    #: heading at the window's start are the model's own, not an assumed steady state (s).
+    burn_in_s: float = 2.0
+    #: The latency grid (s).
+    latency_max_s: float = 0.6
+    #: The last fraction of the recording is held out for the prediction check.
+    holdout: float = 0.25
+    #: Soft-L1 loss scale (um): residuals beyond it count linearly.
+    f_scale_um: float = 10.0
+    #: Excitation the fit needs: seconds with the field on, distinct directions and pitch spread.
+    min_driven_s: float = 30.0
+    min_direction_spread_rad: float = 1.0
+    min_pitch_std_rad: float = 0.05
+    min_travel_um: float = 200.0
+
+
+@dataclass
+class FitResult:
+    """Identified plant: value and standard error per parameter, prediction errors on the held-out part."""
+
+    values: dict[str, float]
+    stderr: dict[str, float]
+    #: RMS position error (um) of predictions on the held-out part: one detection ahead and horizon_s ahead,
+    #: with the fitted model and with a constant-velocity baseline.
+    prediction: dict[str, float]
+    windows: int
+    notes: list[str] = field(default_factory=list)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass
+class _Windows:
+    """Window starts on the regular detection grid, with what the simulation of each needs."""
+
+    t0: np.ndarray  # (W,) start times (s)
+    x0: np.ndarray
+    y0: np.ndarray
+    h0: np.ndarray  # initial motion heading (rad)
+    hb: np.ndarray  # motion heading at the start of the burn-in (rad)
+    burn: int  # substeps of burn-in
+    obs: np.ndarray  # (W, H, 2) detected positions at steps 1..H
+    mask: np.ndarray  # (W, H) True where detected
+    every: int  # substeps per detection period
+    steps: int  # H
+
+
+def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
+    """Raise a clear error when the recording cannot identify the plant."""
+    if len(cmd.t_s) == 0:
+        raise SwarmbusError(f"the recording has no command messages, so there is nothing the swarm answered to; "
+                            f"{RECORD_INSTEAD}, with the recorder on (the command and swarm topics are needed).")
+    seen = ~det.lost
+    if int(seen.sum()) < 20:
+        raise SwarmbusError(f"the recording has {int(seen.sum())} swarm detections (not lost); at least 20 are "
+                            f"needed and a few minutes' worth for a useful fit; {RECORD_INSTEAD}.")
+    on = cmd.enabled.astype(bool)
+    t_end = min(cmd.t_s[-1], det.t_s[-1])
+    ts = np.append(cmd.t_s, t_end)
+    driven = float(np.sum(np.clip(np.diff(ts), 0, 1.0)[on]))
+    problems = []
+    if driven < opt.min_driven_s:
+        problems.append(f"the field was on for {driven:.0f} s (at least {opt.min_driven_s:.0f} s needed)")
+    if on.any():
+        a = cmd.alpha_rad[on]
+        spread = float(np.hypot(np.cos(2 * a).std(), np.sin(2 * a).std()))  # axis directions, mod pi
+        if spread < opt.min_direction_spread_rad * 0.5:
+            problems.append(f"the direction alpha_d hardly changed (circular spread {spread:.2f}; turns in "
+                            f"several directions are needed for the heading response)")
+        if float(np.std(cmd.gamma_rad[on])) < opt.min_pitch_std_rad:
+            problems.append(f"the pitch gamma_v hardly changed (std {np.std(cmd.gamma_rad[on]):.3f} rad, at "
+                            f"least {opt.min_pitch_std_rad} rad needed for the speed curve)")
+    x, y = det.x_um[seen], det.y_um[seen]
+    travel = float(np.sum(np.hypot(np.diff(x), np.diff(y)))) if len(x) > 1 else 0.0
+    if travel < opt.min_travel_um:
+        problems.append(f"the swarm moved {travel:.0f} um in all (at least {opt.min_travel_um:.0f} um needed)")
+    if problems:
+        raise SwarmbusError("the recording has too little excitation to identify the plant: " + "; ".join(problems)
+                            + f". {RECORD_INSTEAD[0].upper()}{RECORD_INSTEAD[1:]}.")
+
+
+def _period(det: Detections) -> float:
+    dt = np.diff(det.t_s)
+    dt = dt[dt > 0]
+    return float(np.median(dt)) if len(dt) else 0.1
+
+
+def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_to: float, horizon_s: float,
+             stride_s: float) -> _Windows:
+    """Windows starting at detections within [t_from, t_to - horizon_s] on the regular detection grid."""
+    period = _period(det)
+    every = max(1, int(round(period / opt.substep_s)))
+    steps = max(1, int(round(horizon_s / period)))
+    # detections on a regular grid k * period from the first stamp (nearest, within a third of a period)
+    t_first = det.t_s[0]
+    k = np.rint((det.t_s - t_first) / period).astype(int)
+    ok = (np.abs(det.t_s - (t_first + k * period)) < period / 3) & ~det.lost.astype(bool)
+    n = int(k.max()) + 1 if len(k) else 0
+    gx, gy, gh = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    gx[k[ok]], gy[k[ok]], gh[k[ok]] = det.x_um[ok], det.y_um[ok], det.heading_rad[ok]
+    stride = max(1, int(round(stride_s / period)))
+    starts = [i for i in range(0, n - steps, stride)
+              if t_from <= t_first + i * period <= t_to - horizon_s and not math.isnan(gx[i])]
+    burn_steps = int(round(opt.burn_in_s / period))
+    burn = burn_steps * every
+    starts = [i for i in starts if i >= burn_steps]
+    if not starts:
+        return _Windows(*(np.zeros(0),) * 6, np.zeros((0, steps, 2)), np.zeros((0, steps), bool), every, steps,
+                        burn)
+    s = np.array(starts)
+    idx = s[:, None] + np.arange(1, steps + 1)[None, :]
+    obs = np.stack([gx[idx], gy[idx]], axis=-1)
+    mask = ~np.isnan(obs[..., 0])
+    t0 = t_first + s * period
+    # the motion sense of the detected axis: the one within pi/2 of the net displacement over the next
+    # detections, else of the command in effect
+    axis = gh[s]
+    look = min(steps, max(2, int(round(0.5 / period))))
+    dx = np.nan_to_num(gx[s + look] - gx[s])
+    dy = np.nan_to_num(gy[s + look] - gy[s])
+    moved = np.hypot(dx, dy) > 2.0
+    ci = np.clip(np.searchsorted(cmd.t_s, t0, side="right") - 1, 0, len(cmd.t_s) - 1)
+    ref = np.where(moved, np.arctan2(dy, dx), cmd.alpha_rad[ci])
+    axis = np.where(np.isnan(axis), ref, axis)
+    h0 = np.where(np.cos(ref - axis) >= 0, axis, axis + np.pi)
+    # at the burn-in's start: the detected axis then, in the sense of the command in effect
+    b = s - burn_steps
+    cb = np.clip(np.searchsorted(cmd.t_s, t_first + b * period, side="right") - 1, 0, len(cmd.t_s) - 1)
+    axis_b = np.where(np.isnan(gh[b]), h0, gh[b])
+    hb = np.where(np.cos(cmd.alpha_rad[cb] - axis_b) >= 0, axis_b, axis_b + np.pi)
+    return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps)
+
+
+def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) -> tuple[np.ndarray, ...]:
+    """(W, N) arrays of alpha, gamma and field-on at each substep of each window, commands delayed."""
+    n = win.burn + win.steps * win.every
+    t = win.t0[:, None] + substep_s * (np.arange(n)[None, :] - win.burn)
+    i = np.searchsorted(cmd.t_s + latency_s, t + 1e-9, side="right") - 1
+    valid = i >= 0
+    i = np.clip(i, 0, len(cmd.t_s) - 1)
+    on = valid & cmd.enabled.astype(bool)[i]
+    return cmd.alpha_rad[i], cmd.gamma_rad[i], on
+
+
+def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+             speed_scale: np.ndarray | None = None) -> np.ndarray:
+    """Predicted positions (W, H, 2) of every window for parameters ``theta`` (in the order of NAMES)."""
+    tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (float(v) for v in theta)
+    alpha, gamma, on = drives
+    h = opt.substep_s
+    kh, kv = 1.0 - math.exp(-h / tau_h), 1.0 - math.exp(-h / tau_v)
+    gm = opt.gamma_m_rad
+
+    def speed(g: np.ndarray) -> np.ndarray:
+        a = np.abs(g)
+        below = v_max * np.minimum(a / gm, 1.0) ** expo
+        return np.sign(g) * np.where(a <= gm, below, v_max * np.exp(-(a - gm) / 0.2))
+
+    x, y, hd = win.x0.copy(), win.y0.copy(), win.hb.copy()
+    scale = 1.0 if speed_scale is None else speed_scale
+    v = np.where(on[:, 0], speed(gamma[:, 0]) * scale, 0.0) if len(x) else x.copy()
+    out = np.empty((len(x), win.steps, 2))
+    cap = rate * h
+    for i in range(alpha.shape[1]):
+        if i == win.burn:
+            # the window starts: position and axis as detected, the model's own speed in the detected sense
+            v = np.where(np.cos(hd - win.h0) >= 0, v, -v)
+            x, y, hd = win.x0.copy(), win.y0.copy(), win.h0.copy()
+        a, e = alpha[:, i], on[:, i]
+        off = _wrap(a - hd)
+        if opt.head_tail_symmetric:
+            flip = e & (np.abs(off) > 0.5 * np.pi)
+            hd = np.where(flip, hd + np.pi, hd)
+            v = np.where(flip, -v, v)
+            off = np.where(flip, _wrap(off - np.pi), off)
+        hd = hd + np.where(e, np.clip(off * kh, -cap, cap), 0.0)
+        v = v + (np.where(e, speed(gamma[:, i]) * scale, 0.0) - v) * kv
+        mv = hd + bias
+        x = x + (v * np.cos(mv) + fx) * h
+        y = y + (v * np.sin(mv) + fy) * h
+        k = i + 1 - win.burn
+        if k > 0 and k % win.every == 0:
+            j = k // win.every - 1
+            out[:, j, 0], out[:, j, 1] = x, y
+    return out
+
+
+def _residuals(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    r = (simulate(theta, drives, win, opt) - win.obs) * win.mask[..., None]
+    return r.reshape(-1)
+
+
+def _initial(opt: FitOptions) -> np.ndarray:
+    return np.array([0.3, 2.0, 40.0, 1.0, 0.4, 0.0, 0.0, 0.0])
+
+
+def _solve(theta0: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+           max_nfev: int) -> tuple[np.ndarray, float, np.ndarray]:
+    res = least_squares(_residuals, np.clip(theta0, LOWER + 1e-9, UPPER - 1e-9), args=(drives, win, opt),
+                        bounds=(LOWER, UPPER), loss="soft_l1", f_scale=opt.f_scale_um, x_scale="jac",
+                        max_nfev=max_nfev, diff_step=1e-3)
+    return res.x, float(2.0 * res.cost), res.jac
+
+
+def _cost_at(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float) -> float:
+    r = _residuals(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
+    z = (r / opt.f_scale_um) ** 2
+    return float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)) * opt.f_scale_um ** 2)
+
+
+def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions,
+                     grid: np.ndarray) -> tuple[float, np.ndarray]:
+    costs = np.array([_cost_at(theta, cmd, win, opt, float(lat)) for lat in grid])
+    return float(grid[int(np.argmin(costs))]), costs
+
+
+def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows) -> np.ndarray:
+    """Cluster-robust standard errors, one cluster a window (its 2H residuals)."""
+    w, per = len(win.t0), 2 * win.steps
+    bread = np.linalg.pinv(jac.T @ jac)
+    g = (jac * resid[:, None]).reshape(w, per, -1).sum(axis=1)
+    meat = g.T @ g
+    cov = bread @ meat @ bread * (w / max(w - jac.shape[1], 1))
+    return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+
+def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, n_windows: int, steps: int) -> float:
+    """From the curvature of the latency profile near its minimum, inflated for the windows' correlation."""
+    i = int(np.argmin(costs))
+    lo, hi = max(i - 2, 0), min(i + 3, len(grid))
+    step = float(grid[1] - grid[0]) if len(grid) > 1 else 0.02
+    floor = step / math.sqrt(12.0)
+    if hi - lo < 3:
+        return floor
+    c2 = np.polyfit(grid[lo:hi], costs[lo:hi], 2)[0]
+    s2 = costs[i] / max(n_resid, 1)
+    if c2 <= 0:
+        return max(floor, step)
+    return max(floor, math.sqrt(2.0 * s2 / (2.0 * c2)) * math.sqrt(2.0 * steps))
+
+
+def _noise(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
+           t_to: float) -> tuple[float, float, float, float]:
+    """(diffusion um/sqrt(s), detection jitter um, and their standard errors) from one-step prediction errors
+    of consecutive detections."""
+    win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
+    if len(win.t0) < 10:
+        return 0.0, 0.0, math.inf, math.inf
+    pred = simulate(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
+    d = (win.obs[:, 0] - pred[:, 0])  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
+    ok = win.mask[:, 0]
+    gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
+    # robust to wall contacts and glitches: drop errors beyond 5 robust standard deviations only (a trimmed
+    # quantile would bias the variances of a Gaussian low)
+    if not ok.any():
+        return 0.0, 0.0, math.inf, math.inf
+    med = np.median(d[ok], axis=0)
+    scale = 1.4826 * np.median(np.abs(d[ok] - med), axis=0) + 1e-9
+    ok = ok & np.all(np.abs(d - med) <= 5.0 * scale, axis=1)
+    c1 = ok[:-1] & ok[1:] & gap
+    if c1.sum() < 10:
+        return 0.0, 0.0, math.inf, math.inf
+    z = d - d[ok].mean(axis=0)
+    # white jitter n gives one-step errors n_{k+1} - n_k: variance 2 jitter^2 and lag-1 covariance -jitter^2;
+    # the diffusion adds its variance q^2 * period to the lag 0 only
+    c0 = float(np.mean(z[:-1][c1] ** 2))
+    lag1 = float(np.mean(z[:-1][c1] * z[1:][c1]))
+    jitter2 = max(0.0, -lag1)
+    diff2 = max(0.0, c0 - 2.0 * jitter2) / _period(det)
+    # sample (co)variances of n Gaussian errors have std about c0 * sqrt(k / n); the split's errors follow
+    n = int(c1.sum()) * 2
+    se_j2, se_d2 = c0 * math.sqrt(1.0 / n), c0 * math.sqrt(6.0 / n) / _period(det)
+    q, j = math.sqrt(diff2), math.sqrt(jitter2)
+    return q, j, se_d2 / (2.0 * max(q, math.sqrt(se_d2))), se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
+
+
+def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float
+              ) -> tuple[float, float]:
+    """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
+    standard error (the recording holds about T / (2 mobility_tau_s) independent values of the factor)."""
+    drives = _drives(cmd, win, latency, opt.substep_s)
+    base = simulate(theta, drives, win, opt)
+    zero = theta.copy()
+    zero[2] = 1e-9
+    still = simulate(zero, drives, win, opt)  # drift only
+    pred = base - still
+    obs = win.obs - still
+    m = win.mask[..., None]
+    num = np.sum(pred * obs * m, axis=(1, 2))
+    den = np.sum(pred * pred * m, axis=(1, 2))
+    use = den > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
+    if use.sum() < 10:
+        return 0.0, math.inf
+    f = num[use] / den[use]
+    # each factor's estimation variance: the residual variance about f * pred over <pred, pred>
+    resid = np.sum(((obs - pred * (num / np.where(den > 0, den, 1.0))[:, None, None]) * m) ** 2, axis=(1, 2))
+    dof = np.maximum(m.sum(axis=(1, 2)) * 2 - 1, 1)
+    noise_var = float(np.mean((resid / dof / np.where(den > 0, den, 1.0))[use]))
+    q75, q25 = np.percentile(f, [75, 25])
+    spread = min(float(np.var(f)), ((q75 - q25) / 1.349) ** 2) - noise_var
+    std = math.sqrt(max(0.0, spread))
+    span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
+    n_eff = max(span / (2.0 * opt.mobility_tau_s), 1.0)
+    return std, max(std, math.sqrt(noise_var)) / math.sqrt(2.0 * n_eff)
+
+
+def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float,
+                t_from: float, t_to: float) -> dict[str, float]:
+    out: dict[str, float] = {}
+    period = _period(det)
+    for label, horizon in (("one_step", period), ("horizon", opt.horizon_s)):
+        win = _windows(cmd, det, opt, t_from, t_to, horizon, max(opt.stride_s, period))
+        if not len(win.t0):
+            out[f"{label}_rms_um"] = math.nan
+            out[f"{label}_baseline_rms_um"] = math.nan
+            continue
+        pred = simulate(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
+        m = win.mask[:, -1]
+        err = np.hypot(*(pred[:, -1] - win.obs[:, -1]).T)[m]
+        out[f"{label}_rms_um"] = float(np.sqrt(np.mean(err ** 2)))
+        # constant-velocity baseline: the last detected displacement per period, continued
+        prev = _windows(cmd, det, opt, t_from - period, t_to, horizon + period, max(opt.stride_s, period))
+        n = min(len(prev.t0), len(win.t0))
+        if n:
+            v = (prev.obs[:n, 0] - np.stack([prev.x0[:n], prev.y0[:n]], axis=1)) / period
+            cv = np.stack([prev.obs[:n, 0, 0], prev.obs[:n, 0, 1]], axis=1) + v * horizon
+            mm = prev.mask[:n, -1] & prev.mask[:n, 0]
+            e = np.hypot(*(cv - prev.obs[:n, -1]).T)[mm]
+            out[f"{label}_baseline_rms_um"] = float(np.sqrt(np.mean(e ** 2))) if len(e) else math.nan
+    out["horizon_s"] = opt.horizon_s
+    return out
+
+
+def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitResult:
+    """Identify the plant; raises :class:`SwarmbusError` when the recording cannot (see :func:`check_inputs`)."""
+    order = np.argsort(cmd.t_s, kind="stable")
+    cmd = Commands(*(np.asarray(a)[order] for a in (cmd.t_s, cmd.alpha_rad, cmd.gamma_rad, cmd.enabled)))
+    order = np.argsort(det.t_s, kind="stable")
+    det = Detections(*(np.asarray(a)[order] for a in (det.t_s, det.x_um, det.y_um, det.heading_rad, det.lost)))
+    check_inputs(cmd, det, opt)
+    t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
+    t_split = t_start + (1.0 - opt.holdout) * (t_end - t_start)
+    win = _windows(cmd, det, opt, t_start, t_split, opt.horizon_s, opt.stride_s)
+    if len(win.t0) < 20:
+        raise SwarmbusError(f"the recording has only {len(win.t0)} stretches of {opt.horizon_s:g} s with the swarm "
+                            f"detected throughout; at least 20 are needed; {RECORD_INSTEAD}.")
+    # short windows first: robust to a poor start, they fix the latency coarsely
+    coarse = np.arange(0.0, opt.latency_max_s + 1e-9, 2 * opt.substep_s)
+    theta = _initial(opt)
+    latency = 0.15
+    theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 40)
+    latency, _ = _profile_latency(theta, cmd, win, opt, coarse)
+    theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 60)
+    fine = np.arange(max(0.0, latency - 4 * opt.substep_s), min(opt.latency_max_s, latency + 4 * opt.substep_s)
+                     + 1e-9, opt.substep_s)
+    latency, costs = _profile_latency(theta, cmd, win, opt, fine)
+    drives = _drives(cmd, win, latency, opt.substep_s)
+    theta, _, jac = _solve(theta, drives, win, opt, 100)
+    resid = _residuals(theta, drives, win, opt)
+    # the robust loss's weights, as least_squares applied them, for the sandwich
+    z = (resid / opt.f_scale_um) ** 2
+    wts = (1.0 + z) ** -0.25
+    se = _sandwich(jac, resid * wts, win)
+    diff, jitter, se_diff, se_jitter = _noise(theta, cmd, det, opt, latency, t_start, t_split)
+    mob, se_mob = _mobility(theta, cmd, win, opt, latency)
+    values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
+    stderr = dict(zip(NAMES, (float(v) for v in se), strict=True))
+    notes = []
+    if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
+        notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
+                     f"explains the turns, so the twin's turn rate is unlimited (0)")
+    values["command_latency_s"] = latency
+    stderr["command_latency_s"] = _latency_stderr(fine, costs, len(resid), len(win.t0), win.steps)
+    values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
+    stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
+    values["mobility_std"] = mob
+    stderr["mobility_std"] = se_mob
+    prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
+    return FitResult(values, stderr, prediction, len(win.t0), notes)
+
+
+def simulator_params(result: FitResult, gamma_m_rad: float) -> dict[str, object]:
+    """The simulator parameters (``[nodes.<sim>.params]``) the fit sets."""
+    v = result.values
+    turn = v["max_turn_rate_rad_s"]
+    return {
+        "command_latency_s": round(v["command_latency_s"], 4),
+        "tau_heading_s": round(v["tau_heading_s"], 4),
+        "max_turn_rate_rad_s": 0.0 if turn >= UNLIMITED_TURN_RATE else round(turn, 4),
+        "v_max_um_s": round(v["v_max_um_s"], 3),
+        "gamma_m_rad": gamma_m_rad,
+        "speed_exponent": round(v["speed_exponent"], 4),
+        "tau_speed_s": round(v["tau_speed_s"], 4),
+        "motion_bias_rad": round(v["motion_bias_rad"], 5),
+        "drift_um_s": [round(v["drift_x_um_s"], 4), round(v["drift_y_um_s"], 4)],
+        "noise_um_sqrt_s": round(v["noise_um_sqrt_s"], 4),
+        "mobility_std": round(min(v["mobility_std"], 1.0), 4),
+    }

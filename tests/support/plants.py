@@ -1,0 +1,139 @@
+"""Random plants and their identification recordings, for the fit's tests and benchmark (not in the wheel).
+
+A plant is drawn uniformly within RANGES (documented in docs/twin.md); its recording is the excitation of
+profiles/rig/identify.toml (the ``excite`` law) driving the simulator's physics in-process at the camera
+rate, with white detection jitter and the command latency, exactly as the simulator node schedules commands.
+Only what a coil rig records is returned for the fit (commands and detections); the truth comes apart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from swarmbus_plugins.excitation.law import Excitation, box_clearance, planned, safe_direction, schedule
+from swarmbus_plugins.simulator.identify import Commands, Detections
+from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel
+
+from swarmbus.config.world import World
+
+#: The range of every parameter drawn for a random plant (uniform).
+RANGES: dict[str, tuple[float, float]] = {
+    "command_latency_s": (0.05, 0.35),
+    "tau_heading_s": (0.15, 0.8),
+    "max_turn_rate_rad_s": (0.3, 1.5),
+    "v_max_um_s": (20.0, 60.0),
+    "speed_exponent": (0.7, 1.5),
+    "tau_speed_s": (0.2, 0.8),
+    "motion_bias_rad": (-0.15, 0.15),
+    "drift_x_um_s": (-4.0, 4.0),
+    "drift_y_um_s": (-4.0, 4.0),
+    "noise_um_sqrt_s": (0.5, 4.0),
+    "detection_jitter_um": (0.5, 5.0),
+    "mobility_std": (0.0, 0.2),
+}
+
+ARENA = World("identify-open", (4000.0, 4000.0))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant: the simulator's model, its command latency and the detector's jitter."""
+
+    model: SwarmModel
+    latency_s: float
+    jitter_um: float
+
+    def truth(self) -> dict[str, float]:
+        m = self.model
+        return {"command_latency_s": self.latency_s, "tau_heading_s": m.tau_heading_s,
+                "max_turn_rate_rad_s": m.max_turn_rate_rad_s, "v_max_um_s": m.v_max_um_s,
+                "speed_exponent": m.speed_exponent, "tau_speed_s": m.tau_speed_s,
+                "motion_bias_rad": m.motion_bias_rad, "drift_x_um_s": m.drift_um_s[0],
+                "drift_y_um_s": m.drift_um_s[1], "noise_um_sqrt_s": m.noise_um_sqrt_s,
+                "detection_jitter_um": self.jitter_um, "mobility_std": m.mobility_std}
+
+
+def draw_plant(seed: int) -> Plant:
+    """A plant drawn uniformly within RANGES."""
+    rng = np.random.default_rng(seed)
+    v = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in RANGES.items()}
+    model = SwarmModel(tau_heading_s=v["tau_heading_s"], max_turn_rate_rad_s=v["max_turn_rate_rad_s"],
+                       v_max_um_s=v["v_max_um_s"], speed_exponent=v["speed_exponent"], tau_speed_s=v["tau_speed_s"],
+                       motion_bias_rad=v["motion_bias_rad"], drift_um_s=(v["drift_x_um_s"], v["drift_y_um_s"]),
+                       noise_um_sqrt_s=v["noise_um_sqrt_s"], heading_noise_rad_sqrt_s=0.05,
+                       mobility_std=v["mobility_std"], mobility_tau_s=20.0)
+    return Plant(model, v["command_latency_s"], v["detection_jitter_um"])
+
+
+@dataclass
+class Record:
+    """What a rig records (commands, detections) and the truth beside it."""
+
+    commands: Commands
+    detections: Detections
+    truth_xy_um: np.ndarray
+    #: The plant's mobility factor at every detection (1 without mobility variation).
+    mobility: np.ndarray
+
+
+def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0,
+           exc: Excitation | None = None) -> Record:
+    """The plant driven by the excitation law for ``duration_s``, detected at ``fps`` with its jitter."""
+    exc = exc or Excitation()
+    w, h = ARENA.width_um, ARENA.height_um
+    sim = Simulation(ARENA, replace(plant.model, contact_radius_um=100.0),
+                     Setup(start_um=(w / 2, h / 2), n_targets=0, physics_um_per_px=20.0), seed=seed)
+    rng = np.random.default_rng([seed, 77])
+    plan = schedule(exc, seed, int(duration_s / exc.segment_s) + 2)
+    clear = box_clearance(w, h)
+    step_ns = int(round(1e9 / fps))
+    latency_ns = int(round(plant.latency_s * 1e9))
+    ct, ca, cg, det_t, dx, dy, dh, tx, mob = [], [], [], [], [], [], [], [], []
+    for i in range(int(duration_s * fps) + 1):
+        now = i * step_ns
+        sim.advance(now)
+        s = sim.swarm
+        x = s.x_um + plant.jitter_um * rng.standard_normal()
+        y = s.y_um + plant.jitter_um * rng.standard_normal()
+        axis = math.remainder(s.heading_rad + 0.03 * rng.standard_normal(), math.pi)
+        det_t.append(now / 1e9)
+        dx.append(x)
+        dy.append(y)
+        dh.append(axis)
+        tx.append((s.x_um, s.y_um))
+        mob.append(sim.model.mobility(s.mobility_z))
+        alpha, gamma = planned(exc, plan, now / 1e9)
+        alpha = safe_direction(alpha, x, y, exc, clear)
+        ct.append(now / 1e9)
+        ca.append(alpha)
+        cg.append(gamma)
+        sim.schedule(now + latency_ns, Drive(alpha, gamma, True))
+    n = len(ct)
+    cmd = Commands(np.array(ct), np.array(ca), np.array(cg), np.ones(n, bool))
+    det = Detections(np.array(det_t), np.array(dx), np.array(dy), np.array(dh), np.zeros(len(det_t), bool))
+    return Record(cmd, det, np.array(tx), np.array(mob))
+
+
+def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command", "swarm")) -> None:
+    """The record as a coil rig's MCAP recording: ``command`` and ``swarm`` messages only (no truth)."""
+    import msgspec
+
+    from swarmbus.contract.messages import Command, Swarm
+    from swarmbus.record.mcap_file import McapRecorder
+
+    rec = McapRecorder(path)
+    c, d = record.commands, record.detections
+    for i in range(len(d.t_s)):
+        ns = int(round(d.t_s[i] * 1e9))
+        if "swarm" in topics:
+            msg = Swarm(stamp_ns=ns, x_um=float(d.x_um[i]), y_um=float(d.y_um[i]), heading_rad=float(d.heading_rad[i]),
+                        length_um=200.0, confidence=1.0, lost=bool(d.lost[i]))
+            rec.write("swarm", msgspec.json.encode(msg), ns, ns)
+        if "command" in topics and i < len(c.t_s):
+            cns = int(round(c.t_s[i] * 1e9))
+            cmd = Command(stamp_ns=cns, alpha_d_rad=float(c.alpha_rad[i]), gamma_v_rad=float(c.gamma_rad[i]),
+                          enabled=bool(c.enabled[i]))
+            rec.write("command", msgspec.json.encode(cmd), cns + 1, cns)
+    rec.finish()
