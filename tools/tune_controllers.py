@@ -108,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-weight", type=float, default=0.25, help="cost = mean error + this * max error")
     ap.add_argument("--search-seed", type=int, default=0, help="seed of the Sobol scrambling")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
-    ap.add_argument("--write", action="store_true", help="write circle-<controller>.toml next to the base")
+    ap.add_argument("--write", action="store_true", help="write gains/<prefix><controller>.toml next to the base")
+    ap.add_argument("--gains-prefix", default="", help="prefix of the gains files written (e.g. paper- for the "
+                    "paper rig's gains/paper-sm.toml, so the existing studies' gains stay)")
     ap.add_argument("--report", type=Path, help="write a JSON report of the tuning and the scores here")
     args = ap.parse_args(argv)
     study = study_from_profile(args.base.resolve(), args.duration, args.max_weight)
@@ -129,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         report[plugin] = {"gains": res.gains, "tuning_cost": res.score.cost, "evaluations": len(res.history),
                           "eval": s, "history": res.history}
         if args.write:
-            out = args.base.parent / "gains" / f"{plugin}.toml"
+            out = args.base.parent / "gains" / f"{args.gains_prefix}{plugin}.toml"
             out.write_text(profile_text(plugin, args.base.name, res.gains, res, scored, command, eval_seeds))
             print(f"      wrote {out}")
     if "sm" in report and "pid" in report:

@@ -11,7 +11,8 @@ is run from the detected position and axis through the delayed commands, and the
 compared with the detected ones. ``scipy.optimize.least_squares`` (trust-region reflective, bounds, a
 soft-L1 loss so wall contacts and detector glitches do not drag the fit) minimises those residuals; the
 latency, which moves the commands in whole substeps and so is not differentiable, is profiled over a grid
-around the best value. Why scipy: a maintained, bounded, robust nonlinear least-squares solver with the
+around the best value (coarsely with the other parameters held, then finely with them refitted at each
+point, as the latency trades against the lags). Why scipy: a maintained, bounded, robust nonlinear least-squares solver with the
 Jacobian that the uncertainties need; a Kalman smoother would need the same model written as a state space
 with a hand-derived Jacobian of the turn-rate cap and the head-tail flip, for no gain in what is identified.
 
@@ -437,7 +438,15 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 60)
     fine = np.arange(max(0.0, latency - 4 * opt.substep_s), min(opt.latency_max_s, latency + 4 * opt.substep_s)
                      + 1e-9, opt.substep_s)
-    latency, costs = _profile_latency(theta, cmd, win, opt, fine)
+    # the latency trades against the lags: profile it jointly, the other parameters refitted at each point
+    thetas, costs_list = [], []
+    for lat in fine:
+        th, cost, _ = _solve(theta, _drives(cmd, win, float(lat), opt.substep_s), win, opt, 12)
+        thetas.append(th)
+        costs_list.append(cost)
+    costs = np.array(costs_list)
+    best = int(np.argmin(costs))
+    latency, theta = float(fine[best]), thetas[best]
     drives = _drives(cmd, win, latency, opt.substep_s)
     theta, _, jac = _solve(theta, drives, win, opt, 100)
     resid = _residuals(theta, drives, win, opt)

@@ -137,3 +137,41 @@ def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command
                           enabled=bool(c.enabled[i]))
             rec.write("command", msgspec.json.encode(cmd), cns + 1, cns)
     rec.finish()
+
+
+def twin_plant(values: dict[str, float], params: dict[str, object], base: Plant) -> Plant:
+    """The plant a fit describes: the simulator params it sets (on the base model) and its jitter."""
+    m = base.model
+    drift = params["drift_um_s"]
+    model = replace(m, tau_heading_s=float(params["tau_heading_s"]),
+                    max_turn_rate_rad_s=float(params["max_turn_rate_rad_s"]), v_max_um_s=float(params["v_max_um_s"]),
+                    speed_exponent=float(params["speed_exponent"]), tau_speed_s=float(params["tau_speed_s"]),
+                    motion_bias_rad=float(params["motion_bias_rad"]), drift_um_s=(float(drift[0]), float(drift[1])),
+                    noise_um_sqrt_s=float(params["noise_um_sqrt_s"]), mobility_std=float(params["mobility_std"]))
+    return Plant(model, float(params["command_latency_s"]), float(values["detection_jitter_um"]))
+
+
+def follow_errors(plant: Plant, seeds: range, duration_s: float = 80.0) -> np.ndarray:
+    """Distance errors (um, all seeds pooled) of the SM controller (gains/sm.toml) following the Fig. 7 circle
+    on ``plant``, through the in-process loop (the very code of the nodes)."""
+    import tomllib
+    from pathlib import Path
+
+    from swarmbus_plugins.controllers import loop
+    from swarmbus_plugins.controllers.nodes import law_of
+    from swarmbus_plugins.paths.fixed import FixedPath, build_points
+
+    from swarmbus.contract.params import build_params
+
+    root = Path(__file__).resolve().parents[2] / "profiles" / "ab"
+    gains = tomllib.loads((root / "gains" / "sm.toml").read_text())["nodes"]["controller"]["params"]
+    base = tomllib.loads((root / "circle-base.toml").read_text())["nodes"]
+    shared = {k: v for k, v in base["controller"]["params"].items() if k != "stop_at_end"}
+    law, shaping, tau = law_of("sm", {**shared, **gains})
+    world = World("open", (3000.0, 3000.0))
+    pts = build_points(build_params(FixedPath, base["path"]["params"], where="circle"), world)
+    rig = loop.Rig(step_s=0.1, fps=10.0, detect_noise_um=plant.jitter_um, latency_s=plant.latency_s,
+                   model=replace(plant.model, contact_radius_um=100.0))
+    errs = [loop.run(law, shaping, pts, seed=s, duration_s=duration_s, rig=rig, world=world, derivative_tau_s=tau,
+                     start_um=(1500.0, 1000.0), start_heading_rad=0.0).error_um for s in seeds]
+    return np.concatenate(errs)
