@@ -31,6 +31,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     params = base_nodes[sim].get("params", {})
     opt = FitOptions(gamma_m_rad=float(params.get("gamma_m_rad", 1.0)),
                      head_tail_symmetric=bool(params.get("head_tail_symmetric", True)),
+                     flip_margin_rad=float(params.get("flip_margin_rad", 0.3)),
                      mobility_tau_s=float(params.get("mobility_tau_s", 20.0)),
                      holdout=float(options.get("holdout", 0.25)), horizon_s=float(options.get("horizon_s", 2.0)))
     result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),

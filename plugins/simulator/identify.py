@@ -73,6 +73,7 @@ class FitOptions:
     #: Known structure from the base profile: the stability limit of the pitch and the head-tail symmetry.
     gamma_m_rad: float = 1.0
     head_tail_symmetric: bool = True
+    flip_margin_rad: float = 0.3
     #: Correlation time of the mobility factor (the base's mobility_tau_s): how many independent values of it
     #: a recording holds, for the mobility std's error.
     mobility_tau_s: float = 20.0
@@ -254,7 +255,7 @@ def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, o
         a, e = alpha[:, i], on[:, i]
         off = _wrap(a - hd)
         if opt.head_tail_symmetric:
-            flip = e & (np.abs(off) > 0.5 * np.pi)
+            flip = e & (np.abs(off) > 0.5 * np.pi + opt.flip_margin_rad)
             hd = np.where(flip, hd + np.pi, hd)
             v = np.where(flip, -v, v)
             off = np.where(flip, _wrap(off - np.pi), off)

@@ -55,6 +55,8 @@ class SimulatorParams:
     slip_tau_s: float = param(1.0, "correlation time of the lateral slip (s)", ge=1e-3)
     head_tail_symmetric: bool = param(True, "the ribbon's axis is mod pi: a command more than pi/2 off its motion "
                                       "reverses the rolling sense instead of a half turn")
+    flip_margin_rad: float = param(0.3, "the rolling sense reverses only for a command more than pi/2 + this off "
+                                   "the motion (rad)", ge=0.0, le=math.pi / 2)
     speed_exponent: float = param(1.0, "speed curve v = v_max * (|gamma| / gamma_m) ** this below gamma_m",
                                   ge=0.1, le=5.0)
     field_hz: float = param(10.0, "rotation frequency of the field (Hz), for the step-out", ge=0.0)
@@ -127,7 +129,8 @@ class Simulator(Plugin):
     mobility factor on v_max (``mobility_std``, ``mobility_tau_s``) and a bounded lateral slip velocity
     (``slip_max_um_s``, ``slip_tau_s``), drawn from a stream of their own. Ribbon physics (each field's
     physical reason is in :class:`~.physics.SwarmModel`): the axis is head-tail symmetric
-    (``head_tail_symmetric``, on), the ribbon bends along its turn (``bend_follow``, on) and breaks up past
+    (``head_tail_symmetric``, on; it reverses beyond pi/2 + ``flip_margin_rad``), the ribbon bends along
+    its turn (``bend_follow``, on) and breaks up past
     gamma_m (``break_up``, on) in the frames, the bend low-passed with ``bend_tau_s``; off by default: a speed
     curve exponent ``speed_exponent``, a step-out (``field_hz``, ``step_out_hz``), a ``motion_bias_rad``, a
     spatial mobility map (``mobility_patch_std``, ``mobility_patch_um``), a gradient pull
@@ -264,7 +267,8 @@ def swarm_model(p: SimulatorParams) -> SwarmModel:
         contact_radius_um=p.contact_radius_um or p.swarm_length_um / 2.0,
         max_turn_rate_rad_s=p.max_turn_rate_rad_s, turn_deadband_rad=p.turn_deadband_rad,
         mobility_std=p.mobility_std, mobility_tau_s=p.mobility_tau_s, slip_max_um_s=p.slip_max_um_s,
-        slip_tau_s=p.slip_tau_s, head_tail_symmetric=p.head_tail_symmetric, speed_exponent=p.speed_exponent,
+        slip_tau_s=p.slip_tau_s, head_tail_symmetric=p.head_tail_symmetric,
+        flip_margin_rad=p.flip_margin_rad, speed_exponent=p.speed_exponent,
         field_hz=p.field_hz, step_out_hz=p.step_out_hz, motion_bias_rad=p.motion_bias_rad,
         mobility_patch_std=p.mobility_patch_std, mobility_patch_um=p.mobility_patch_um,
         gradient_pull_um_s=p.gradient_pull_um_s, gradient_toward_um=tuple(p.gradient_toward_um),

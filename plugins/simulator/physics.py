@@ -66,6 +66,11 @@ class SwarmModel:
     #: instead of turning the ribbon through a half turn: it turns by at most pi/2. Always true of a ribbon,
     #: hence on by default; off gives a body with a head that has to turn round (the rig before this field).
     head_tail_symmetric: bool = True
+    #: The rolling sense reverses only for a command more than pi/2 + this off the motion: reversing means
+    #: stopping and rolling back, which the ribbon does only when the new direction lies clearly behind it;
+    #: between pi/2 and pi/2 + this it turns. Without the margin, noisy commands near a right angle make the
+    #: sense chatter every substep and the swarm stall.
+    flip_margin_rad: float = 0.3
     #: Speed curve: v = v_max * (|gamma| / gamma_m) ** speed_exponent below gamma_m (1 = linear). A rolling
     #: ribbon's speed follows the rolling component of the field, which grows with the pitch but not
     #: necessarily linearly (slip on the substrate at small pitch makes it convex, exponent > 1).
@@ -313,8 +318,8 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     The model's optional effects enter here: the turn is cut by the stiction band and limited to the largest
     turn rate, the speed scaled by the mobility factor (and ``space_factor``, the mobility map's value here),
     the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift.
-    A head-tail symmetric ribbon commanded more than pi/2 off its direction of motion reverses its rolling
-    sense (heading + pi, speed negated, so its velocity is continuous) and turns the rest; the bend follows
+    A head-tail symmetric ribbon commanded more than pi/2 (+ the flip margin) off its direction of motion
+    reverses its rolling sense (heading + pi, speed negated, so its velocity is continuous) and turns the rest; the bend follows
     the commanded turn rate over the speed.
     A move that would bring the centre within the contact radius of a wall slides along the wall (its
     component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
@@ -325,7 +330,7 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
         v_cmd *= model.mobility(swarm.mobility_z) * space_factor
         swarm.gamma_v_rad = drive.gamma_v_rad
         off = _wrap(drive.alpha_d_rad - swarm.heading_rad)
-        if model.head_tail_symmetric and abs(off) > 0.5 * math.pi:
+        if model.head_tail_symmetric and abs(off) > 0.5 * math.pi + model.flip_margin_rad:
             swarm.heading_rad = _wrap(swarm.heading_rad + math.pi)
             swarm.speed_um_s = -swarm.speed_um_s
             off = _wrap(off - math.pi)
