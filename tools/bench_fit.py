@@ -89,9 +89,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fresh (seeds 3000..{3000 + args.fresh - 1}):")
         fresh = [one(f"plant-{s}", draw_plant(s), s, args.minutes, folder) for s in range(3000, 3000 + args.fresh)]
     for label, rows in (("hand-made", hand), ("fresh", fresh)):
-        walls = np.array([w for w, _ in rows])
+        walls, cpus = np.array([w for w, _ in rows]), np.array([c for _, c in rows])
         print(f"{label}: fit time of a {args.minutes:g}-minute recording: median {np.median(walls):.1f} s, max "
-              f"{walls.max():.1f} s wall (target < 60 s)")
+              f"{walls.max():.1f} s wall; median {np.median(cpus):.1f} s, max {cpus.max():.1f} s CPU (target < 60 s; "
+              f"the wall time counts only on an otherwise idle machine)")
     return 0
 
 
