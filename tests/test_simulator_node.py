@@ -27,7 +27,7 @@ def _run(plugin, node, t0: int, t1: int, command=None) -> None:
 
 def test_is_registered_as_the_actuator_with_documented_params():
     info = registry().plugin("simulator")
-    assert info.kind == "actuator" and info.cls.inputs == ("command",) and info.cls.outputs == ("frame", "truth")
+    assert info.kind == "actuator" and info.cls.inputs == ("command", "mode") and info.cls.outputs == ("frame", "truth")
     assert info.cls.default_rate_hz == 10.0
     doc = info.cls.__doc__
     for p in info.params():

@@ -237,7 +237,7 @@ def step_motions(rec: Any, probe: str, n: int) -> list[tuple[float, float, int]]
 
 @calibrate_app.command("axes")
 def axes(profile: Path = typer.Argument(..., help="The rig's profile (camera, detector and actuator run as in it)."),
-         step_s: float = typer.Option(3.0, "--step-s", min=0.5, help="Seconds each field direction is held."),
+         step_s: float = typer.Option(5.0, "--step-s", min=0.5, help="Seconds each field direction is held."),
          settle_s: float = typer.Option(1.0, "--settle-s", min=0.0, help="Field off before each direction (s)."),
          gamma_deg: float = typer.Option(30.0, "--gamma-deg", min=0.0, max=90.0,
                                          help="Pitch of the field while it drives (deg)."),
