@@ -27,3 +27,11 @@ def world_files() -> dict[str, Path]:
 def register_worlds(register: Callable[[str, Callable[[], World]], None]) -> None:
     for name, path in world_files().items():
         register(name, functools.partial(builtin_world, str(path)))
+
+
+@hookimpl
+def register_world_generators(register: Callable[[str, Callable[[int, tuple[float, float]], World]], None]) -> None:
+    from .generate import GENERATORS
+
+    for kind, fn in GENERATORS.items():
+        register(kind, fn)

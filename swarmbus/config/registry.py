@@ -83,9 +83,12 @@ class Registry:
         self.plugins: dict[str, PluginInfo] = {}
         self.worlds: dict[str, Callable[[], Any]] = {}
         self.topics: dict[str, type] = {}
+        #: Seeded world generators by kind: ``generate(seed, (W, H))`` -> World.
+        self.world_generators: dict[str, Callable[[int, tuple[float, float]], Any]] = {}
         dists = {id(mod): (d.project_name, d.version) for mod, d in pm.list_plugin_distinfo()}
         for hook, adder_for in (("register_plugins", self._plugin_adder), ("register_worlds", self._world_adder),
-                                ("register_topics", self._topic_adder)):
+                                ("register_topics", self._topic_adder),
+                                ("register_world_generators", self._generator_adder)):
             for impl in getattr(pm.hook, hook).get_hookimpls():
                 dist_name, dist_version = dists.get(id(impl.plugin), (impl.plugin_name, "0"))
                 impl.function(register=adder_for(dist_name, dist_version, impl.plugin_name))
@@ -106,6 +109,10 @@ class Registry:
 
     def _world_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, Callable[[], Any]], None]:
         return self.worlds.__setitem__
+
+    def _generator_adder(self, dist_name: str, dist_version: str,
+                         entry_point: str) -> Callable[[str, Callable[[int, tuple[float, float]], Any]], None]:
+        return self.world_generators.__setitem__
 
     def _topic_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, type], None]:
         return self.topics.__setitem__

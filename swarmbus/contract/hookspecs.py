@@ -38,6 +38,17 @@ def register_worlds(register: Callable[[str, Callable[[], Any]], None]) -> None:
 
 
 @hookspec
+def register_world_generators(register: Callable[[str, Callable[[int, tuple[float, float]], Any]], None]) -> None:
+    """Register seeded world generators that ``swarmbus world generate --kind KIND`` and the benchmark corpus use.
+
+    Called once when the plugin manager loads. ``register(kind, generate)`` takes a function
+    ``generate(seed, size_um)`` that returns a :class:`swarmbus.config.world.World` of ``size_um = (W, H)``
+    micrometres; the same seed and size must give the same world, and every generated world must be
+    connected for a swarm of 200 um with c_h = 1.75 (a 350 um wide disc passes everywhere).
+    """
+
+
+@hookspec
 def register_topics(register: Callable[[str, type[Any]], None]) -> None:
     """Register message types for topics beyond the builtin ones.
 
