@@ -102,14 +102,27 @@ class Profile:
 
 
 def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` merged into ``base``: tables merge key by key, everything else is replaced."""
+    """``over`` merged into ``base``: tables merge key by key, everything else is replaced.
+
+    One exception: a node whose ``plugin`` ``over`` changes starts from no ``params`` (the base's params
+    belong to the old plugin), so a child profile swaps a node's plugin with ``plugin = "..."`` alone."""
     out = dict(base)
+    if isinstance(out.get("nodes"), dict) and isinstance(over.get("nodes"), dict):
+        out["nodes"] = {name: _for_plugin(node, over["nodes"].get(name)) for name, node in out["nodes"].items()}
     for key, value in over.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
             out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
     return out
+
+
+def _for_plugin(node: Any, over: Any) -> Any:
+    """A base node table without its ``params`` when ``over`` names another plugin."""
+    if isinstance(node, dict) and isinstance(over, dict) and "plugin" in over and \
+            over["plugin"] != node.get("plugin"):
+        return {k: v for k, v in node.items() if k != "params"}
+    return node
 
 
 def _read_toml(path: Path, named_by: str | None) -> dict[str, Any]:
