@@ -91,7 +91,7 @@ def test_rrt_star_has_no_buffer_by_default() -> None:
 
 
 def test_replans_warm_from_the_previous_path_and_periodically_fresh() -> None:
-    plugin, node = make_plugin(ORRTStar, {"K": 100, "cold_every": 2}, world=WORLD, seed=5)
+    plugin, node = make_plugin(ORRTStar, {"K": 100, "cold_every": 2, "reuse_previous": True}, world=WORLD, seed=5)
     ws = Workspace.from_world(WORLD)
     counts = []
     for k in range(5):
@@ -114,7 +114,7 @@ def test_replans_warm_from_the_previous_path_and_periodically_fresh() -> None:
 
 
 def test_warm_start_falls_back_to_a_cold_plan_when_the_route_changes() -> None:
-    plugin, node = make_plugin(ORRTStar, {"K": 100}, world=WORLD, seed=5)
+    plugin, node = make_plugin(ORRTStar, {"K": 100, "reuse_previous": True}, world=WORLD, seed=5)
     feed(plugin, Swarm(stamp_ns=0, x_um=250.0, y_um=250.0, length_um=120.0),
          [Target(id=1, x_um=1800.0, y_um=200.0, radius_um=100.0)])
     plugin.on_tick(0)

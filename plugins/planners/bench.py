@@ -226,7 +226,7 @@ def bench_moving(worlds: Sequence[str] = ("maze-default", "maze-easy", "maze-har
     from swarmbus.contract.messages import Swarm, Target, Targets
     from swarmbus.contract.testing import make_plugin
 
-    params = {"c_h": 1.75} | dict(params or {})
+    params = {"c_h": 1.75, "reuse_previous": True} | dict(params or {})
     sigma = params["c_h"] * swarm_length_um / 2
     out: list[Replan] = []
     jobs = []

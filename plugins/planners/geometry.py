@@ -137,8 +137,11 @@ class Workspace:
         if sigma <= 0:
             free = arena.difference(self.walls)
         else:
+            # GEOS splits an arc of angle a into round(a / q) equal chords (q = pi / 2 / quad_segs), so a chord
+            # may span up to 1.5 q; with 1.5x the segments every chord spans at most q, and its midpoint, at
+            # radius * cos(q / 2), keeps sigma
             radius = sigma / math.cos(math.pi / (4 * quad_segs))
-            free = arena.difference(self.walls.buffer(radius, quad_segs=quad_segs))
+            free = arena.difference(self.walls.buffer(radius, quad_segs=math.ceil(1.5 * quad_segs)))
         return free
 
     @functools.cached_property

@@ -508,12 +508,56 @@ def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.n
     return i_new
 
 
+def informed_corner_nodes(ws: Workspace, start: np.ndarray, goal: np.ndarray, c_best: float, sigma_um: float,
+                          gap_um: float) -> np.ndarray:
+    """Informed BiasedSampling (beyond the paper): nodes on the buffer's edge around every convex wall corner
+    inside the informed ellipse of the current best length ``c_best`` (the points ``p`` with
+    ``|p - start| + |p - goal| <= c_best``: only there can a shorter route bend), that keep the buffer."""
+    corners = ws.convex_corners
+    if len(corners) == 0:
+        return np.zeros((0, 2))
+    xy = corners[:, :2]
+    inside = np.linalg.norm(xy - start, axis=1) + np.linalg.norm(xy - goal, axis=1) <= c_best + 2 * sigma_um
+    if not inside.any():
+        return np.zeros((0, 2))
+    pts = np.concatenate([corner_arc(c, sigma_um, gap_um) for c in corners[inside]])
+    pts = pts[np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - goal, axis=1) <= c_best]
+    return pts[ws.points_valid(pts, sigma_um)] if len(pts) else pts
+
+
+def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: float) -> np.ndarray:
+    """HomotopyChoice (beyond the paper): the shortest route from the root to the goal over every
+    collision-free pair within ``r`` of the tree's nodes and the :func:`informed_corner_nodes` of the tree's
+    path, not only over the tree's edges.
+
+    A tree offers one route to the goal, and which side of a wall it passes is decided by the order in which
+    samples arrived (in rooms with several doors it is often the wrong door). Nodes around the wall corners a
+    shorter route could bend at, each linked to every tree or corner node within ``r`` that it sees, let the
+    route leave the tree wherever another door or side is shorter; the tree's own edges are among the pairs,
+    so the result is never longer than the tree's path. One batched exact check, then Dijkstra."""
+    route = tree.path_to(tree.goal_index)
+    start, goal = tree.nodes[0], tree.nodes[tree.goal_index]
+    extra = informed_corner_nodes(ws, start, goal, path_length(route), sigma_um, gap_um)
+    if len(extra) == 0:
+        return route
+    nodes = np.concatenate([tree.nodes[:tree.n], extra])
+    # the corner nodes link to every node within r; tree nodes link to each other by the tree's edges
+    d2 = ((extra[:, None, :] - nodes[None, :, :]) ** 2).sum(axis=2)
+    ci, nj = np.nonzero(d2 <= r * r)
+    pairs = np.column_stack([ci + tree.n, nj])
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    edges = np.column_stack([np.arange(1, tree.n), tree.parent[1:tree.n]])
+    pairs = np.unique(np.sort(np.concatenate([pairs, edges]), axis=1), axis=0)
+    out = shortest_over_nodes(ws, nodes, pairs, sigma_um, 0, tree.goal_index, ws.corners_near(nodes, 1.5 * sigma_um))
+    return route if out is None or path_length(out) >= path_length(route) else out
+
+
 def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, rng: np.random.Generator,
               *, K: int, r: float, step_um: float, goal_bias: float = 0.05, K_max: int | None = None,
               triangle: bool = True, biased: bool = True, smooth: bool = True, bias_radius_um: float = 0.0,
               bias_gap_um: float = 0.0, bias_window: int = 2, smooth_iterations: int = 2,
               smooth_max_cut_um: float = 20.0, hint: np.ndarray | None = None, lookahead: int = 16,
-              min_spacing_um: float = 0.0) -> ORRTResult:
+              min_spacing_um: float = 0.0, homotopy: bool = True) -> ORRTResult:
     """Algorithm 1 from ``start`` to ``goal`` (both valid points) in the buffered space of ``sigma_um``.
 
     The tree grows for ``K`` iterations (and on up to ``K_max`` while no path is found); the post-processing
@@ -531,7 +575,9 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     if tree.goal_index < 0:
         return ORRTResult(np.stack([start]), False, tree.n, k, {})
     t0 = time.perf_counter()
-    pts, stages = postprocess(ws, tree.path_to(tree.goal_index), sigma_um, r=r, triangle=triangle, biased=biased,
+    route = (tree_roadmap(ws, tree, sigma_um, r, bias_gap(sigma_um, bias_gap_um)) if homotopy
+             else tree.path_to(tree.goal_index))
+    pts, stages = postprocess(ws, route, sigma_um, r=r, triangle=triangle, biased=biased,
                               smooth=smooth, bias_radius_um=bias_radius_um, bias_gap_um=bias_gap_um,
                               bias_window=bias_window, smooth_iterations=smooth_iterations,
                               smooth_max_cut_um=smooth_max_cut_um)

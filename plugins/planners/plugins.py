@@ -58,13 +58,16 @@ class ORRTStar(PlannerPlugin):
     class Params:
         c_h: float = param(1.75, "buffer factor c_h of eq. 1 (paper: 1.5-2); sigma_h = c_h * l_s / 2",
                            ge=0.0, le=4.0)
-        K: int = param(300, "iterations K of Algorithm 1's loop", ge=1)
+        K: int = param(150, "iterations K of Algorithm 1's loop (150: with HomotopyChoice the route no longer depends on a dense tree)", ge=1)
         K_max: int = param(6000, "iteration cap while no path is found after K iterations", ge=1)
         r: float = param(600.0, "radius r of NearArea in um (also the goal connection radius)", ge=1.0)
         step_um: float = param(400.0, "maximum Steer step in um", ge=1.0)
         goal_bias: float = param(0.1, "probability that Sample returns the goal", ge=0.0, le=1.0)
         min_spacing_um: float = param(50.0, "Sample drops points closer than this to the tree (0: keep all)",
                                       ge=0.0)
+        homotopy_choice: bool = param(True, "beyond the paper: take the shortest route over every collision-free "
+                                            "pair of tree nodes within r, not only the tree's edges, so the "
+                                            "route passes each wall on the better side")
         triangle_inequality: bool = param(True, "run TriangleInequality (eqs. 2-3) on the tree's path")
         biased_sampling: bool = param(True, "run BiasedSampling near the walls and TriangleInequality again")
         smoothing: bool = param(True, "run Smoothing (corner cutting that keeps the buffer)")
@@ -76,7 +79,7 @@ class ORRTStar(PlannerPlugin):
                                  ge=1)
         smooth_iterations: int = param(2, "Smoothing passes", ge=0)
         smooth_max_cut_um: float = param(20.0, "Smoothing moves a corner by at most this much", ge=0.0)
-        reuse_previous: bool = param(True, "warm-start each replan from the previous cycle's path to the same "
+        reuse_previous: bool = param(False, "warm-start each replan from the previous cycle's path to the same "
                                            "target (see above); false plans every cycle from scratch")
         cold_every: int = param(20, "with reuse_previous, also plan a target from scratch after its first and "
                                     "after this many warm replans, keeping the shorter path (at most one "
@@ -107,7 +110,7 @@ class ORRTStar(PlannerPlugin):
                                 warm=True)
         res = orrt_star(ws, start, goal, sigma_um, np.random.default_rng(seed), K=params.K, K_max=params.K_max,
                         step_um=params.step_um, goal_bias=params.goal_bias, lookahead=params.lookahead,
-                        min_spacing_um=params.min_spacing_um, **post)
+                        min_spacing_um=params.min_spacing_um, homotopy=params.homotopy_choice, **post)
         if warm is not None and (not res.success or path_length(warm.points) < path_length(res.points)):
             res = warm  # the fresh plan found no shorter route than the previous one
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.postprocess_time_s,

@@ -3,7 +3,9 @@
 ``maze-default`` (5 x 5 cells, 500 um corridors, turns, a loop and dead ends, in the spirit of the paper's
 Fig. 5 and Fig. 8), ``maze-easy`` (650 um corridors, few walls, a triangular pillar), ``maze-hard``
 (400 um corridors, a winding perfect maze) and ``open`` (free space for path following). Every arena is
-3000 x 3000 um with a suggested ``start_um``.
+3000 x 3000 um with a suggested ``start_um``. Seeded generators (:mod:`.generate`: maze, rooms, comb, spiral,
+polygons) are registered through ``register_world_generators`` for ``swarmbus world generate`` and the
+benchmark corpus.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ def register_worlds(register: Callable[[str, Callable[[], World]], None]) -> Non
 
 @hookimpl
 def register_world_generators(register: Callable[[str, Callable[[int, tuple[float, float]], World]], None]) -> None:
-    from .generate import GENERATORS
+    from .generate import GENERATORS, generate
 
-    for kind, fn in GENERATORS.items():
-        register(kind, fn)
+    for kind in GENERATORS:
+        register(kind, functools.partial(generate, kind))
