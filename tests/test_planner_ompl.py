@@ -8,9 +8,12 @@ import sys
 import numpy as np
 import pytest
 from swarmbus_plugins.planners.geometry import Workspace
-from swarmbus_plugins.planners.ompl_backend import plan_ompl
+from swarmbus_plugins.planners.ompl_backend import PLANNERS, UNUSABLE, plan_ompl
+from swarmbus_plugins.planners.plugins import OMPLPlanner
 
+from swarmbus.config.registry import registry
 from swarmbus.config.world import world_from_dict
+from swarmbus.contract.params import build_params
 
 WORLD = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [600, 0, 700, 800]},
                                                             {"rect": [1300, 400, 1400, 1200]}]}, "s-maze")
@@ -52,3 +55,33 @@ def test_no_reference_leak_warnings_at_exit() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "True"
     assert "leak" not in out.stderr
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_every_offered_planner_finds_a_path_in_the_default_maze_with_defaults(planner: str) -> None:
+    """``swarmbus plan --planner ompl --param planner=X`` in maze-default, corner to corner."""
+    world = registry().worlds["maze-default"]()
+    params = build_params(OMPLPlanner, {"planner": planner}, where="ompl")
+    res = OMPLPlanner.plan_once(params, world, (250.0, 250.0), (2750.0, 2750.0), 200.0, 0)
+    assert res.success, res.reason
+    assert res.min_clearance_um >= 175.0 - 1e-6 and res.length_um >= 7800.0
+
+
+def test_the_listing_names_the_planners_left_out_and_why() -> None:
+    info = {p.name: p for p in registry().plugin("ompl").params()}["planner"]
+    assert set(info.choices) == set(PLANNERS)
+    for name in UNUSABLE:
+        assert name in info.doc
+    import ompl.base as ob
+    import ompl.geometric as og
+
+    installed = {n for n in dir(og) if isinstance(getattr(og, n), type) and issubclass(getattr(og, n), ob.Planner)
+                 and n[0].isupper()}
+    assert installed <= set(PLANNERS) | set(UNUSABLE)  # every installed geometric planner is offered or explained
+
+
+def test_a_failed_query_says_why() -> None:
+    world = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [900, 0, 1100, 1200]}]}, "split")
+    params = build_params(OMPLPlanner, {"planner": "RRTConnect", "max_time_s": 0.3}, where="ompl")
+    res = OMPLPlanner.plan_once(params, world, (250.0, 600.0), (1750.0, 600.0), 200.0, 0)
+    assert not res.success and "no path" in res.reason

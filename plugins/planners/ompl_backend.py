@@ -18,12 +18,19 @@ import numpy as np
 
 from .geometry import Workspace
 
-#: OMPL geometric planners usable here. Left out: AORRTC (crashes on mazes) and PRM / PRMstar (they grow
-#: their roadmap in a second thread that calls the Python validity checker and deadlocks).
+#: The geometric planners of the installed OMPL (``ompl.geometric``, 2.0.1) that cannot work here, and why.
+UNUSABLE = {"AORRTC": "segfaults on mazes",
+            "PRM": "grows its roadmap in a second thread that calls the Python validity checker and deadlocks",
+            "PRMstar": "as PRM, deadlocks in its roadmap thread"}
+#: Every other geometric planner of the installed OMPL 2.0.1 bindings: each finds a path in maze-default with
+#: the default settings (tests/test_planner_ompl.py).
 PLANNERS = ("RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "RRTConnect", "RRT", "FMT", "BFMT", "KPIECE1",
             "BKPIECE1", "LBKPIECE1")
 #: Planners that keep improving a solution until the budget ends (the others stop at the first solution).
 OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "FMT", "BFMT"}
+#: Planners that plan once over a fixed batch of samples: they run to the end of their batch (the iteration
+#: count does not stop them) and, when the batch holds no path, again with twice the samples.
+ONE_SHOT = {"FMT", "BFMT"}
 SIMPLIFY = ("none", "reduce", "bspline")
 
 _silenced = False
@@ -71,12 +78,14 @@ class OMPLResult:
 
 
 def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, planner: str, seed: int,
-              *, iterations: int = 2000, time_budget_s: float = 0.0, range_um: float = 0.0,
+              *, iterations: int = 2000, time_budget_s: float = 0.0, max_time_s: float = 5.0, range_um: float = 0.0,
               goal_bias: float = 0.05, simplify: str = "none") -> OMPLResult:
     """Plan with the OMPL geometric planner named ``planner`` in the buffered space of ``sigma_um``.
 
     The query ends after ``iterations`` evaluations of the termination condition (one per planner
-    iteration for the tree planners), or after ``time_budget_s`` of wall time when that is positive.
+    iteration for the tree planners) once a solution exists, or at the first solution for the planners that
+    do not optimise; without a solution it goes on until ``max_time_s`` of wall time. With ``time_budget_s``
+    > 0 it ends after that much wall time instead.
     ``simplify`` post-processes the solution: ``reduce`` (OMPL's reduceVertices shortcutting) or
     ``bspline`` (reduceVertices then smoothBSpline), every step checked by the exact motion validator.
     """
@@ -123,20 +132,34 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     algo.setProblemDefinition(pdef)
     algo.setup()
 
+    count = [0]
     if time_budget_s > 0:
-        ptc = ob.timedPlannerTerminationCondition(time_budget_s)
-        count = [0]
+        algo.solve(ob.timedPlannerTerminationCondition(time_budget_s))
     else:
-        count = [0]
+        # Chunks of ``iterations`` condition checks; most planners hand their solution to the problem
+        # definition only when solve() returns, and continue their tree when it is called again, so the
+        # query goes on chunk by chunk until a solution exists (reproducible) or max_time_s has passed.
+        deadline = time.perf_counter() + max_time_s
+        chunk = [0]
 
         def done() -> bool:
+            chunk[0] += 1
             count[0] += 1
             if planner not in OPTIMIZING and pdef.hasExactSolution():
                 return True
-            return count[0] > iterations
+            if planner not in ONE_SHOT and chunk[0] > iterations:
+                return True
+            return chunk[0] % 64 == 0 and time.perf_counter() > deadline
 
-        ptc = ob.PlannerTerminationCondition(done)
-    algo.solve(ptc)
+        while True:  # a fresh condition per chunk: a condition stays true once it was
+            chunk[0] = 0
+            algo.solve(ob.PlannerTerminationCondition(done))
+            if pdef.hasExactSolution() or time.perf_counter() > deadline:
+                break
+            if planner in ONE_SHOT and algo.getNumSamples() < 64000:  # retry with twice the samples
+                algo.clear()
+                algo.setNumSamples(2 * algo.getNumSamples())
+                algo.setup()
 
     data = ob.PlannerData(si)
     algo.getPlannerData(data)

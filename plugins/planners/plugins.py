@@ -12,7 +12,7 @@ from swarmbus.contract.plugin import param
 
 from .base import PlannerPlugin, Solution
 from .geometry import Workspace, path_length
-from .ompl_backend import PLANNERS, SIMPLIFY, plan_ompl
+from .ompl_backend import PLANNERS, SIMPLIFY, UNUSABLE, plan_ompl
 from .orrt import orrt_star, orrt_star_warm
 from .visgraph import cached_graph
 
@@ -117,6 +117,19 @@ class ORRTStar(PlannerPlugin):
                         res.stage_lengths)
 
 
+@dataclass
+class OMPLBudget:
+    """The query budget and tree settings every OMPL planner plugin shares (one definition for both)."""
+
+    iterations: int = param(2000, "planner iterations (termination condition checks); the query goes on past "
+                                  "them until a first solution or max_time_s", ge=1)
+    time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)", ge=0.0)
+    max_time_s: float = param(5.0, "with iterations: give up after this much wall time without a solution",
+                              ge=0.0)
+    range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
+    goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
+
+
 class RRTStar(PlannerPlugin):
     """OMPL's RRTstar as the paper's basic RRT* (Fig. 6): no collision buffer by default, as in the paper.
 
@@ -131,14 +144,9 @@ class RRTStar(PlannerPlugin):
     planner = "RRTstar"
 
     @dataclass
-    class Params:
+    class Params(OMPLBudget):
         c_h: float = param(0.0, "buffer factor c_h of eq. 1; 0 plans without buffer like the paper's RRT*",
                            ge=0.0, le=4.0)
-        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
-        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
-                                     ge=0.0)
-        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
-        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
         simplify: str = param("none", "path simplification: none, reduce (shortcuts) or bspline",
                               choices=SIMPLIFY)
 
@@ -147,6 +155,7 @@ class RRTStar(PlannerPlugin):
               hint: np.ndarray | None, fresh: bool = False) -> Solution:
         res = plan_ompl(ws, start, goal, sigma_um, getattr(params, "planner", cls.planner), seed,
                         iterations=params.iterations, time_budget_s=params.time_budget_s,
+                        max_time_s=params.max_time_s,
                         range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s)
 
@@ -164,14 +173,10 @@ class OMPLPlanner(RRTStar):
     name = "ompl"
 
     @dataclass
-    class Params:
-        planner: str = param("BITstar", "OMPL geometric planner", choices=PLANNERS)
+    class Params(OMPLBudget):
+        planner: str = param("BITstar", "OMPL geometric planner; left out: " + "; ".join(
+            f"{name} ({why})" for name, why in UNUSABLE.items()), choices=PLANNERS)
         c_h: float = param(1.75, "buffer factor c_h of eq. 1; sigma_h = c_h * l_s / 2", ge=0.0, le=4.0)
-        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
-        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
-                                     ge=0.0)
-        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
-        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
         simplify: str = param("bspline", "path simplification: none, reduce (shortcuts) or bspline",
                               choices=SIMPLIFY)
 
