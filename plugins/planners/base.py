@@ -221,5 +221,5 @@ class PlannerPlugin(Plugin):
             paths.append(PlannedPath(target_id=target.id, points_um=[(float(x), float(y)) for x, y in out.points],
                                      length_um=out.length_um, plan_time_s=out.time_s, success=out.success,
                                      planner=self.name, tree_size=out.tree_size,
-                                     min_clearance_um=out.min_clearance_um))
+                                     min_clearance_um=out.min_clearance_um, warm=out.warm))
         self.node.publish("candidates", Candidates(stamp_ns=now_ns, paths=paths, sigma_h_um=sigma), parents=parents)

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmbus.analysis.planning_cycles import full_tree_share
 from swarmbus.record.mcap_file import Recording, read_recording
 
 #: Topics any metric reads; reading only these keeps reports of long runs fast.
@@ -418,6 +419,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
         lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
+        lambda: full_tree_share(v.need("candidates", "the share of full plans"), out.add),
         lambda: _eta_within(rec, out), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))
     for group in groups:

@@ -1,4 +1,5 @@
-"""``swarmbus world list`` and ``swarmbus world show W``: the registered worlds, and a world drawn to PNG."""
+"""``swarmbus world list``, ``swarmbus world show W`` and ``swarmbus world generate``: the registered worlds, a
+world drawn to PNG, and a seeded world from a registered generator written as TOML."""
 
 from __future__ import annotations
 
@@ -55,8 +56,38 @@ def draw_world(world: World, um_per_px: float = 5.0, clearance: bool = False, bu
     return img
 
 
+def world_toml(world: World) -> str:
+    """The world in the TOML layout that ``load_world_toml`` reads (walls as polygons)."""
+    data = world.to_dict()
+
+    def num(v: float) -> str:
+        return f"{float(v):.3f}".rstrip("0").rstrip(".")
+
+    def pair(p: list[float] | tuple[float, ...]) -> str:
+        return f"[{num(p[0])}, {num(p[1])}]"
+
+    lines = [f"# {world.source or world.name}", f'name = "{world.name}"', f"size_um = {pair(data['size_um'])}"]
+    if "start_um" in data:
+        lines.append(f"start_um = {pair(data['start_um'])}")
+    for wall in data["walls"]:
+        lines += ["", "[[walls]]", "polygon = [" + ", ".join(pair(p) for p in wall["polygon"]) + "]"]
+    return "\n".join(lines) + "\n"
+
+
+def parse_size(text: str) -> tuple[float, float]:
+    """``W,H`` in micrometres."""
+    try:
+        w, h = (float(v) for v in text.split(","))
+    except ValueError:
+        raise SwarmbusError(f"--size {text!r}: expected W,H in micrometres, e.g. --size 2500,2500.") from None
+    if not (w > 0 and h > 0):
+        raise SwarmbusError(f"--size {text!r}: width and height must be positive.")
+    return w, h
+
+
 def register(app: typer.Typer) -> None:
-    world_app = typer.Typer(no_args_is_help=True, help="Inspect worlds (micromazes): list them, draw one to PNG.")
+    world_app = typer.Typer(no_args_is_help=True,
+                            help="Worlds (micromazes): list them, draw one to PNG, generate one from a seed.")
     app.add_typer(world_app, name="world")
 
     @world_app.command("list")
@@ -71,6 +102,33 @@ def register(app: typer.Typer) -> None:
             widest = 2 * float(w.raster(10.0).clearance_um.max())
             table.add_row(name, f"{w.width_um:g} x {w.height_um:g}", str(len(w.walls)), start, f"{widest:.0f}")
         Console().print(table)
+
+    @world_app.command("generate")
+    def generate(
+        kind: Annotated[str, typer.Option("--kind", help="Generator: maze, rooms, comb, spiral, polygons, or one "
+                                                         "a plugin registers.")],
+        seed: Annotated[int, typer.Option("--seed", help="Seed; the same seed and size give the same world.")] = 1,
+        size: Annotated[str, typer.Option("--size", help="Arena W,H in um.")] = "2500,2500",
+        out: Annotated[Path | None, typer.Option("--out", "-o", help="TOML to write; default gen-KIND-SEED.toml.")]
+        = None,
+    ) -> None:
+        """Draw a world from a registered generator (hook register_world_generators) and write it as TOML."""
+        from swarmbus.config.registry import registry
+        from swarmbus.contract.errors import unknown_name_message
+
+        gens = registry().world_generators
+        if kind not in gens:
+            raise SwarmbusError(f"--kind: {unknown_name_message('world generator', kind, sorted(gens))}")
+        try:
+            w = gens[kind](seed, parse_size(size))
+        except ValueError as exc:
+            raise SwarmbusError(f"--kind {kind} --size {size}: {exc}.") from None
+        target = out or Path(f"{w.name}.toml")
+        try:
+            target.write_text(world_toml(w))
+        except OSError as exc:
+            raise SwarmbusError(f"{target}: could not write the world: {exc.strerror}.") from None
+        typer.echo(f"{target}: {w.name}, {w.width_um:g} x {w.height_um:g} um, {len(w.walls)} walls")
 
     @world_app.command("show")
     def show(world: Annotated[str, typer.Argument(help="A registered world name, a TOML file or a maze image.")],

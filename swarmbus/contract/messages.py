@@ -65,6 +65,8 @@ class PlannedPath(msgspec.Struct, kw_only=True):
     planner: str = ""
     tree_size: int = 0
     min_clearance_um: float = 0.0
+    #: True when the path was rebuilt from the previous cycle's path (a warm start), not planned from scratch.
+    warm: bool = False
 
 
 class Candidates(Header, kw_only=True):
