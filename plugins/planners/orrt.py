@@ -531,9 +531,10 @@ def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: f
     path, not only over the tree's edges.
 
     A tree offers one route to the goal, and which side of a wall it passes is decided by the order in which
-    samples arrived (in rooms with several doors it is often the wrong door). Nodes around the wall corners a
-    shorter route could bend at, each linked to every tree or corner node within ``r`` that it sees, let the
-    route leave the tree wherever another door or side is shorter; the tree's own edges are among the pairs,
+    samples arrived (in rooms with several doors it is often the wrong door, in a spiral the gap instead of the
+    way round). Nodes around the wall corners a shorter route could bend at, each linked to every other such
+    node, to the start and the goal, and to the tree's nodes within ``r`` that it sees, let the route leave
+    the tree wherever another door or side is shorter; the tree's own edges are among the pairs,
     so the result is never longer than the tree's path. One batched exact check, then Dijkstra."""
     route = tree.path_to(tree.goal_index)
     start, goal = tree.nodes[0], tree.nodes[tree.goal_index]
@@ -541,13 +542,16 @@ def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: f
     if len(extra) == 0:
         return route
     nodes = np.concatenate([tree.nodes[:tree.n], extra])
-    # the corner nodes link to every node within r; tree nodes link to each other by the tree's edges
-    d2 = ((extra[:, None, :] - nodes[None, :, :]) ** 2).sum(axis=2)
-    ci, nj = np.nonzero(d2 <= r * r)
-    pairs = np.column_stack([ci + tree.n, nj])
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    edges = np.column_stack([np.arange(1, tree.n), tree.parent[1:tree.n]])
-    pairs = np.unique(np.sort(np.concatenate([pairs, edges]), axis=1), axis=0)
+    # a corner node links to every other corner node, to the start and the goal, and to the tree's nodes
+    # within r; tree nodes link to each other by the tree's edges (each pair once)
+    n, m = tree.n, len(extra)
+    d2 = ((extra[:, None, :] - nodes[None, :n, :]) ** 2).sum(axis=2)
+    near = d2 <= r * r
+    near[:, [0, tree.goal_index]] = True
+    ci, nj = np.nonzero(near)
+    cc_i, cc_j = np.triu_indices(m, k=1)
+    edges = np.column_stack([np.arange(1, n), tree.parent[1:n]])
+    pairs = np.concatenate([np.column_stack([ci + n, nj]), np.column_stack([cc_i + n, cc_j + n]), edges])
     out = shortest_over_nodes(ws, nodes, pairs, sigma_um, 0, tree.goal_index, ws.corners_near(nodes, 1.5 * sigma_um))
     return route if out is None or path_length(out) >= path_length(route) else out
 

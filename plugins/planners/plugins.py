@@ -58,7 +58,8 @@ class ORRTStar(PlannerPlugin):
     class Params:
         c_h: float = param(1.75, "buffer factor c_h of eq. 1 (paper: 1.5-2); sigma_h = c_h * l_s / 2",
                            ge=0.0, le=4.0)
-        K: int = param(150, "iterations K of Algorithm 1's loop (150: with HomotopyChoice the route no longer depends on a dense tree)", ge=1)
+        K: int = param(60, "iterations K of Algorithm 1's loop (the tree grows on to K_max until it reaches the "
+                               "goal; with homotopy_choice the route no longer depends on a dense tree)", ge=1)
         K_max: int = param(6000, "iteration cap while no path is found after K iterations", ge=1)
         r: float = param(600.0, "radius r of NearArea in um (also the goal connection radius)", ge=1.0)
         step_um: float = param(400.0, "maximum Steer step in um", ge=1.0)

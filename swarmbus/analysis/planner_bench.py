@@ -290,7 +290,8 @@ def _max(values: Sequence[float]) -> float:
 
 def summarize(runs: Sequence[Run], by_family: bool = True) -> list[dict[str, Any]]:
     """One row per family (or ``all``) and planner: success, ratio to the optimum (median, worst), cold and
-    warm plan time (median, worst), buffer kept, crashes."""
+    warm plan time (median, worst) and the cold plan's CPU time (what it takes on an idle machine; the wall
+    time also counts waiting for a core on a busy one), buffer kept, crashes."""
     groups: dict[tuple[str, str], list[Run]] = {}
     for r in runs:
         groups.setdefault((r.family if by_family else "all", r.planner), []).append(r)
@@ -300,6 +301,7 @@ def summarize(runs: Sequence[Run], by_family: bool = True) -> list[dict[str, Any
         rows.append({"family": family, "planner": planner, "runs": len(rs), "success": len(ok) / len(rs),
                      "ratio_median": _median([r.ratio for r in ok]), "ratio_worst": _max([r.ratio for r in ok]),
                      "cold_median_s": _median([r.time_s for r in rs]), "cold_max_s": _max([r.time_s for r in rs]),
+                     "cpu_median_s": _median([r.cpu_s for r in rs]), "cpu_max_s": _max([r.cpu_s for r in rs]),
                      "warm_median_s": _median([r.warm_time_s for r in rs]),
                      "warm_max_s": _max([r.warm_time_s for r in rs]),
                      "buffer_kept": sum(r.keeps_buffer for r in ok) / len(ok) if ok else float("nan"),
@@ -310,11 +312,12 @@ def summarize(runs: Sequence[Run], by_family: bool = True) -> list[dict[str, Any
 def markdown(rows: Sequence[dict[str, Any]]) -> str:
     """The summary rows as a Markdown table (docs/planners.md)."""
     head = ("| family | planner | runs | success | ratio median | ratio worst | cold median | cold worst | "
-            "warm median | warm worst | buffer kept |")
-    lines = [head, "|" + "---|" * 11]
+            "cold CPU median | cold CPU worst | warm median | warm worst | buffer kept |")
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         lines.append(f"| {r['family']} | {r['planner']} | {r['runs']} | {100 * r['success']:.0f} % | "
                      f"{r['ratio_median']:.4f} | {r['ratio_worst']:.4f} | {1000 * r['cold_median_s']:.0f} ms | "
-                     f"{1000 * r['cold_max_s']:.0f} ms | {1000 * r['warm_median_s']:.0f} ms | "
+                     f"{1000 * r['cold_max_s']:.0f} ms | {1000 * r['cpu_median_s']:.0f} ms | "
+                     f"{1000 * r['cpu_max_s']:.0f} ms | {1000 * r['warm_median_s']:.0f} ms | "
                      f"{1000 * r['warm_max_s']:.0f} ms | {100 * r['buffer_kept']:.0f} % |")
     return "\n".join(lines)

@@ -60,12 +60,13 @@ def planners(
     table = Table(title=f"Planners by world family (ratio = length / {reference} optimum; buffer "
                         f"{c_h * swarm_length_um / 2:g} um)")
     for col in ("family", "planner", "runs", "success", "ratio med", "ratio worst", "cold med", "cold worst",
-                "warm med", "warm worst", "buffer kept", "crashed"):
+                "cold cpu med", "cold cpu worst", "warm med", "warm worst", "buffer kept", "crashed"):
         table.add_column(col, justify="left" if col in ("family", "planner") else "right")
     for r in rows:
         table.add_row(r["family"], r["planner"], str(r["runs"]), f"{100 * r['success']:.0f} %",
                       f"{r['ratio_median']:.4f}", f"{r['ratio_worst']:.4f}", f"{1000 * r['cold_median_s']:.0f} ms",
-                      f"{1000 * r['cold_max_s']:.0f} ms", f"{1000 * r['warm_median_s']:.0f} ms",
+                      f"{1000 * r['cold_max_s']:.0f} ms", f"{1000 * r['cpu_median_s']:.0f} ms",
+                      f"{1000 * r['cpu_max_s']:.0f} ms", f"{1000 * r['warm_median_s']:.0f} ms",
                       f"{1000 * r['warm_max_s']:.0f} ms", f"{100 * r['buffer_kept']:.0f} %", str(r["crashed"]))
     console.print(table)
     for r in runs:
