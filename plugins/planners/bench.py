@@ -1,8 +1,7 @@
-"""The planner benchmark: mazes x queries x seeds x planners, with the figures OMPL's benchmark logs record
-(time, solved, path length, tree size, minimum clearance, simplification time) and the ratio of each path's
-length to the exact optimum of the visibility graph; and ORRT* replanning against moving targets through the
-planner node (:func:`bench_moving`: cold and warm plan times). Used by ``swarmbus bench planners`` and
-``tools/bench_planners.py``.
+"""ORRT* replanning against moving targets through the planner node (:func:`bench_moving`), to measure what
+the warm start (``reuse_previous``) does to length, plan time and the replanning rate, beside cold planning
+(Algorithm 1 every cycle). Used by ``tools/bench_planners.py --moving``; the single-query planner benchmark
+lives in the core (:mod:`swarmbus.analysis.planner_bench`, ``swarmbus bench planners``).
 """
 
 from __future__ import annotations
@@ -19,67 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from swarmbus.contract.params import build_params
-
-from .base import PlannerPlugin, query_seed
+from .base import query_seed
 from .geometry import TOL_UM, Workspace, path_length
-from .plugins import OMPLPlanner, ORRTStar, RRTStar, VisGraph
+from .plugins import ORRTStar
 from .visgraph import cached_graph
-
-
-@dataclass
-class Config:
-    """One planner configuration of the benchmark."""
-
-    label: str
-    cls: type[PlannerPlugin]
-    params: dict[str, Any]
-    budget: str
-    #: "cold" plans from scratch; "warm" replans after a small move with the previous path as hint.
-    mode: str = "cold"
-    #: Whether the buffer applies to this configuration (the paper's RRT* plans without one).
-    buffered: bool = True
-
-
-@dataclass
-class Run:
-    """One query of one configuration."""
-
-    maze: str
-    query: int
-    seed: int
-    planner: str
-    budget: str
-    mode: str
-    time_s: float
-    solved: bool
-    length_um: float
-    optimum_um: float
-    ratio: float
-    tree_size: int
-    min_clearance_um: float
-    sigma_um: float
-    violation: bool
-    simplify_time_s: float
-    #: CPU time of the query in s (the wall time ``time_s`` also counts waiting on a shared machine).
-    cpu_s: float = 0.0
-
-
-def default_configs(budgets_s: Sequence[float], c_h: float, K_values: Sequence[int] = (100, 300, 1000),
-                    ompl_planners: Sequence[str] = ("BITstar",)) -> list[Config]:
-    """ORRT* at several K (cold and warm), RRT* with and without buffer and further OMPL planners at each
-    wall-clock budget, and the exact reference."""
-    out = [Config("orrt_star", ORRTStar, {"c_h": c_h, "K": k}, f"K={k}") for k in K_values]
-    out.append(Config("orrt_star", ORRTStar, {"c_h": c_h}, "K=300", mode="warm"))
-    for b in budgets_s:
-        out.append(Config("rrt_star", RRTStar, {"c_h": c_h, "time_budget_s": b}, f"{b:g}s"))
-        out.append(Config("rrt_star (no buffer)", RRTStar, {"c_h": 0.0, "time_budget_s": b}, f"{b:g}s",
-                          buffered=False))
-        for name in ompl_planners:
-            out.append(Config(f"{name}+bspline", OMPLPlanner, {"planner": name, "c_h": c_h, "time_budget_s": b,
-                                                               "simplify": "bspline"}, f"{b:g}s"))
-    out.append(Config("visgraph", VisGraph, {"c_h": c_h}, "exact"))
-    return out
 
 
 def load_world(spec: str) -> Any:
@@ -127,61 +69,6 @@ def _moved(points: np.ndarray, along_um: float) -> np.ndarray:
         return points[-1]
     t = (along_um - cum[k]) / max(seg[k], 1e-12)
     return points[k] + t * (points[k + 1] - points[k])
-
-
-def bench_planners(worlds: Sequence[str] = ("maze-default", "maze-easy", "maze-hard"), seeds: int = 3,
-                   queries: int = 3, swarm_length_um: float = 200.0, c_h: float = 1.75,
-                   budgets_s: Sequence[float] = (0.05, 0.1, 0.25), configs: Sequence[Config] | None = None,
-                   progress: Callable[[int, int, str], None] | None = None) -> list[Run]:
-    """Run every configuration on every maze, query and seed; ``progress(done, total, label)`` reports."""
-    configs = list(configs) if configs is not None else default_configs(budgets_s, c_h)
-    sigma = c_h * swarm_length_um / 2
-    jobs = []
-    for name in worlds:
-        world = load_world(name)
-        ws = Workspace.from_world(world)
-        pairs = make_queries(ws, sigma, queries, query_seed(7, len(name)), world.start_um)
-        for qi, (s, g) in enumerate(pairs):
-            for seed in range(seeds):
-                for cfg in configs:
-                    if cfg.cls is VisGraph and seed > 0:
-                        continue  # deterministic: one run per query
-                    jobs.append((name, ws, qi, s, g, seed, cfg))
-    runs: list[Run] = []
-    for done, (name, ws, qi, s, g, seed, cfg) in enumerate(jobs):
-        if progress:
-            progress(done, len(jobs), f"{name} q{qi} s{seed} {cfg.label} {cfg.budget}")
-        runs.append(_run_one(name, ws, qi, s, g, seed, cfg, swarm_length_um, sigma))
-    if progress:
-        progress(len(jobs), len(jobs), "done")
-    return runs
-
-
-def _run_one(name: str, ws: Workspace, qi: int, s: np.ndarray, g: np.ndarray, seed: int, cfg: Config,
-             swarm_length_um: float, sigma: float) -> Run:
-    params = build_params(cfg.cls, cfg.params, where=f"bench {cfg.label}: parameter 'params")
-    q_seed = query_seed(seed, qi, 1)
-    if cfg.mode == "warm":
-        first = cfg.cls.plan_query(params, ws, s, g, swarm_length_um, q_seed)
-        rng = np.random.default_rng(q_seed)
-        s2 = _moved(first.points, 40.0) if first.success else s
-        g2 = g + rng.normal(0.0, 10.0, 2)
-        if not ws.points_valid(g2, sigma)[0]:
-            g2 = g
-        s, g = s2, g2
-        t0 = time.process_time()
-        out = cfg.cls.plan_query(params, ws, s, g, swarm_length_um, q_seed + 1,
-                                 first.points if first.success else None)
-    else:
-        t0 = time.process_time()
-        out = cfg.cls.plan_query(params, ws, s, g, swarm_length_um, q_seed)
-    cpu = time.process_time() - t0
-    opt = cached_graph(ws, sigma, 16).shortest_path(s, g)
-    optimum = path_length(opt) if opt is not None else float("nan")
-    violation = out.success and cfg.buffered and out.min_clearance_um < sigma - TOL_UM
-    return Run(name, qi, seed, cfg.label, cfg.budget, cfg.mode, out.time_s, out.success, out.length_um, optimum,
-               out.length_um / optimum if out.success else float("nan"), out.tree_size, out.min_clearance_um,
-               out.sigma_um, bool(violation), out.simplify_time_s, cpu)
 
 
 @dataclass
@@ -289,7 +176,8 @@ def summarize_moving(replans: Sequence[Replan]) -> list[dict[str, Any]]:
                      "ratio_max": max(ratios) if ratios else float("nan"),
                      "time_median_s": statistics.median(times), "time_p95_s": _p95(times),
                      "time_max_s": times[-1], "violations": sum(r.violation for r in rs),
-                     "cycle_cpu_median_s": statistics.median(cycles), "cycle_cpu_max_s": cycles[-1]})
+                     "cycle_cpu_median_s": statistics.median(cycles), "cycle_cpu_max_s": cycles[-1],
+                     "rate_hz": 1.0 / statistics.median(cycles) if statistics.median(cycles) > 0 else float("inf")})
     return rows
 
 
@@ -313,92 +201,6 @@ def moving_table(rows: Sequence[dict[str, Any]]) -> Any:
     return t
 
 
-def summarize(runs: Sequence[Run]) -> list[dict[str, Any]]:
-    """One row per planner, budget and mode: success rate, ratio to the optimum, times, violations, tree."""
-    groups: dict[tuple[str, str, str], list[Run]] = {}
-    for r in runs:
-        groups.setdefault((r.planner, r.budget, r.mode), []).append(r)
-    rows = []
-    for (planner, budget, mode), rs in groups.items():
-        ok = [r for r in rs if r.solved]
-        ratios = [r.ratio for r in ok]
-        times = sorted(r.time_s for r in rs)
-        rows.append({
-            "planner": planner, "budget": budget, "mode": mode, "runs": len(rs),
-            "solved": len(ok) / len(rs),
-            "ratio_median": statistics.median(ratios) if ratios else float("nan"),
-            "ratio_max": max(ratios) if ratios else float("nan"),
-            "time_median_s": statistics.median(times),
-            "time_p95_s": _p95(times),
-            "time_max_s": times[-1],
-            "cpu_median_s": statistics.median(r.cpu_s for r in rs),
-            "cpu_max_s": max(r.cpu_s for r in rs),
-            "violations": sum(r.violation for r in rs),
-            "tree_median": statistics.median(r.tree_size for r in rs),
-            "min_clearance_um": min((r.min_clearance_um for r in ok), default=float("nan")),
-            "simplify_median_s": statistics.median(r.simplify_time_s for r in rs),
-        })
-    return rows
-
-
-def eta(runs: Sequence[Run], orrt_budget: str = "K=300") -> list[dict[str, Any]]:
-    """eta = l_RRT* / l_ORRT* per query and seed (both solved), for each RRT* variant and budget."""
-    orrt = {(r.maze, r.query, r.seed): r.length_um for r in runs
-            if r.planner == "orrt_star" and r.budget == orrt_budget and r.mode == "cold" and r.solved}
-    out: dict[tuple[str, str], list[float]] = {}
-    for r in runs:
-        if r.planner.startswith("rrt_star") and r.solved and (r.maze, r.query, r.seed) in orrt:
-            out.setdefault((r.planner, r.budget), []).append(r.length_um / orrt[(r.maze, r.query, r.seed)])
-    return [{"planner": p, "budget": b, "eta_median": statistics.median(v), "eta_min": min(v), "eta_max": max(v),
-             "n": len(v)} for (p, b), v in sorted(out.items())]
-
-
-def table(rows: Sequence[dict[str, Any]]) -> Any:
-    """A rich table of :func:`summarize` rows."""
-    from rich.table import Table
-
-    t = Table(title="Planner benchmark (ratio = length / exact optimum)")
-    for col in ("planner", "budget", "mode", "runs", "solved", "ratio med", "ratio max", "time med", "time p95",
-                "time max", "cpu med", "cpu max", "viol.", "tree", "min clr um", "simplify"):
-        t.add_column(col, justify="left" if col in ("planner", "budget", "mode") else "right")
-    for r in rows:
-        t.add_row(r["planner"], r["budget"], r["mode"], str(r["runs"]), f"{100 * r['solved']:.0f} %",
-                  f"{r['ratio_median']:.4f}", f"{r['ratio_max']:.4f}", f"{1000 * r['time_median_s']:.0f} ms",
-                  f"{1000 * r['time_p95_s']:.0f} ms", f"{1000 * r['time_max_s']:.0f} ms",
-                  f"{1000 * r['cpu_median_s']:.0f} ms", f"{1000 * r['cpu_max_s']:.0f} ms", str(r["violations"]),
-                  f"{r['tree_median']:.0f}", f"{r['min_clearance_um']:.1f}",
-                  f"{1000 * r['simplify_median_s']:.1f} ms")
-    return t
-
-
-def plot(runs: Sequence[Run], path: Path) -> None:
-    """Ratio to the optimum against planning time: one line per planner over its budgets."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = summarize(runs)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for planner in dict.fromkeys(r["planner"] for r in rows):
-        pts = sorted((r["time_median_s"], r["ratio_median"], r["ratio_max"]) for r in rows
-                     if r["planner"] == planner and r["mode"] == "cold" and np.isfinite(r["ratio_median"]))
-        if not pts:
-            continue
-        t, med, worst = (np.array(v) for v in zip(*pts, strict=True))
-        line, = ax.plot(t, med, marker="o", label=planner)
-        ax.plot(t, worst, linestyle=":", color=line.get_color())
-    ax.set_xscale("log")
-    ax.set_xlabel("planning time per query, median (s)")
-    ax.set_ylabel("length / exact optimum (median; dotted: worst)")
-    ax.axhline(1.0, color="grey", linewidth=0.8)
-    ax.legend(fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def save_moving(replans: Sequence[Replan], out_dir: Path) -> dict[str, Path]:
     """Write the moving-target plans (CSV) and their summary (JSON) into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -408,18 +210,4 @@ def save_moving(replans: Sequence[Replan], out_dir: Path) -> dict[str, Path]:
         writer.writeheader()
         writer.writerows(dataclasses.asdict(r) for r in replans)
     paths["summary"].write_text(json.dumps({"summary": summarize_moving(replans)}, indent=1))
-    return paths
-
-
-def save(runs: Sequence[Run], out_dir: Path) -> dict[str, Path]:
-    """Write the raw runs (CSV), the summary and eta (JSON) and the plot into ``out_dir``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {"runs": out_dir / "planner_runs.csv", "summary": out_dir / "planner_summary.json",
-             "plot": out_dir / "planner_ratio_vs_time.png"}
-    with paths["runs"].open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=[f.name for f in dataclasses.fields(Run)])
-        writer.writeheader()
-        writer.writerows(dataclasses.asdict(r) for r in runs)
-    paths["summary"].write_text(json.dumps({"summary": summarize(runs), "eta": eta(runs)}, indent=1))
-    plot(runs, paths["plot"])
     return paths

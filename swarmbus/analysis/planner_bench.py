@@ -224,12 +224,13 @@ def _plan(cls: type, params: Any, world: World, s: np.ndarray, g: np.ndarray, l_
 
 def bench_planners(worlds: Sequence[WorldCase], planners: Sequence[PlannerSpec], *, seeds: int = 2,
                    queries: int = 3, swarm_length_um: float = 200.0, c_h: float = 1.75,
-                   reference: str = "visgraph",
+                   reference: str = "visgraph", warm: bool = True,
                    progress: Callable[[int, int, str], None] | None = None) -> list[Run]:
     """Plan every query of every world with every planner and seed, cold and warm; see the module's doc.
 
     The buffer is sigma_h = c_h * l_s / 2; ``c_h`` is passed to every planner that has that parameter (a
-    spec may override it: ``rrt_star:c_h=0`` plans without buffer, and its runs are not held to it)."""
+    spec may override it: ``rrt_star:c_h=0`` plans without buffer, and its runs are not held to it).
+    ``warm = False`` skips the warm repeat."""
     ref_cls, ref_params = build_planner(PlannerSpec(reference, reference), c_h)
     sigma = c_h * swarm_length_um / 2.0
     built = [(spec, *build_planner(spec, c_h)) for spec in planners]
@@ -254,7 +255,7 @@ def bench_planners(worlds: Sequence[WorldCase], planners: Sequence[PlannerSpec],
                     progress(len(runs), total, f"{case.name} q{qi} s{seed} {spec.label}")
                 world = case.load()  # a fresh world object: nothing cached for the cold run
                 res, wall, cpu, err = _plan(cls, params, world, s, g, swarm_length_um, seed)
-                warm, warm_wall, _, _ = _plan(cls, params, world, s, g, swarm_length_um, seed)
+                warm_wall = _plan(cls, params, world, s, g, swarm_length_um, seed)[1] if warm else float("nan")
                 runs.append(_judge(case, qi, seed, spec, params, world, res, wall, cpu, err, warm_wall, optimum,
                                    sigma, swarm_length_um))
     if progress:
@@ -321,3 +322,17 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
                      f"{1000 * r['cpu_max_s']:.0f} ms | {1000 * r['warm_median_s']:.0f} ms | "
                      f"{1000 * r['warm_max_s']:.0f} ms | {100 * r['buffer_kept']:.0f} % |")
     return "\n".join(lines)
+
+
+def eta(runs: Sequence[Run], orrt: str = "orrt_star") -> list[dict[str, Any]]:
+    """The paper's eta = l_RRT* / l_ORRT* per query and seed (both solved), for every other planner label,
+    by family and over all: median, range and count."""
+    base = {(r.world, r.query, r.seed): r.length_um for r in runs if r.planner == orrt and r.solved}
+    groups: dict[tuple[str, str], list[float]] = {}
+    for r in runs:
+        key = (r.world, r.query, r.seed)
+        if r.planner != orrt and r.solved and key in base:
+            for family in (r.family, "all"):
+                groups.setdefault((family, r.planner), []).append(r.length_um / base[key])
+    return [{"family": f, "planner": p, "eta_median": statistics.median(v), "eta_min": min(v), "eta_max": max(v),
+             "n": len(v)} for (f, p), v in groups.items()]
