@@ -84,7 +84,7 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
 
     The query ends after ``iterations`` evaluations of the termination condition (one per planner
     iteration for the tree planners) once a solution exists, or at the first solution for the planners that
-    do not optimise; without a solution it goes on until ``max_time_s`` of wall time. With ``time_budget_s``
+    do not optimise; without a solution it goes on until ``max_time_s`` of CPU time. With ``time_budget_s``
     > 0 it ends after that much wall time instead.
     ``simplify`` post-processes the solution: ``reduce`` (OMPL's reduceVertices shortcutting) or
     ``bspline`` (reduceVertices then smoothBSpline), every step checked by the exact motion validator.
@@ -139,7 +139,7 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         # Chunks of ``iterations`` condition checks; most planners hand their solution to the problem
         # definition only when solve() returns, and continue their tree when it is called again, so the
         # query goes on chunk by chunk until a solution exists (reproducible) or max_time_s has passed.
-        deadline = time.perf_counter() + max_time_s
+        deadline = time.process_time() + max_time_s  # CPU time: a busy machine does not make a query fail
         chunk = [0]
 
         def done() -> bool:
@@ -149,12 +149,12 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                 return True
             if planner not in ONE_SHOT and chunk[0] > iterations:
                 return True
-            return chunk[0] % 64 == 0 and time.perf_counter() > deadline
+            return chunk[0] % 64 == 0 and time.process_time() > deadline
 
         while True:  # a fresh condition per chunk: a condition stays true once it was
             chunk[0] = 0
             algo.solve(ob.PlannerTerminationCondition(done))
-            if pdef.hasExactSolution() or time.perf_counter() > deadline:
+            if pdef.hasExactSolution() or time.process_time() > deadline:
                 break
             if planner in ONE_SHOT and algo.getNumSamples() < 64000:  # retry with twice the samples
                 algo.clear()

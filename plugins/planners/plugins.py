@@ -125,7 +125,7 @@ class OMPLBudget:
     iterations: int = param(2000, "planner iterations (termination condition checks); the query goes on past "
                                   "them until a first solution or max_time_s", ge=1)
     time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)", ge=0.0)
-    max_time_s: float = param(5.0, "with iterations: give up after this much wall time without a solution",
+    max_time_s: float = param(5.0, "with iterations: give up after this much CPU time without a solution",
                               ge=0.0)
     range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
     goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
