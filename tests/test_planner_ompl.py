@@ -84,4 +84,4 @@ def test_a_failed_query_says_why() -> None:
     world = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [900, 0, 1100, 1200]}]}, "split")
     params = build_params(OMPLPlanner, {"planner": "RRTConnect", "max_time_s": 0.3}, where="ompl")
     res = OMPLPlanner.plan_once(params, world, (250.0, 600.0), (1750.0, 600.0), 200.0, 0)
-    assert not res.success and "no path" in res.reason
+    assert not res.success and "no path" in res.reason and "max_time_s = 0.3 s" in res.reason

@@ -257,3 +257,15 @@ def test_segments_valid_is_exact_at_the_border_and_for_points(ws: Workspace) -> 
     assert ws.segments_valid(p[0], q, 0.0).tolist() == [True, False, False, False, True]  # broadcast one end
     pts = np.random.default_rng(0).uniform(-100, 2100, size=(200, 2))
     assert np.array_equal(ws.segments_valid(pts, pts, 80.0), ws.points_valid(pts, 80.0))
+
+
+def test_a_walled_off_goal_fails_with_the_reason() -> None:
+    from swarmbus.config.registry import registry
+    from swarmbus.config.world import world_from_dict
+    from swarmbus.contract.params import build_params
+
+    world = world_from_dict({"size_um": [2000, 1200], "walls": [{"rect": [900, 0, 1100, 1200]}]}, "split")
+    cls = registry().plugin("orrt_star").cls
+    res = cls.plan_once(build_params(cls, {"K_max": 300}, where="orrt_star"), world, (250.0, 600.0),
+                        (1750.0, 600.0), 200.0, 0)
+    assert not res.success and "K_max = 300" in res.reason and "walled off" in res.reason

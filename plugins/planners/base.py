@@ -34,6 +34,8 @@ class Solution:
     stages: dict[str, float] = field(default_factory=dict)
     #: Whether the path was replanned from the hint (a warm start) rather than from scratch.
     warm: bool = False
+    #: Why no path was found, in the planner's own terms (empty: the generic reason applies).
+    reason: str = ""
 
 
 @dataclass
@@ -51,6 +53,7 @@ class PlanOutcome:
     simplify_time_s: float = 0.0
     stages: dict[str, float] = field(default_factory=dict)
     warm: bool = False
+    reason: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """The fields ``swarmbus plan --json`` prints."""
@@ -129,7 +132,7 @@ class PlannerPlugin(Plugin):
         elapsed = time.perf_counter() - t0
         return PlanOutcome(pts, sol.success, path_length(pts) if sol.success else 0.0, elapsed,
                            ws.path_clearance(pts) if sol.success else 0.0, sigma, sol.tree_size, sol.iterations,
-                           sol.simplify_time_s, sol.stages, sol.warm)
+                           sol.simplify_time_s, sol.stages, sol.warm, sol.reason)
 
     @classmethod
     def plan_once(cls, params: Any, world: Any, start_um: Any, goal_um: Any, swarm_length_um: float,
@@ -146,6 +149,8 @@ class PlannerPlugin(Plugin):
             elif ws.snap(np.asarray(goal_um, float), sigma) is None:
                 reason = (f"the goal {tuple(goal_um)} um lies in a wall, outside the world or where no point "
                           f"{sigma:.0f} um from every wall (the buffer) can be reached")
+            elif out.reason:
+                reason = out.reason
             else:
                 reason = (f"{cls.name} found no path that keeps {sigma:.0f} um from every wall within its budget: "
                           f"the goal may be walled off, or the budget too small")

@@ -114,8 +114,11 @@ class ORRTStar(PlannerPlugin):
                         min_spacing_um=params.min_spacing_um, homotopy=params.homotopy_choice, **post)
         if warm is not None and (not res.success or path_length(warm.points) < path_length(res.points)):
             res = warm  # the fresh plan found no shorter route than the previous one
+        reason = "" if res.success else (
+            f"ORRT*'s tree grew {res.iterations} iterations (K_max = {params.K_max}) without reaching the goal "
+            f"{sigma_um:.0f} um from every wall; the goal may be walled off, or raise K_max")
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.postprocess_time_s,
-                        res.stage_lengths)
+                        res.stage_lengths, reason=reason)
 
 
 @dataclass
@@ -158,7 +161,13 @@ class RRTStar(PlannerPlugin):
                         iterations=params.iterations, time_budget_s=params.time_budget_s,
                         max_time_s=params.max_time_s,
                         range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
-        return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s)
+        reason = "" if res.success else (
+            f"OMPL's {getattr(params, 'planner', cls.planner)} found no path that keeps {sigma_um:.0f} um from "
+            f"every wall: " + (f"the wall-clock budget time_budget_s = {params.time_budget_s:g} s ran out"
+                               if params.time_budget_s > 0 else
+                               f"{res.iterations} iterations and max_time_s = {params.max_time_s:g} s of CPU "
+                               f"time ran out; the goal may be walled off, or raise max_time_s"))
+        return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s, reason=reason)
 
 
 class OMPLPlanner(RRTStar):
