@@ -2,7 +2,8 @@
 
 Every step of Algorithm 1 is a function of its own: :func:`collision_buffer_layer` (eq. 1), :class:`Sampler`
 (Sample), :func:`nearest`, :func:`steer`, :func:`collision_check`, :func:`near_area`, :func:`choose_parent`,
-:func:`insert_node`, :func:`rewire`, and after the tree reaches the goal :func:`triangle_inequality`
+:func:`insert_node`, :func:`rewire`, and after the tree reaches the goal :func:`tree_roadmap` (HomotopyChoice,
+beyond the paper, over the :func:`informed_corner_nodes`), :func:`triangle_inequality`
 (eqs. 2-3), :func:`biased_sampling`, :func:`triangle_inequality_layers` (TriangleInequality over the biased
 nodes) and :func:`smoothing`, followed by a final exact collision check of the smoothed path.
 :func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree),

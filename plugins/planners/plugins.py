@@ -29,7 +29,11 @@ class ORRTStar(PlannerPlugin):
     the segment exactly against the buffered walls (keeping the longest free part of the step), NearArea
     gathers the nodes within ``r``, ChooseParent picks the cheapest collision-free parent and Rewire
     reparents neighbours that become cheaper. The goal joins the tree when a new node sees it within ``r``;
-    if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the path is found:
+    if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the path is found,
+    HomotopyChoice (beyond the paper, ``homotopy_choice``) picks the better side of every wall: nodes on the
+    buffer's edge around the wall corners inside the informed ellipse of the tree's path length, linked to
+    each other, to start and goal and to the tree's nodes, give the shortest route over tree and corners
+    (the tree alone often passes a wall on the wrong side: a door or a gap chosen by sample order). Then
     TriangleInequality (eqs. 2-3) replaces two sides of a triangle by the third wherever that side is
     collision-free, over all pairs of path nodes; BiasedSampling places nodes on the edge of the buffer
     around the wall corners the path bends at (as close to the walls as the buffer allows);
@@ -39,7 +43,7 @@ class ORRTStar(PlannerPlugin):
     query reproducible for a seed, whatever the machine's speed; ``lookahead`` batches the geometry of
     several samples without changing the tree.
 
-    Warm replanning (``reuse_previous``): the node keeps each target's last path. After small moves of
+    Warm replanning (``reuse_previous``, off by default: every cycle runs Algorithm 1): the node keeps each target's last path. After small moves of
     swarm and target the route around the walls is usually the same, so instead of a new tree the previous
     path is reduced to the wall corners it bends around, framed by the new swarm position and target, and
     BiasedSampling, TriangleInequality over the biased nodes and Smoothing rebuild the path through them (a
