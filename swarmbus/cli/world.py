@@ -102,6 +102,9 @@ def register(app: typer.Typer) -> None:
             widest = 2 * float(w.raster(10.0).clearance_um.max())
             table.add_row(name, f"{w.width_um:g} x {w.height_um:g}", str(len(w.walls)), start, f"{widest:.0f}")
         Console().print(table)
+        kinds = sorted(registry().world_generators)
+        if kinds:
+            Console().print(f"generators (swarmbus world generate --kind KIND --seed N): {', '.join(kinds)}")
 
     @world_app.command("generate")
     def generate(
