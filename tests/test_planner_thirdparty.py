@@ -39,7 +39,7 @@ def test_third_party_planner_in_the_bench_and_the_ompl_round_trip(walker_dist, t
     out = tmp_path / "bench"
     res = run_cli("bench", "planners", "--planner", "gridplan", "--planner", "gridplan:cell_um=50",
                   "--planner", "visgraph", "--worlds", "gen:rooms:1", "--queries", "2", "--seeds", "1",
-                  "--out", str(out), timeout=300)
+                  "--out", str(out), "--database", str(tmp_path / "direct.db"), timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     summary = json.loads((out / "summary.json").read_text())
     rows = {(r["family"], r["planner"]): r for r in summary["summary"]}
@@ -66,3 +66,5 @@ def test_third_party_planner_in_the_bench_and_the_ompl_round_trip(walker_dist, t
     assert ratios["geometric_visgraph"] == 1.0
     views = {name for (name,) in con.execute("SELECT name FROM sqlite_master WHERE type = 'view'")}
     assert "bestPlannerConfigs" in views
+    direct = sqlite3.connect(tmp_path / "direct.db")  # --database does the same through ompl.tools
+    assert direct.execute("SELECT COUNT(*) FROM runs").fetchone() == (6,)

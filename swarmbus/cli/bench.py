@@ -33,6 +33,9 @@ def planners(
     reference: str = typer.Option("visgraph", "--reference", help="The planner whose path is the optimum."),
     out: Path = typer.Option(Path("bench-planners"), "--out",
                              help="Folder for runs.csv, summary.json, summary.md and ompl/<world>.log."),
+    database: Path | None = typer.Option(None, "--database",
+                                         help="Also read the OMPL logs into this SQLite database (OMPL's "
+                                              "ompl_benchmark_statistics; Planner Arena opens it)."),
 ) -> None:
     """Worlds x queries x seeds x planners, cold and warm, against the exact optimum; prints the table by
     world family and writes OMPL benchmark logs (``ompl_benchmark_statistics -d planners.db OUT/ompl/*.log``
@@ -82,8 +85,20 @@ def planners(
     (out / "summary.md").write_text(planner_bench.markdown(rows) + "\n")
     settings = {s.label: ",".join(f"{k}={v}" for k, v in s.params.items()) for s in specs}
     logs = ompl_log.write_logs(runs, out / "ompl", settings)
-    console.print(f"wrote {out}/runs.csv, summary.json, summary.md and {len(logs)} OMPL logs in {out}/ompl; "
-                  f"a Planner Arena database: ompl_benchmark_statistics -d {out}/planners.db {out}/ompl/*.log")
+    console.print(f"wrote {out}/runs.csv, summary.json, summary.md and {len(logs)} OMPL logs in {out}/ompl")
+    if database is None:
+        console.print(f"a Planner Arena database: ompl_benchmark_statistics -d {out}/planners.db {out}/ompl/*.log")
+        return
+    import contextlib
+    import io
+
+    from ompl.tools import computeViews, readBenchmarkLog
+
+    database.unlink(missing_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):  # it names every file and planner it parses
+        readBenchmarkLog(str(database), [str(p) for p in logs], False)
+        computeViews(str(database), False)
+    console.print(f"wrote {database} (OMPL's benchmark database; Planner Arena opens it)")
 
 
 def register(app: typer.Typer) -> None:
