@@ -1,6 +1,6 @@
 """ORRT* replanning against moving targets through the planner node (:func:`bench_moving`), to measure what
 the warm start (``reuse_previous``) does to length, plan time and the replanning rate, beside cold planning
-(Algorithm 1 every cycle). Used by ``tools/bench_planners.py --moving``; the single-query planner benchmark
+(Algorithm 1 every cycle). Used by ``tools/bench_planners.py moving``; the single-query planner benchmark
 lives in the core (:mod:`swarmbus.analysis.planner_bench`, ``swarmbus bench planners``).
 """
 
