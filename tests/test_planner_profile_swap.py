@@ -36,3 +36,6 @@ def test_the_merge_keeps_params_when_the_plugin_stays() -> None:
     assert swapped["nodes"]["selector"] == {"plugin": "shortest_path"}
     untouched = deep_merge(base, {"nodes": {"planner": {"rate_hz": 4.0}}})
     assert untouched["nodes"]["planner"]["params"] == {"c_h": 1.75, "K": 300}
+    shared = {"nodes": {"controller": {"params": {"lambda_um": 5.0}}}}  # no plugin named: shared params
+    picked = deep_merge(shared, {"nodes": {"controller": {"plugin": "sm", "params": {"k": 3.0}}}})
+    assert picked["nodes"]["controller"] == {"plugin": "sm", "params": {"lambda_um": 5.0, "k": 3.0}}

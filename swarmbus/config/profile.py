@@ -105,7 +105,8 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """``over`` merged into ``base``: tables merge key by key, everything else is replaced.
 
     One exception: a node whose ``plugin`` ``over`` changes starts from no ``params`` (the base's params
-    belong to the old plugin), so a child profile swaps a node's plugin with ``plugin = "..."`` alone."""
+    belong to the old plugin), so a child profile swaps a node's plugin with ``plugin = "..."`` alone. A base
+    node that names no plugin keeps its params (they are meant for whichever plugin a child picks)."""
     out = dict(base)
     if isinstance(out.get("nodes"), dict) and isinstance(over.get("nodes"), dict):
         out["nodes"] = {name: _for_plugin(node, over["nodes"].get(name)) for name, node in out["nodes"].items()}
@@ -118,9 +119,10 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def _for_plugin(node: Any, over: Any) -> Any:
-    """A base node table without its ``params`` when ``over`` names another plugin."""
-    if isinstance(node, dict) and isinstance(over, dict) and "plugin" in over and \
-            over["plugin"] != node.get("plugin"):
+    """A base node table without its ``params`` when it names a plugin and ``over`` names another (a base
+    that names no plugin holds params shared by whatever plugin its children pick, and keeps them)."""
+    if isinstance(node, dict) and isinstance(over, dict) and "plugin" in over and "plugin" in node and \
+            over["plugin"] != node["plugin"]:
         return {k: v for k, v in node.items() if k != "params"}
     return node
 
