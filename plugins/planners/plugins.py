@@ -12,7 +12,7 @@ from swarmbus.contract.plugin import param
 
 from .base import PlannerPlugin, Solution
 from .geometry import Workspace, path_length
-from .ompl_backend import PLANNERS, SIMPLIFY, plan_ompl
+from .ompl_backend import PLANNERS, SIMPLIFY, UNUSABLE, plan_ompl
 from .orrt import orrt_star, orrt_star_warm
 from .visgraph import cached_graph
 
@@ -29,7 +29,11 @@ class ORRTStar(PlannerPlugin):
     the segment exactly against the buffered walls (keeping the longest free part of the step), NearArea
     gathers the nodes within ``r``, ChooseParent picks the cheapest collision-free parent and Rewire
     reparents neighbours that become cheaper. The goal joins the tree when a new node sees it within ``r``;
-    if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the path is found:
+    if no path exists after ``K`` iterations the tree keeps growing up to ``K_max``. Once the path is found,
+    HomotopyChoice (beyond the paper, ``homotopy_choice``) picks the better side of every wall: nodes on the
+    buffer's edge around the wall corners inside the informed ellipse of the tree's path length, linked to
+    each other, to start and goal and to the tree's nodes, give the shortest route over tree and corners
+    (the tree alone often passes a wall on the wrong side: a door or a gap chosen by sample order). Then
     TriangleInequality (eqs. 2-3) replaces two sides of a triangle by the third wherever that side is
     collision-free, over all pairs of path nodes; BiasedSampling places nodes on the edge of the buffer
     around the wall corners the path bends at (as close to the walls as the buffer allows);
@@ -39,7 +43,7 @@ class ORRTStar(PlannerPlugin):
     query reproducible for a seed, whatever the machine's speed; ``lookahead`` batches the geometry of
     several samples without changing the tree.
 
-    Warm replanning (``reuse_previous``): the node keeps each target's last path. After small moves of
+    Warm replanning (``reuse_previous``, off by default: every cycle runs Algorithm 1): the node keeps each target's last path. After small moves of
     swarm and target the route around the walls is usually the same, so instead of a new tree the previous
     path is reduced to the wall corners it bends around, framed by the new swarm position and target, and
     BiasedSampling, TriangleInequality over the biased nodes and Smoothing rebuild the path through them (a
@@ -58,13 +62,17 @@ class ORRTStar(PlannerPlugin):
     class Params:
         c_h: float = param(1.75, "buffer factor c_h of eq. 1 (paper: 1.5-2); sigma_h = c_h * l_s / 2",
                            ge=0.0, le=4.0)
-        K: int = param(300, "iterations K of Algorithm 1's loop", ge=1)
+        K: int = param(60, "iterations K of Algorithm 1's loop (the tree grows on to K_max until it reaches the "
+                               "goal; with homotopy_choice the route no longer depends on a dense tree)", ge=1)
         K_max: int = param(6000, "iteration cap while no path is found after K iterations", ge=1)
         r: float = param(600.0, "radius r of NearArea in um (also the goal connection radius)", ge=1.0)
         step_um: float = param(400.0, "maximum Steer step in um", ge=1.0)
         goal_bias: float = param(0.1, "probability that Sample returns the goal", ge=0.0, le=1.0)
         min_spacing_um: float = param(50.0, "Sample drops points closer than this to the tree (0: keep all)",
                                       ge=0.0)
+        homotopy_choice: bool = param(True, "beyond the paper: take the shortest route over every collision-free "
+                                            "pair of tree nodes within r, not only the tree's edges, so the "
+                                            "route passes each wall on the better side")
         triangle_inequality: bool = param(True, "run TriangleInequality (eqs. 2-3) on the tree's path")
         biased_sampling: bool = param(True, "run BiasedSampling near the walls and TriangleInequality again")
         smoothing: bool = param(True, "run Smoothing (corner cutting that keeps the buffer)")
@@ -76,7 +84,7 @@ class ORRTStar(PlannerPlugin):
                                  ge=1)
         smooth_iterations: int = param(2, "Smoothing passes", ge=0)
         smooth_max_cut_um: float = param(20.0, "Smoothing moves a corner by at most this much", ge=0.0)
-        reuse_previous: bool = param(True, "warm-start each replan from the previous cycle's path to the same "
+        reuse_previous: bool = param(False, "warm-start each replan from the previous cycle's path to the same "
                                            "target (see above); false plans every cycle from scratch")
         cold_every: int = param(20, "with reuse_previous, also plan a target from scratch after its first and "
                                     "after this many warm replans, keeping the shorter path (at most one "
@@ -107,11 +115,27 @@ class ORRTStar(PlannerPlugin):
                                 warm=True)
         res = orrt_star(ws, start, goal, sigma_um, np.random.default_rng(seed), K=params.K, K_max=params.K_max,
                         step_um=params.step_um, goal_bias=params.goal_bias, lookahead=params.lookahead,
-                        min_spacing_um=params.min_spacing_um, **post)
+                        min_spacing_um=params.min_spacing_um, homotopy=params.homotopy_choice, **post)
         if warm is not None and (not res.success or path_length(warm.points) < path_length(res.points)):
             res = warm  # the fresh plan found no shorter route than the previous one
+        reason = "" if res.success else (
+            f"ORRT*'s tree grew {res.iterations} iterations (K_max = {params.K_max}) without reaching the goal "
+            f"{sigma_um:.0f} um from every wall; the goal may be walled off, or raise K_max")
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.postprocess_time_s,
-                        res.stage_lengths)
+                        res.stage_lengths, reason=reason)
+
+
+@dataclass
+class OMPLBudget:
+    """The query budget and tree settings every OMPL planner plugin shares (one definition for both)."""
+
+    iterations: int = param(2000, "planner iterations (termination condition checks); the query goes on past "
+                                  "them until a first solution or max_time_s", ge=1)
+    time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)", ge=0.0)
+    max_time_s: float = param(5.0, "with iterations: give up after this much CPU time without a solution",
+                              ge=0.0)
+    range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
+    goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
 
 
 class RRTStar(PlannerPlugin):
@@ -128,14 +152,9 @@ class RRTStar(PlannerPlugin):
     planner = "RRTstar"
 
     @dataclass
-    class Params:
+    class Params(OMPLBudget):
         c_h: float = param(0.0, "buffer factor c_h of eq. 1; 0 plans without buffer like the paper's RRT*",
                            ge=0.0, le=4.0)
-        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
-        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
-                                     ge=0.0)
-        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
-        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
         simplify: str = param("none", "path simplification: none, reduce (shortcuts) or bspline",
                               choices=SIMPLIFY)
 
@@ -144,8 +163,15 @@ class RRTStar(PlannerPlugin):
               hint: np.ndarray | None, fresh: bool = False) -> Solution:
         res = plan_ompl(ws, start, goal, sigma_um, getattr(params, "planner", cls.planner), seed,
                         iterations=params.iterations, time_budget_s=params.time_budget_s,
+                        max_time_s=params.max_time_s,
                         range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
-        return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s)
+        reason = "" if res.success else (
+            f"OMPL's {getattr(params, 'planner', cls.planner)} found no path that keeps {sigma_um:.0f} um from "
+            f"every wall: " + (f"the wall-clock budget time_budget_s = {params.time_budget_s:g} s ran out"
+                               if params.time_budget_s > 0 else
+                               f"{res.iterations} iterations and max_time_s = {params.max_time_s:g} s of CPU "
+                               f"time ran out; the goal may be walled off, or raise max_time_s"))
+        return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s, reason=reason)
 
 
 class OMPLPlanner(RRTStar):
@@ -161,14 +187,10 @@ class OMPLPlanner(RRTStar):
     name = "ompl"
 
     @dataclass
-    class Params:
-        planner: str = param("BITstar", "OMPL geometric planner", choices=PLANNERS)
+    class Params(OMPLBudget):
+        planner: str = param("BITstar", "OMPL geometric planner; left out: " + "; ".join(
+            f"{name} ({why})" for name, why in UNUSABLE.items()), choices=PLANNERS)
         c_h: float = param(1.75, "buffer factor c_h of eq. 1; sigma_h = c_h * l_s / 2", ge=0.0, le=4.0)
-        iterations: int = param(2000, "planner iterations (termination condition checks)", ge=1)
-        time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)",
-                                     ge=0.0)
-        range_um: float = param(0.0, "maximum extension of a tree edge in um (0: OMPL's default)", ge=0.0)
-        goal_bias: float = param(0.05, "probability of sampling the goal", ge=0.0, le=1.0)
         simplify: str = param("bspline", "path simplification: none, reduce (shortcuts) or bspline",
                               choices=SIMPLIFY)
 

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from swarmbus.analysis.lineage import Lineage, Traced, receipt_clock
+from swarmbus.analysis.planning_cycles import full_tree_share
 from swarmbus.contract.geometry import point_polyline_distance, polyline_length
 from swarmbus.record.mcap_file import Recording, read_recording
 
@@ -393,6 +394,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: s
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
         lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
+        lambda: full_tree_share(v.need("candidates", "the share of full plans"), out.add),
         lambda: _eta_within(rec, out, eta_baseline), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))
     for group in groups:
