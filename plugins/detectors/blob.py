@@ -20,6 +20,7 @@ from swarmbus_plugins.detectors.vision import (
     background,
     ratio_image,
 )
+from swarmbus_plugins.prediction import Arena
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.messages import Frame, Swarm, Target, Targets
@@ -48,7 +49,14 @@ class BlobParams:
     ring_ratio_hi: float = param(0.95, "Brightest ratio of a tracked target's faint rim", ge=0, le=1)
     detect_tracked: bool = param(True, "Also report tracked (inactive) targets, seen as faint rings")
     target_gate_um: float = param(100.0, "Largest frame-to-frame move that keeps a target's id", ge=0)
-    target_coast_frames: int = param(5, "Frames an unseen target is kept (at its predicted position)", ge=0)
+    target_coast_frames: int = param(5, "Frames an unseen target is kept at least (at its predicted position)", ge=0)
+    target_drop_s: float = param(3.0, "Seconds an unseen target is kept at its prediction (with growing "
+                                 "uncertainty) before it is dropped; also at least target_coast_frames frames", ge=0)
+    target_meas_std_um: float = param(3.0, "Standard deviation of a detected target centre, for the velocity "
+                                      "filter", ge=0.01)
+    target_accel_q: float = param(1.0, "Process noise of the constant-velocity filter, (um/s^2)^2/Hz", ge=0)
+    target_bounce: bool = param(True, "Predict targets between frames with bounces off the world's walls "
+                                "(needs the profile's [world]); false predicts straight lines")
     open_um: float = param(15.0, "Morphological opening that removes blurred edges from the target mask", ge=0)
     background_um: float = param(400.0, "Scale of the background estimate; larger than walls are thick", ge=1)
     walls: str = param("none", "Walls to ignore: 'none', 'world' (the profile's world), 'reference' "
@@ -87,7 +95,11 @@ class BlobDetector(Plugin):
     darkest annulus of the radial profile, ``target_rim_fraction`` of the radius wide). Ids stay stable by
     nearest-neighbour association within ``target_gate_um`` (a target missing for up to
     ``target_coast_frames`` frames keeps its id and its predicted position); once seen tracked a target stays
-    inactive. Velocities are estimated from the track.
+    inactive. Velocities come from a constant-velocity Kalman filter per target (measurement std
+    ``target_meas_std_um``, process noise ``target_accel_q``) whose prediction bounces off the world's walls
+    (``target_bounce``); every target carries its velocity and the standard deviations of position and velocity.
+    A target unseen for a while is reported at its prediction with growing uncertainty and ``unseen_s`` > 0,
+    and dropped after ``target_drop_s`` (and at least ``target_coast_frames`` frames).
 
     Speed: a whole frame is searched, and the background estimated, every ``search_every`` frames; the frames
     in between analyse only windows around the last swarm and the known targets (grown by
@@ -116,7 +128,8 @@ class BlobDetector(Plugin):
         # with targets, where it would stall the loop once.
         import scipy.optimize  # noqa: F401
 
-        self.tracker = TargetTracker(params.target_gate_um, params.target_coast_frames)
+        self.tracker = TargetTracker(params.target_gate_um, params.target_coast_frames, params.target_drop_s,
+                                     params.target_meas_std_um, params.target_accel_q)
         self._shape: tuple[int, int] | None = None
         self.calibration: Calibration | None = None
         self._config: VisionConfig | None = None
@@ -157,7 +170,8 @@ class BlobDetector(Plugin):
         tracks = self.tracker.update(circles, stamp_ns)
         targets = Targets(stamp_ns=stamp_ns, targets=[
             Target(id=t.id, x_um=t.x_um, y_um=t.y_um, radius_um=t.radius_um, active=t.active,
-                   vx_um_s=t.vx_um_s, vy_um_s=t.vy_um_s) for t in tracks])
+                   vx_um_s=t.vx_um_s, vy_um_s=t.vy_um_s, pos_std_um=t.pos_std_um, vel_std_um_s=t.vel_std_um_s,
+                   unseen_s=t.unseen_s) for t in tracks])
         return swarm, targets
 
     def _analyse(self, gray: np.ndarray, cal: Calibration, cfg: VisionConfig, stamp_ns: int) -> FrameAnalysis:
@@ -247,6 +261,8 @@ class BlobDetector(Plugin):
             open_px=int(round(p.open_um * px)) | 1, background_px=p.background_um * px,
             detect_tracked=p.detect_tracked)
         self._exclude = self._wall_mask(cal, world)
+        if p.target_bounce and world is not None:
+            self.tracker.arena = Arena(world)
 
     def _wall_mask(self, cal: Calibration, world: Any) -> np.ndarray | None:
         p = self.params

@@ -1,16 +1,19 @@
-"""Frame-to-frame bookkeeping of detections: stable target ids and the swarm heading's pi ambiguity."""
+"""Frame-to-frame bookkeeping of detections: stable target ids with Kalman-filtered velocities, and the swarm
+heading's pi ambiguity."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from swarmbus_plugins.prediction import Arena, CVState, cv_init, cv_predict, cv_reflect, cv_update, trajectory
 
 
 @dataclass
 class Track:
-    """One target as the tracker knows it, in micrometres."""
+    """One target as the tracker knows it, in micrometres; ``state`` is its Kalman estimate (position and
+    velocity with covariance) at ``stamp_ns``, the time of its last detection."""
 
     id: int
     x_um: float
@@ -21,22 +24,42 @@ class Track:
     vx_um_s: float = 0.0
     vy_um_s: float = 0.0
     missed: int = 0
+    pos_std_um: float = 0.0
+    vel_std_um_s: float = 0.0
+    #: Seconds since the last detection (0 for a target seen in this frame).
+    unseen_s: float = 0.0
+    state: CVState | None = field(default=None, repr=False)
 
 
 class TargetTracker:
-    """Keeps target ids stable by nearest-neighbour association within ``gate_um``.
+    """Keeps target ids stable and estimates each target's velocity with a constant-velocity Kalman filter.
 
-    Each frame's circles are matched to the known tracks by minimum total distance (Hungarian assignment on
-    the distances to each track's position predicted from its velocity); pairs farther than ``gate_um`` are
-    not matched. An unmatched circle starts a new id; an unmatched track is kept at its prediction for
-    ``coast_frames`` frames (a target the swarm covers for a moment keeps its id) and then dropped. A tracked
-    (inactive) target stays inactive. Velocities are smoothed with factor ``velocity_alpha``.
+    Association: each frame's circles are matched to the known tracks by minimum total distance (Hungarian
+    assignment on the distances to each track's predicted position); pairs farther than ``gate_um`` plus three
+    standard deviations of the prediction are not matched. An unmatched circle starts a new id.
+
+    Estimation (:mod:`swarmbus_plugins.prediction.kalman`): position measurements of std ``meas_std_um``,
+    white-noise acceleration of density ``accel_q``, a new track's velocity unknown with std
+    ``init_vel_std_um_s``. With an ``arena`` (the world's clearance field) the prediction between frames
+    bounces off the walls as the targets do, and state and covariance are reflected with it, so the velocity
+    stays right through a bounce; without one it is a straight line.
+
+    A target lost by the detector (covered by the swarm, or missed) keeps its id and is reported at its
+    prediction, bounces included, with its position uncertainty growing with the time unseen (``unseen_s``
+    says for how long); it is dropped once unseen for more than ``drop_s`` seconds and more than
+    ``coast_frames`` frames. A tracked (inactive) target stays inactive, with zero velocity.
     """
 
-    def __init__(self, gate_um: float = 100.0, coast_frames: int = 5, velocity_alpha: float = 0.3) -> None:
+    def __init__(self, gate_um: float = 100.0, coast_frames: int = 5, drop_s: float = 3.0,
+                 meas_std_um: float = 3.0, accel_q: float = 1.0, init_vel_std_um_s: float = 20.0,
+                 arena: Arena | None = None) -> None:
         self.gate_um = gate_um
         self.coast_frames = coast_frames
-        self.velocity_alpha = velocity_alpha
+        self.drop_s = drop_s
+        self.meas_std_um = meas_std_um
+        self.accel_q = accel_q
+        self.init_vel_std_um_s = init_vel_std_um_s
+        self.arena = arena
         self.tracks: list[Track] = []
         self.next_id = 0
 
@@ -46,55 +69,83 @@ class TargetTracker:
         matched_tracks: set[int] = set()
         matched_circles: set[int] = set()
         if self.tracks and circles:
-            cost = np.array([[math.hypot(c[0] - p[0], c[1] - p[1]) for c in circles] for p in pred])
+            cost = np.array([[math.hypot(c[0] - p.x[0], c[1] - p.x[1]) for c in circles] for p in pred])
             # scipy loads when a detector starts, not when the registry imports this module.
             from scipy.optimize import linear_sum_assignment
 
             rows, cols = linear_sum_assignment(cost)
             for ti, ci in zip(rows, cols, strict=True):
-                if cost[ti, ci] <= self.gate_um:
-                    self._correct(self.tracks[ti], circles[ci], stamp_ns)
+                if cost[ti, ci] <= self.gate_um + 3.0 * pred[ti].pos_std_um:
+                    self._correct(self.tracks[ti], pred[ti], circles[ci], stamp_ns)
                     matched_tracks.add(int(ti))
                     matched_circles.add(int(ci))
         kept = []
         for i, t in enumerate(self.tracks):
             if i not in matched_tracks:
                 t.missed += 1
-                if t.missed > self.coast_frames:
+                if t.missed > self.coast_frames and (stamp_ns - t.stamp_ns) * 1e-9 > self.drop_s:
                     continue
             kept.append(t)
         for ci, c in enumerate(circles):
             if ci not in matched_circles:
-                kept.append(Track(self.next_id, c[0], c[1], c[2], c[3], stamp_ns))
+                track = Track(self.next_id, c[0], c[1], c[2], c[3], stamp_ns)
+                track.state = cv_init(c[0], c[1], self.meas_std_um, self.init_vel_std_um_s if c[3] else 0.0)
+                self._publish_fields(track, track.state)
+                kept.append(track)
                 self.next_id += 1
         self.tracks = sorted(kept, key=lambda t: t.id)
         return [self._reported(t, stamp_ns) for t in self.tracks]
 
     def predicted(self, stamp_ns: int) -> list[tuple[Track, float, float]]:
         """Every kept track with its position predicted at ``stamp_ns``."""
-        return [(t, *self._predict(t, stamp_ns)) for t in self.tracks]
+        out = []
+        for t in self.tracks:
+            s = self._predict(t, stamp_ns)
+            out.append((t, float(s.x[0]), float(s.x[1])))
+        return out
 
-    def _predict(self, t: Track, stamp_ns: int) -> tuple[float, float]:
+    def _predict(self, t: Track, stamp_ns: int) -> CVState:
+        """The track's estimate carried from its last detection to ``stamp_ns``, bounces included."""
+        assert t.state is not None
         dt = (stamp_ns - t.stamp_ns) * 1e-9
-        return t.x_um + t.vx_um_s * dt, t.y_um + t.vy_um_s * dt
+        if dt <= 0 or not t.active:
+            return t.state
+        s = cv_predict(t.state, dt, self.accel_q)
+        if self.arena is not None:
+            x, y, vx, vy = t.state.x
+            traj = trajectory(self.arena, x, y, vx, vy, t.radius_um, dt)
+            if traj.bounces:
+                (bx, by), = traj.at(dt)
+                s = cv_reflect(s, (float(bx), float(by)), traj.reflection_at(dt))
+        return s
 
-    def _correct(self, t: Track, c: tuple[float, float, float, bool], stamp_ns: int) -> None:
-        dt = (stamp_ns - t.stamp_ns) * 1e-9
-        if dt > 0 and t.active and c[3]:
-            a = self.velocity_alpha
-            t.vx_um_s = (1 - a) * t.vx_um_s + a * (c[0] - t.x_um) / dt
-            t.vy_um_s = (1 - a) * t.vy_um_s + a * (c[1] - t.y_um) / dt
-        if not c[3]:
-            t.vx_um_s = t.vy_um_s = 0.0
-        t.x_um, t.y_um, t.radius_um = c[0], c[1], c[2]
+    def _correct(self, t: Track, pred: CVState, c: tuple[float, float, float, bool], stamp_ns: int) -> None:
+        if t.active and c[3]:
+            s = cv_update(pred, (c[0], c[1]), self.meas_std_um)
+        else:  # tracked: it has stopped where it is seen
+            s = cv_init(c[0], c[1], self.meas_std_um, 0.0)
+        t.state = s
+        t.radius_um = c[2]
         t.active = t.active and c[3]
         t.stamp_ns, t.missed = stamp_ns, 0
+        self._publish_fields(t, s)
+
+    def _publish_fields(self, t: Track, s: CVState) -> None:
+        t.x_um, t.y_um = float(s.x[0]), float(s.x[1])
+        t.vx_um_s, t.vy_um_s = (float(s.x[2]), float(s.x[3])) if t.active else (0.0, 0.0)
+        t.pos_std_um, t.vel_std_um_s = s.pos_std_um, s.vel_std_um_s if t.active else 0.0
+        t.unseen_s = 0.0
 
     def _reported(self, t: Track, stamp_ns: int) -> Track:
         if t.missed == 0:
             return t
-        x, y = self._predict(t, stamp_ns)
-        return Track(t.id, x, y, t.radius_um, t.active, t.stamp_ns, t.vx_um_s, t.vy_um_s, t.missed)
+        s = self._predict(t, stamp_ns)
+        out = Track(t.id, float(s.x[0]), float(s.x[1]), t.radius_um, t.active, t.stamp_ns, t.vx_um_s, t.vy_um_s,
+                    t.missed, s.pos_std_um, t.vel_std_um_s, (stamp_ns - t.stamp_ns) * 1e-9, s)
+        if t.active:
+            out.vx_um_s, out.vy_um_s = float(s.x[2]), float(s.x[3])
+            out.vel_std_um_s = s.vel_std_um_s
+        return out
 
 
 def resolve_heading(axis_rad: float, previous: float | None, mode: str) -> float:

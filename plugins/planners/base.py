@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from swarmbus.contract.messages import Candidates, PlannedPath, Swarm, Targets
+from swarmbus.contract.messages import Aims, Candidates, PlannedPath, Swarm, Targets
 from swarmbus.contract.planning import PlanResult
 from swarmbus.contract.plugin import Plugin
 
@@ -86,11 +86,13 @@ class PlannerPlugin(Plugin):
     target's previous path as ``hint``; one target per cycle that has been replanned from its hint for a
     while (or once, for a new target) is also planned from scratch (``fresh``). Nothing is planned while the
     swarm is lost or no target is active (an empty ``candidates`` is published). Seeds derive from the node
-    seed, the cycle and the target.
+    seed, the cycle and the target. A target named in a fresh ``aim`` message (a predictive selector's
+    intercept point, see :class:`swarmbus.contract.messages.Aims`) is planned to its aim point instead of its
+    detected position; ``goal_um`` says which.
     """
 
     kind: ClassVar[str] = "planner"
-    inputs: ClassVar[tuple[str, ...]] = ("swarm", "targets")
+    inputs: ClassVar[tuple[str, ...]] = ("swarm", "targets", "aim")
     outputs: ClassVar[tuple[str, ...]] = ("candidates",)
     default_rate_hz: ClassVar[float] = 2.0
     reactive: ClassVar[bool] = False
@@ -155,6 +157,7 @@ class PlannerPlugin(Plugin):
     def start(self) -> None:
         self._swarm: Swarm | None = None
         self._targets: Targets | None = None
+        self._aims: Aims | None = None
         self._ws: Workspace | None = None
         self._cycle = 0
         self._previous: dict[int, np.ndarray] = {}
@@ -166,6 +169,8 @@ class PlannerPlugin(Plugin):
             self._swarm = msg
         elif topic == "targets":
             self._targets = msg
+        elif topic == "aim":
+            self._aims = msg
 
     def workspace(self) -> Workspace:
         """The workspace of the node's world, built on first use."""
@@ -203,10 +208,14 @@ class PlannerPlugin(Plugin):
         paths, sigma = [], 0.0
         fresh = self.periodic_fresh(active)
         reuse = self.hint_interval(self.params) is not None
+        aims = self._aims
+        aim_at = ({a.target_id: (a.x_um, a.y_um) for a in aims.aims}
+                  if aims is not None and now_ns - aims.stamp_ns <= aims.valid_s * 1e9 else {})
         for target in active:
+            goal = aim_at.get(target.id, (target.x_um, target.y_um))
             hint = self._previous.get(target.id) if reuse else None
             seed = query_seed(self.node.seed, self._cycle, target.id)
-            out = self.plan_query(self.params, ws, start, (target.x_um, target.y_um), swarm.length_um, seed, hint,
+            out = self.plan_query(self.params, ws, start, goal, swarm.length_um, seed, hint,
                                   fresh=target.id == fresh)
             sigma = out.sigma_um
             if target.id == fresh:
@@ -221,5 +230,5 @@ class PlannerPlugin(Plugin):
             paths.append(PlannedPath(target_id=target.id, points_um=[(float(x), float(y)) for x, y in out.points],
                                      length_um=out.length_um, plan_time_s=out.time_s, success=out.success,
                                      planner=self.name, tree_size=out.tree_size,
-                                     min_clearance_um=out.min_clearance_um))
+                                     min_clearance_um=out.min_clearance_um, goal_um=(float(goal[0]), float(goal[1]))))
         self.node.publish("candidates", Candidates(stamp_ns=now_ns, paths=paths, sigma_h_um=sigma), parents=parents)

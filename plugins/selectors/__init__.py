@@ -1,4 +1,6 @@
-"""The builtin selectors: ``shortest_path`` (the paper's path selection strategy, eq. 6)."""
+"""The builtin selectors: ``shortest_path`` (the paper's path selection strategy, eq. 6), and the predictive
+``intercept`` (earliest meeting with a moving target) and ``tour`` (the visiting order that tracks every target
+soonest)."""
 
 from __future__ import annotations
 
@@ -7,11 +9,15 @@ from collections.abc import Callable
 from swarmbus.contract.hookspecs import hookimpl
 from swarmbus.contract.plugin import Plugin
 
+from .intercept import InterceptSelector, choose_intercept
 from .shortest_path import ShortestPath, select_shortest
+from .tour import TourSelector, choose_tour
 
-__all__ = ["ShortestPath", "select_shortest"]
+__all__ = ["InterceptSelector", "ShortestPath", "TourSelector", "choose_intercept", "choose_tour", "select_shortest"]
 
 
 @hookimpl
 def register_plugins(register: Callable[[type[Plugin]], None]) -> None:
     register(ShortestPath)
+    register(InterceptSelector)
+    register(TourSelector)

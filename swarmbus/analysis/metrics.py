@@ -425,7 +425,20 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0) -> RunMetrics:
             group()
         except MissingTopic as exc:
             out.problems.append(str(exc))
+    _plugin_metrics(rec, out)
     return out
+
+
+def _plugin_metrics(rec: Recording, out: RunMetrics) -> None:
+    """The metrics plugins add through the ``register_metrics`` hook (a failing one becomes a problem)."""
+    from swarmbus.config.registry import registry
+
+    for group, fn in registry().metrics:
+        try:
+            for key, label, value, unit in fn(rec, out.flat()):
+                out.add(key, label, value, unit, group)
+        except LookupError as exc:
+            out.problems.append(f"{group}: {exc}")
 
 
 def metrics_of(path: str, speed_window_s: float = 1.0) -> tuple[Recording, RunMetrics]:

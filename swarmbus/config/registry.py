@@ -83,9 +83,11 @@ class Registry:
         self.plugins: dict[str, PluginInfo] = {}
         self.worlds: dict[str, Callable[[], Any]] = {}
         self.topics: dict[str, type] = {}
+        #: ``(group, fn)`` pairs of the ``register_metrics`` hook, in registration order.
+        self.metrics: list[tuple[str, Callable[..., Any]]] = []
         dists = {id(mod): (d.project_name, d.version) for mod, d in pm.list_plugin_distinfo()}
         for hook, adder_for in (("register_plugins", self._plugin_adder), ("register_worlds", self._world_adder),
-                                ("register_topics", self._topic_adder)):
+                                ("register_topics", self._topic_adder), ("register_metrics", self._metric_adder)):
             for impl in getattr(pm.hook, hook).get_hookimpls():
                 dist_name, dist_version = dists.get(id(impl.plugin), (impl.plugin_name, "0"))
                 impl.function(register=adder_for(dist_name, dist_version, impl.plugin_name))
@@ -109,6 +111,9 @@ class Registry:
 
     def _topic_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, type], None]:
         return self.topics.__setitem__
+
+    def _metric_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, Callable], None]:
+        return lambda group, fn: self.metrics.append((group, fn))
 
     def plugin_versions(self) -> dict[str, str]:
         """Every installed plugin as ``{name: "distribution version"}``."""

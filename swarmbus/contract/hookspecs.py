@@ -44,3 +44,18 @@ def register_topics(register: Callable[[str, type[Any]], None]) -> None:
     Called once when the plugin manager loads. ``register(topic, struct_type)`` with a ``msgspec.Struct``
     subclass deriving from :class:`swarmbus.contract.messages.Header`; its JSON Schema is registered in recordings.
     """
+
+
+@hookspec
+def register_metrics(register: Callable[[str, Callable[[Any, dict[str, float | None]], Any]], None]) -> None:
+    """Register extra metrics that ``swarmbus report`` and ``swarmbus compare`` compute for every recording.
+
+    Called once when the plugin manager loads. ``register(group, fn)``: after the builtin metrics of a
+    recording are computed, ``fn(recording, metrics)`` is called with the
+    :class:`swarmbus.record.mcap_file.Recording` (its messages, as decoded JSON, and its metadata, which
+    holds the resolved profile) and the builtin metrics so far (key to value, None where unavailable). It
+    returns an iterable of ``(key, label, value, unit)`` tuples, shown under ``group``; a value may be None.
+    It may raise :class:`LookupError` with a one-line reason when the recording lacks what it needs (the
+    reason is listed among the report's problems; the other metrics are unaffected). Use it for metrics
+    that need a plugin's algorithm, such as a bound computed from the simulator's truth.
+    """

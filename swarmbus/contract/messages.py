@@ -37,7 +37,12 @@ class Swarm(Header, kw_only=True):
 
 
 class Target(msgspec.Struct, kw_only=True):
-    """One mobile target: a circle that is active until the swarm has tracked it."""
+    """One mobile target: a circle that is active until the swarm has tracked it.
+
+    ``vx_um_s``, ``vy_um_s`` are its estimated velocity; ``pos_std_um`` and ``vel_std_um_s`` the standard
+    deviations of the position and velocity estimates (0 where the source knows them exactly, as the truth);
+    ``unseen_s`` > 0 says the detector has not seen it for that long and reports its prediction.
+    """
 
     id: int
     x_um: float
@@ -46,6 +51,9 @@ class Target(msgspec.Struct, kw_only=True):
     active: bool = True
     vx_um_s: float = 0.0
     vy_um_s: float = 0.0
+    pos_std_um: float = 0.0
+    vel_std_um_s: float = 0.0
+    unseen_s: float = 0.0
 
 
 class Targets(Header, kw_only=True):
@@ -65,6 +73,9 @@ class PlannedPath(msgspec.Struct, kw_only=True):
     planner: str = ""
     tree_size: int = 0
     min_clearance_um: float = 0.0
+    #: The point the path was planned to: the target's aim point (topic ``aim``) where the planner honours
+    #: one, else its detected position; None from planners that do not say.
+    goal_um: tuple[float, float] | None = None
 
 
 class Candidates(Header, kw_only=True):
@@ -74,13 +85,56 @@ class Candidates(Header, kw_only=True):
     sigma_h_um: float = 0.0
 
 
+class Intercept(msgspec.Struct, kw_only=True):
+    """When and where the swarm is predicted to meet one target: ``t_s`` seconds after the message's stamp at
+    ``(x_um, y_um)``; ``reachable`` is False when no meeting exists within the selector's horizon, and
+    ``reason`` then says why."""
+
+    target_id: int
+    t_s: float
+    x_um: float
+    y_um: float
+    reachable: bool = True
+    reason: str = ""
+
+
 class SelectedPath(Header, kw_only=True):
-    """The selected path and the immediate target (eq. 6); ``target_id`` is -1 when nothing is selected."""
+    """The selected path and the immediate target (eq. 6); ``target_id`` is -1 when nothing is selected.
+
+    Predictive selectors also report every active target's ``intercepts``, the visiting ``order`` they
+    decided on (immediate target first), the predicted time until the last target is tracked
+    (``makespan_s``, 0 when not predicted) and the wall time the decision took (``select_time_s``).
+    """
 
     target_id: int
     points_um: list[tuple[float, float]]
     length_um: float
     pending_ids: list[int] = []
+    intercepts: list[Intercept] = []
+    order: list[int] = []
+    makespan_s: float = 0.0
+    select_time_s: float = 0.0
+
+
+class Aim(msgspec.Struct, kw_only=True):
+    """Plan target ``target_id``'s path to ``(x_um, y_um)``, where the swarm is to meet it, not to where it is."""
+
+    target_id: int
+    x_um: float
+    y_um: float
+
+
+class Aims(Header, kw_only=True):
+    """Aim points for the planner (topic ``aim``), published by predictive selectors.
+
+    The contract: a planner that reads ``aim`` plans each active target's candidate path to its aim point
+    when the latest ``Aims`` is at most ``valid_s`` old and names the target, else to the target's detected
+    position; it says which in ``PlannedPath.goal_um``. A planner that ignores the topic still works with the
+    selectors, which then reckon from paths to the targets' current positions.
+    """
+
+    aims: list[Aim] = []
+    valid_s: float = 2.0
 
 
 class Command(Header, kw_only=True):
@@ -152,6 +206,7 @@ TOPICS: dict[str, type[Header]] = {
     "targets": Targets,
     "candidates": Candidates,
     "path": SelectedPath,
+    "aim": Aims,
     "command": Command,
     "truth": Truth,
     "coil": Coil,
