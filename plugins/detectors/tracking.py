@@ -42,7 +42,8 @@ class TargetTracker:
     white-noise acceleration of density ``accel_q``, a new track's velocity unknown with std
     ``init_vel_std_um_s``. With an ``arena`` (the world's clearance field) the prediction between frames
     bounces off the walls as the targets do, and state and covariance are reflected with it, so the velocity
-    stays right through a bounce; without one it is a straight line.
+    stays right through a bounce; without one it is a straight line. A detection far off the prediction
+    (beyond the 99.9 % ellipse) resets the velocity's uncertainty, so an unpredicted turn is followed at once.
 
     A target lost by the detector (covered by the swarm, or missed) keeps its id and is reported at its
     prediction, bounces included, with its position uncertainty growing with the time unseen (``unseen_s``
@@ -60,6 +61,9 @@ class TargetTracker:
         self.accel_q = accel_q
         self.init_vel_std_um_s = init_vel_std_um_s
         self.arena = arena
+        #: A detection this improbable under the prediction (squared Mahalanobis distance; 0.1 % for two
+        #: degrees of freedom) resets the velocity's uncertainty, so the filter follows a manoeuvre at once.
+        self.maneuver_chi2 = 13.8
         self.tracks: list[Track] = []
         self.next_id = 0
 
@@ -121,6 +125,12 @@ class TargetTracker:
 
     def _correct(self, t: Track, pred: CVState, c: tuple[float, float, float, bool], stamp_ns: int) -> None:
         if t.active and c[3]:
+            innov = np.array([c[0] - pred.x[0], c[1] - pred.x[1]])
+            cov = pred.P[:2, :2] + np.eye(2) * self.meas_std_um ** 2
+            if float(innov @ np.linalg.solve(cov, innov)) > self.maneuver_chi2:
+                # The target did not move as predicted (an unmodelled bounce, a push): forget the velocity.
+                pred = CVState(pred.x.copy(), pred.P.copy())
+                pred.P[2:, 2:] += np.eye(2) * self.init_vel_std_um_s ** 2
             s = cv_update(pred, (c[0], c[1]), self.meas_std_um)
         else:  # tracked: it has stopped where it is seen
             s = cv_init(c[0], c[1], self.meas_std_um, 0.0)

@@ -8,7 +8,7 @@ whose clearance is at least its radius.
 
 The straight flights are traced with sphere tracing on the clearance field: from a point with clearance c a
 target of radius r can move c - r without touching anything, so the steps are long in open space and only
-shrink near a wall, where a bounce is then resolved with steps of ``min_step_um``. A prediction over
+shrink near a wall, where the bounce is then resolved with steps of ``min_step_um``. A prediction over
 minutes costs a few hundred steps, not one step per simulated substep.
 """
 
@@ -84,11 +84,17 @@ class Trajectory:
 
 
 def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: float, radius_um: float,
-               horizon_s: float, min_step_um: float = 0.5) -> Trajectory:
+               horizon_s: float, min_step_um: float = 0.1, margin_px: float = 1.5) -> Trajectory:
     """The target's predicted trajectory over ``horizon_s`` (see the module's doc).
 
-    A target whose centre already lies closer than its radius to a wall (a detection at the rim) moves on
-    as it would in the simulator: its first step decides whether it reflects.
+    ``margin_px`` = 1.5 with ``min_step_um`` = 0.1 reproduces the simulator's bounces (see the margin below);
+    ``margin_px`` = 0 with ``min_step_um`` = 0.5 is several times faster near walls and may pick a
+    neighbouring pixel's normal at a bounce (a few degrees off at rounded corners), for long forecasts where
+    the velocity estimate's error dominates anyway.
+
+    An estimate whose centre lies closer than its radius to a wall (which a true target never does, but a
+    noisy detection at the rim may) is blocked only by moves that take it deeper, so it reflects off the
+    wall instead of reversing.
     """
     x, y, vx, vy = float(x_um), float(y_um), float(vx_um_s), float(vy_um_s)
     speed = math.hypot(vx, vy)
@@ -107,6 +113,10 @@ def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: 
     max_steps = 200_000
     item, inv_s, height, width = arena.clearance_um.item, 1.0 / arena.s, arena.height_um, arena.width_um
     last_row, last_col = arena.rows - 1, arena.cols - 1
+    # Lookups are per pixel, so a point may be up to a pixel's diagonal closer to a wall than its pixel says:
+    # long steps stop that much short, and the last stretch is walked in small steps, so the first blocked
+    # point lies in the first blocked pixel, as in the simulator's fine substeps (same normal there).
+    margin = margin_px * arena.s
 
     def clear(px: float, py: float) -> float:  # Arena.clearance, inlined for speed
         if not (0.0 <= px <= width and 0.0 <= py <= height):
@@ -115,10 +125,12 @@ def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: 
 
     while t < horizon_s and steps < max_steps:
         steps += 1
-        step = max(clear(x, y) - r, min_step_um)
+        step = max(clear(x, y) - r - margin, min_step_um)
         step = min(step, (horizon_s - t) * speed)
         nx_, ny_ = x + vx / speed * step, y + vy / speed * step
-        if clear(nx_, ny_) >= r:
+        c_next = clear(nx_, ny_)
+        # Free, or (for an estimate that starts within its radius of a wall) not moving any deeper.
+        if c_next >= r or (c_next >= clear(x, y) and c_next > 0.0):
             x, y, t = nx_, ny_, t + step / speed
             continue
         # The move is blocked: reflect about the wall normal there, or reverse in a corner (as the simulator).
@@ -129,7 +141,8 @@ def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: 
             rvx, rvy = vx - 2.0 * vn * n0, vy - 2.0 * vn * n1
             rm = (eye - 2.0 * np.outer((n0, n1), (n0, n1))) @ m
         rx, ry = x + rvx / speed * step, y + rvy / speed * step
-        if clear(rx, ry) >= r:
+        c_refl = clear(rx, ry)
+        if c_refl >= r or (c_refl >= clear(x, y) and c_refl > 0.0):
             vx, vy, m = rvx, rvy, rm
             ts.append(t)
             pts.append((x, y))

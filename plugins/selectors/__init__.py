@@ -5,6 +5,7 @@ soonest)."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from swarmbus.contract.hookspecs import hookimpl
 from swarmbus.contract.plugin import Plugin
@@ -14,6 +15,14 @@ from .shortest_path import ShortestPath, select_shortest
 from .tour import TourSelector, choose_tour
 
 __all__ = ["InterceptSelector", "ShortestPath", "TourSelector", "choose_intercept", "choose_tour", "select_shortest"]
+
+
+@hookimpl
+def register_metrics(register: Callable[[str, Callable[..., Any]], None]) -> None:
+    from swarmbus_plugins.prediction.accuracy import prediction_metrics, selection_metrics
+
+    register("prediction", prediction_metrics)
+    register("selection", selection_metrics)
 
 
 @hookimpl

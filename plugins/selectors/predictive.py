@@ -38,6 +38,8 @@ from .travel import TravelMap
 class PredictiveParams:
     horizon_s: float = param(240.0, "how far ahead targets are predicted and meetings sought (s)", ge=1.0)
     dt_s: float = param(0.5, "time step of the target forecasts (s)", ge=0.05, le=10.0)
+    exact_bounces: bool = param(False, "trace bounces as finely as the simulator does (slower near walls); "
+                                "false traces them coarsely, a few degrees off at rounded corners")
     speed_um_s: float = param(35.0, "the swarm's speed along a path until it has been measured (um/s)", ge=1.0)
     speed_window_s: float = param(2.0, "the swarm's speed is its displacement over this window (s)", ge=0.2)
     speed_tau_s: float = param(20.0, "time constant of the running mean of the measured speed (s)", ge=0.1)
@@ -51,6 +53,10 @@ class PredictiveParams:
     cell_um: float = param(40.0, "grid pitch of the travel map (um); grows on large worlds", ge=5.0)
     aim: bool = param(True, "publish each target's intercept point on 'aim' for the planner to plan to")
     aim_valid_s: float = param(2.0, "how long an aim point stays valid for the planner (s)", ge=0.1)
+
+
+#: sigma_h = c_h * l_s / 2 for the default c_h = 1.75 and the paper's swarm length of 200 um (eq. 1).
+DEFAULT_BUFFER_UM = 175.0
 
 
 class SpeedMeter:
@@ -90,6 +96,11 @@ class PredictiveSelector(Plugin):
         self.current: int | None = None
         self._arena: Arena | None = None
         self._travel: TravelMap | None = None
+        if self.node.world is not None:
+            # Built now, not in the first cycle (a second or two on a large world): the buffer of a swarm of
+            # the paper's 200 um at c_h = 1.75 unless buffer_um says otherwise; rebuilt if the planner's differs.
+            self._arena = Arena(self.node.world)
+            self.travel_map(DEFAULT_BUFFER_UM)
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "swarm" and isinstance(msg, Swarm):
@@ -111,7 +122,7 @@ class PredictiveSelector(Plugin):
     def travel_map(self, sigma_um: float) -> TravelMap:
         """The travel map of the node's world for the buffer (built on first use, and again if the buffer
         changes by more than 15 %)."""
-        buffer = self.params.buffer_um or sigma_um or 175.0
+        buffer = self.params.buffer_um or sigma_um or DEFAULT_BUFFER_UM
         if self._travel is None or abs(self._travel.buffer_um - buffer) > 0.15 * self._travel.buffer_um:
             self._travel = TravelMap(self.node.world, buffer, self.params.cell_um)
         return self._travel
@@ -127,7 +138,9 @@ class PredictiveSelector(Plugin):
             if not t.active:
                 continue
             lag = max((ref_ns - targets.stamp_ns) * 1e-9, 0.0)
-            traj = trajectory(self._arena, t.x_um, t.y_um, t.vx_um_s, t.vy_um_s, t.radius_um, p.horizon_s + lag)
+            fine = dict(min_step_um=0.1, margin_px=1.5) if p.exact_bounces else dict(min_step_um=0.5, margin_px=0.0)
+            traj = trajectory(self._arena, t.x_um, t.y_um, t.vx_um_s, t.vy_um_s, t.radius_um, p.horizon_s + lag,
+                              **fine)
             out[t.id] = Forecast(t.id, times, traj.at(times + lag), t.radius_um)
         return out
 
