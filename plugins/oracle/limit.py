@@ -10,7 +10,8 @@ visibility-graph planner, reached through the contract's ``plan_once``), turns i
 target as soon as its centre is within the target's radius, as the simulator does.
 
 For one visiting order each leg's meeting time is the earliest t with t_prev + (D(p_prev, q(t)) - r) / v <= t
-(D the buffered shortest distance, q the target's true position). While targets are slower than the swarm,
+(D the buffered shortest distance, q the target's true position, p_prev the last target's centre at its
+meeting, r the radii of both, since the swarm need only come within a target's radius of its centre). While targets are slower than the swarm,
 t - t_prev - (D - r) / v rises strictly with t (D changes at most at the target's speed), so bisection finds
 it exactly (to ``tol_s``); the least makespan over every order (3 targets: 6 orders) is the limit. It is a
 lower bound for any strategy on the simulated plant: the real swarm has heading and speed lags, a latency,
@@ -88,7 +89,9 @@ def least_makespan(distance: Callable[[np.ndarray, np.ndarray], float], start_um
         else:
             t0, p0 = leg(prefix[:-1])
         i = prefix[-1]
-        r = truth.radius_um[i]
+        # The swarm need only come within the radius r of a target's centre, so a leg from the last target
+        # (whose centre it was within r_prev of) is at least D(centre, q) - r_prev - r: a lower bound.
+        r = truth.radius_um[i] + (truth.radius_um[prefix[-2]] if len(prefix) > 1 else 0.0)
         if not math.isfinite(t0):
             memo[prefix] = (math.inf, p0)
             return memo[prefix]
