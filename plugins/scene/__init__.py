@@ -73,14 +73,28 @@ def swarm_entity(swarm: Swarm, stamp: Time, width_ratio: float) -> SceneEntity:
                                head_diameter=0.04, color=colour)])
 
 
+#: A target's velocity arrow shows where it will be this many seconds ahead (straight, without bounces).
+VELOCITY_ARROW_S = 5.0
+
+
 def targets_entity(targets: Targets, stamp: Time) -> SceneEntity:
-    spheres, texts = [], []
+    """Targets as discs (orange while active), labelled with their id and, when the detector estimated it,
+    their speed and its uncertainty, with an arrow to where they will be in 5 s."""
+    spheres, texts, arrows = [], [], []
     for t in targets.targets:
         d = 2.0 * t.radius_um / 1000.0
         pose = yaw_pose(t.x_um, t.y_um, 0.0)
         spheres.append(SpherePrimitive(pose=pose, size=Vector3(d, d, 0.005), color=ORANGE if t.active else GREY))
-        texts.append(TextPrimitive(pose=pose, color=Color(0, 0, 0), text=f"target {t.id}"))
-    return SceneEntity(timestamp=stamp, frame_id=FRAME, id="targets", spheres=spheres, texts=texts)
+        speed = math.hypot(t.vx_um_s, t.vy_um_s)
+        label = f"target {t.id}"
+        if t.active and speed > 0:
+            label += f" {speed:.1f}±{t.vel_std_um_s:.1f} um/s" + (f" (unseen {t.unseen_s:.1f} s)" if t.unseen_s else "")
+            length = speed * VELOCITY_ARROW_S / 1000.0
+            arrows.append(ArrowPrimitive(pose=yaw_pose(t.x_um, t.y_um, math.atan2(t.vy_um_s, t.vx_um_s), 0.01),
+                                         shaft_length=max(length - 0.03, 0.005), shaft_diameter=0.008,
+                                         head_length=0.03, head_diameter=0.025, color=ORANGE))
+        texts.append(TextPrimitive(pose=pose, color=Color(0, 0, 0), text=label))
+    return SceneEntity(timestamp=stamp, frame_id=FRAME, id="targets", spheres=spheres, texts=texts, arrows=arrows)
 
 
 @dataclass

@@ -32,6 +32,8 @@ class Forecast:
     times_s: np.ndarray
     xy_um: np.ndarray
     radius_um: float
+    #: The travel map's cells of ``xy_um`` (filled on first use; the same for every leg to this target).
+    cells: tuple[np.ndarray, np.ndarray] | None = None
 
     def at(self, t_s: float) -> np.ndarray:
         """The position at ``t_s`` by linear interpolation between samples (clipped to the horizon)."""
@@ -56,7 +58,9 @@ class Meeting:
 def meet(travel: TravelMap, start_um: Sequence[float], start_t_s: float, fc: Forecast, speed_um_s: float,
          reach_um: float) -> Meeting:
     """The earliest meeting of a swarm leaving ``start_um`` at ``start_t_s`` with the forecast target."""
-    d = travel.distances(np.asarray(start_um, dtype=float), fc.xy_um)
+    if fc.cells is None:
+        fc.cells = travel.nodes(fc.xy_um)
+    d = travel.distances(np.asarray(start_um, dtype=float), fc.xy_um, fc.cells)
     if not np.isfinite(d).any():
         return Meeting(fc.target_id, np.inf, fc.xy_um[0], "no buffered path leads to any of its predicted positions "
                                                           "(walled off from the swarm)")

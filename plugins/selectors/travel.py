@@ -95,14 +95,16 @@ class TravelMap:
         off = np.hypot(*(xy - self.centres_um[node]).T) if self.cells else np.full(len(xy), np.inf)
         return node, off
 
-    def distances(self, start_um: np.ndarray, goals_um: np.ndarray) -> np.ndarray:
-        """Travel distance (um) from one point to each of the goals (N, 2); inf where no buffered path exists."""
+    def distances(self, start_um: np.ndarray, goals_um: np.ndarray,
+                  goal_nodes: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Travel distance (um) from one point to each of the goals (N, 2); inf where no buffered path exists.
+        ``goal_nodes`` is ``nodes(goals_um)`` where the caller has it already (the same goals, many starts)."""
         if not self.cells:
             return np.full(len(np.atleast_2d(goals_um)), np.inf)
         start = np.asarray(start_um, dtype=float)
         goals = np.atleast_2d(np.asarray(goals_um, dtype=float))
         (s,), (s_off,) = self.nodes(start[None, :])
-        g, g_off = self.nodes(goals)
+        g, g_off = goal_nodes if goal_nodes is not None else self.nodes(goals)
         out = self.table_um[s, g].astype(float) + s_off + g_off
         # Near goals in plain sight: the straight distance (the cell offsets would dominate there).
         euclid = np.hypot(*(goals - start).T)
