@@ -118,3 +118,14 @@ def test_reflecting_a_state_mirrors_its_velocity_and_covariance() -> None:
     r = cv_reflect(s, (1.0, 2.0), m)
     assert r.x.tolist() == [1.0, 2.0, 3.0, 4.0]
     assert np.allclose(np.linalg.eigvalsh(r.P), np.linalg.eigvalsh(s.P))
+
+
+def test_an_estimate_inside_a_corner_pocket_still_predicts_the_whole_horizon() -> None:
+    """A noisy estimate closer to two walls than its radius, heading into the corner, must not stall the
+    prediction (a detector's frame would hang on it)."""
+    arena = Arena(box())
+    for x, y, vx, vy in [(60.0, 60.0, -10.0, -10.0), (60.0, 500.0, -16.0, 0.0), (990.0, 990.0, 3.0, 1.0)]:
+        for mode in (dict(min_step_um=0.1, margin_px=1.5), dict(min_step_um=0.5, margin_px=0.0)):
+            for horizon in (0.1, 0.30000000000000004, 240.0):
+                traj = trajectory(arena, x, y, vx, vy, 104.0, horizon, **mode)
+                assert traj.t_s[-1] >= horizon and len(traj.t_s) < 20_000

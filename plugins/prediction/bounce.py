@@ -123,7 +123,7 @@ def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: 
             return 0.0
         return item(min(int((height - py) * inv_s), last_row), min(int(px * inv_s), last_col))
 
-    while t < horizon_s and steps < max_steps:
+    while horizon_s - t > 1e-9 and steps < max_steps:
         steps += 1
         step = max(clear(x, y) - r - margin, min_step_um)
         step = min(step, (horizon_s - t) * speed)
@@ -151,6 +151,8 @@ def trajectory(arena: Arena, x_um: float, y_um: float, vx_um_s: float, vy_um_s: 
             x, y, t = rx, ry, t + step / speed
         else:
             vx, vy, m = -vx, -vy, -m
+            # Blocked both ways (an estimate deep in a pocket): wait out the step, so time always advances.
+            t += step / speed
             ts.append(t)
             pts.append((x, y))
             vs.append((vx, vy))
