@@ -32,6 +32,10 @@ from swarmbus.contract.messages import Candidates, PlannedPath, Swarm, Target, T
 from swarmbus.contract.testing import make_plugin
 from swarmbus.record.mcap_file import read_recording
 
+#: Horizons of the recorded runs' prediction check: the issue's 5 s and 20 s, and the minute-scale horizons a
+#: visiting order of three targets reckons over.
+RUN_HORIZONS_S = (5, 20, 60, 120)
+
 HAND_MADE = [  # swarm (x, y), then three targets (x, y, heading rad), maze-default
     ((300.0, 300.0), [(2700.0, 300.0, math.pi / 2), (300.0, 2700.0, 0.0), (1500.0, 1500.0, -math.pi / 4)]),
     ((1500.0, 900.0), [(400.0, 900.0, math.pi), (2600.0, 900.0, 0.0), (1500.0, 2700.0, math.pi / 2)]),
@@ -141,7 +145,7 @@ def bench_runs(paths: list[str]) -> dict[str, Any]:
         variant = rec.metadata.get("run", {}).get("variant", "run")
         targets = [m.data for m in rec.messages if m.topic == "targets"]
         truth = [m.data for m in rec.messages if m.topic == "truth"]
-        for h in (5, 20):
+        for h in RUN_HORIZONS_S:
             by.setdefault(variant, {}).setdefault(h, []).extend(prediction_errors(arena, targets, truth, h).tolist())
     out: dict[str, Any] = {}
     for variant, hs in sorted(by.items()):

@@ -31,14 +31,14 @@ def load(folder: Path) -> list[dict[str, Any]]:
     return [json.loads(p.read_text()) for p in sorted((folder / "runs").glob("*.json"))]
 
 
-def recompute_oracle(folder: Path, rows: list[dict[str, Any]]) -> None:
+def recompute_oracle(folder: Path, rows: list[dict[str, Any]], only_missing: bool = False) -> None:
     from swarmbus_plugins.oracle import oracle_metrics
 
     from swarmbus.record.mcap_file import read_recording
 
     for row in rows:
         path = folder / "runs" / f"{row['key']}.mcap"
-        if not path.exists():
+        if not path.exists() or (only_missing and "oracle_own_speed_s" in row["metrics"]):
             continue
         rec = read_recording(str(path), topics={"truth"})
         for key, _label, value, _unit in oracle_metrics(rec, row["metrics"]):
@@ -66,8 +66,13 @@ def summarise(rows: list[dict[str, Any]]) -> tuple[dict[str, dict[str, Any]], li
         o = [r["metrics"].get("oracle_all_tracked_s") for r in runs]
         times = [x if x is not None else math.inf for x in t]
         ratios = [(x / b) if x is not None and b else math.inf for x, b in zip(t, o, strict=True)]
+        own = [r["metrics"].get("oracle_own_speed_s") for r in runs]
+        own_ratios = [(x / b) if x is not None and b else math.inf for x, b in zip(t, own, strict=True)]
         out[v] = {"runs": len(runs), "finished": sum(x is not None for x in t), "median_s": censored_median(times),
-                  "median_ratio": censored_median(ratios), "seeds": [r["seed"] for r in runs], "times": times,
+                  "median_ratio": censored_median(ratios), "median_own_ratio": censored_median(own_ratios),
+                  "speed_um_s": float(np.nanmedian([r["metrics"].get("swarm_moving_speed_um_s") or math.nan
+                                                    for r in runs])) if runs else math.nan,
+                  "seeds": [r["seed"] for r in runs], "times": times,
                   "ratios": ratios, "oracle": [b if b is not None else math.nan for b in o],
                   "tracked": [r["metrics"].get("targets_tracked") for r in runs],
                   "select_p95_ms": [1e3 * (r["metrics"].get("select_time_p95_s") or math.nan) for r in runs]}
@@ -84,15 +89,18 @@ def summarise(rows: list[dict[str, Any]]) -> tuple[dict[str, dict[str, Any]], li
 
 def table(summary: dict[str, dict[str, Any]], order: list[str], duration_s: float) -> str:
     lines = [f"| strategy | runs | all tracked within {duration_s:g} s | median time until all tracked | median ratio "
-             "to the oracle | vs. shortest, paired: median ratio (both finished), runs faster |",
-             "|---|---|---|---|---|---|"]
+             "to the oracle | median ratio to the oracle at the swarm's own speed | swarm speed while moving, median "
+             "| vs. shortest, paired: median ratio (both finished), runs faster |",
+             "|---|---|---|---|---|---|---|---|"]
     for v in order:
         s = summary[v]
         med = f"> {duration_s:g} s" if math.isinf(s["median_s"]) else f"{s['median_s']:.1f} s"
         rat = f"> {duration_s / np.nanmedian(s['oracle']):.2f}" if math.isinf(s["median_ratio"]) else \
             f"{s['median_ratio']:.2f}"
+        own = "> duration" if math.isinf(s["median_own_ratio"]) else f"{s['median_own_ratio']:.2f}"
         pair = "(baseline)" if v == order[0] else f"{s['paired_median_ratio']:.2f}, {s['faster']} of {s['pairs']}"
-        lines.append(f"| {LABELS.get(v, v)} | {s['runs']} | {s['finished']} | {med} | {rat} | {pair} |")
+        lines.append(f"| {LABELS.get(v, v)} | {s['runs']} | {s['finished']} | {med} | {rat} | {own} | "
+                     f"{s['speed_um_s']:.1f} um/s | {pair} |")
     return "\n".join(lines)
 
 
@@ -164,11 +172,13 @@ def main() -> None:
     ap.add_argument("--figures", type=Path, help="write the figures here")
     ap.add_argument("--duration", type=float, default=240.0, help="the runs' duration (s)")
     ap.add_argument("--recompute-oracle", action="store_true", help="compute the oracle metrics of every run again")
+    ap.add_argument("--only-missing", action="store_true", help="with --recompute-oracle: only runs that lack "
+                    "the current oracle's metrics")
     ap.add_argument("--json", type=Path, help="write the summary here")
     args = ap.parse_args()
     rows = load(args.folder)
     if args.recompute_oracle:
-        recompute_oracle(args.folder, rows)
+        recompute_oracle(args.folder, rows, args.only_missing)
     summary, order = summarise(rows)
     print(table(summary, order, args.duration))
     for v in order:

@@ -9,6 +9,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from swarmbus.contract.hookspecs import hookimpl
 
 from .limit import Limit, least_makespan, true_trajectories
@@ -61,6 +63,27 @@ def oracle_metrics(rec: Any, metrics: dict[str, float | None]) -> Iterable[tuple
     run = metrics.get("all_tracked_s")
     yield ("oracle_all_tracked_s", "least possible time until all targets were tracked (oracle)", best, "s")
     yield ("oracle_ratio", "time until all were tracked / the oracle's", run / best if run and best else None, "")
+    # The same ideal order at the speed this swarm actually moved at: what is left is the strategy's (and the
+    # controller's) share, not the plant's speed.
+    speed = moving_speed([(m["stamp_ns"] * 1e-9, m["swarm"]["x_um"], m["swarm"]["y_um"]) for m in truth])
+    own = least_makespan(distance, start, truths, speed, horizon) if speed else None
+    own_best = own.makespan_s if own is not None and math.isfinite(own.makespan_s) else None
+    yield ("swarm_moving_speed_um_s", "the swarm's mean speed while moving (1 s windows over 5 um/s)", speed, "um/s")
+    yield ("oracle_own_speed_s", "least possible time at the swarm's own mean speed (oracle)", own_best, "s")
+    yield ("oracle_own_speed_ratio", "time until all were tracked / that oracle's",
+           run / own_best if run and own_best else None, "")
+
+
+def moving_speed(samples: list[tuple[float, float, float]], window_s: float = 1.0, floor_um_s: float = 5.0) -> float | None:
+    """The mean of the swarm's speeds over consecutive ``window_s`` windows faster than ``floor_um_s``."""
+    if len(samples) < 2:
+        return None
+    t = np.array([s[0] for s in samples])
+    xy = np.array([s[1:] for s in samples])
+    edges = np.searchsorted(t, np.arange(t[0], t[-1], window_s))
+    d = np.hypot(*np.diff(xy[edges], axis=0).T) / np.maximum(np.diff(t[edges]), 1e-9)
+    d = d[d > floor_um_s]
+    return float(d.mean()) if len(d) else None
 
 
 @hookimpl
