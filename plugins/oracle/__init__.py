@@ -15,7 +15,7 @@ from swarmbus.contract.hookspecs import hookimpl
 
 from .limit import Limit, least_makespan, true_trajectories
 
-__all__ = ["Limit", "least_makespan", "oracle_metrics", "true_trajectories"]
+__all__ = ["Limit", "least_makespan", "moving_speed", "oracle_metrics", "true_trajectories"]
 
 
 def _simulator_params(profile: dict[str, Any]) -> dict[str, Any]:
