@@ -85,10 +85,13 @@ class Registry:
         self.topics: dict[str, type] = {}
         #: Seeded world generators by kind: ``generate(seed, (W, H))`` -> World.
         self.world_generators: dict[str, Callable[[int, tuple[float, float]], Any]] = {}
+        #: ``(group, fn)`` pairs of the ``register_metrics`` hook, in registration order.
+        self.metrics: list[tuple[str, Callable[..., Any]]] = []
         dists = {id(mod): (d.project_name, d.version) for mod, d in pm.list_plugin_distinfo()}
         for hook, adder_for in (("register_plugins", self._plugin_adder), ("register_worlds", self._world_adder),
                                 ("register_topics", self._topic_adder),
-                                ("register_world_generators", self._generator_adder)):
+                                ("register_world_generators", self._generator_adder),
+                                ("register_metrics", self._metric_adder)):
             for impl in getattr(pm.hook, hook).get_hookimpls():
                 dist_name, dist_version = dists.get(id(impl.plugin), (impl.plugin_name, "0"))
                 impl.function(register=adder_for(dist_name, dist_version, impl.plugin_name))
@@ -116,6 +119,9 @@ class Registry:
 
     def _topic_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, type], None]:
         return self.topics.__setitem__
+
+    def _metric_adder(self, dist_name: str, dist_version: str, entry_point: str) -> Callable[[str, Callable], None]:
+        return lambda group, fn: self.metrics.append((group, fn))
 
     def plugin_versions(self) -> dict[str, str]:
         """Every installed plugin as ``{name: "distribution version"}``."""
