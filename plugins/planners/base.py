@@ -8,6 +8,7 @@ target and publishes one ``Candidates`` message.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -134,7 +135,15 @@ class PlannerPlugin(Plugin):
     @classmethod
     def plan_once(cls, params: Any, world: Any, start_um: Any, goal_um: Any, swarm_length_um: float,
                   seed: int = 0) -> PlanResult:
-        """The contract's single query (:mod:`swarmbus.contract.planning`), with the reason of a failure."""
+        """The contract's single query (:mod:`swarmbus.contract.planning`), with the reason of a failure.
+
+        A start or goal that is not finite or lies outside the world fails without planning (a planner would
+        otherwise connect it straight through the border)."""
+        for what, xy in (("start", start_um), ("goal", goal_um)):
+            x, y = (float(v) for v in xy)
+            if not (math.isfinite(x) and math.isfinite(y) and 0 <= x <= world.width_um and 0 <= y <= world.height_um):
+                return PlanResult([], False, 0.0, 0.0, reason=f"the {what} ({x:g}, {y:g}) um lies outside the world "
+                                  f"(0..{world.width_um:g} x 0..{world.height_um:g} um)")
         ws = workspace_of(world)
         out = cls.plan_query(params, ws, start_um, goal_um, swarm_length_um, seed)
         reason = ""

@@ -137,6 +137,40 @@ class Simulator(Plugin):
     default_rate_hz: ClassVar[float] = 10.0
     reactive: ClassVar[bool] = False
 
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """What :meth:`start` would refuse (no world, a start in a wall, no room for the targets, a raster too
+        large), as an error; a start that the physics moves off a wall, as a warning."""
+        p: SimulatorParams = params
+        if world is None:
+            raise ValueError("the simulator needs a world: set [world] in the profile")
+        if p.start_um and len(p.start_um) != 2:
+            raise ValueError(f"start_um must be [x, y] in um, not {p.start_um}")
+        if len(p.drift_um_s) != 2:
+            raise ValueError(f"drift_um_s must be [vx, vy] in um/s, not {p.drift_um_s}")
+        for key, scale in (("physics_um_per_px", p.physics_um_per_px), ("um_per_px", p.um_per_px)):
+            pixels = (world.width_um / scale) * (world.height_um / scale)
+            if pixels > MAX_RASTER_PX:
+                raise ValueError(f"{key} = {scale:g} makes a raster of {pixels:.3g} pixels of the "
+                                 f"{world.width_um:g} x {world.height_um:g} um world, more than {MAX_RASTER_PX:.0e}; "
+                                 f"raise {key}")
+        start = (float(p.start_um[0]), float(p.start_um[1])) if p.start_um else None
+        if start is not None:
+            from swarmbus.config.world import start_problem
+
+            problem = start_problem(world, start)
+            if problem:
+                raise ValueError(f"start_um {problem}")
+        setup = simulation_setup(p)
+        sim = Simulation(world, swarm_model(p), setup)  # places the swarm and the targets as start() will
+        given = start or world.start_um or (world.width_um / 2, world.height_um / 2)
+        placed = (sim.swarm.x_um, sim.swarm.y_um)
+        if math.dist(given, placed) > 1e-6:
+            return [f"the swarm start ({given[0]:g}, {given[1]:g}) um is closer than the contact radius "
+                    f"{sim.model.contact_radius_um:g} um to a wall or the border, so the simulator starts it at the "
+                    f"nearest place with that clearance, ({placed[0]:.0f}, {placed[1]:.0f}) um"]
+        return []
+
     def start(self) -> None:
         p: SimulatorParams = self.params
         world = self.node.world
@@ -147,12 +181,7 @@ class Simulator(Plugin):
         if len(p.drift_um_s) != 2:
             raise ValueError(f"simulator.params.drift_um_s must be [vx, vy], not {p.drift_um_s}")
         model = swarm_model(p)
-        setup = Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
-                      start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
-                      target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
-                      min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
-                      physics_um_per_px=p.physics_um_per_px)
-        self.sim = Simulation(world, model, setup, seed=self.node.seed)
+        self.sim = Simulation(world, model, simulation_setup(p), seed=self.node.seed)
         self.camera = (Camera(world, RenderOptions(p.um_per_px, p.blur_px, p.noise_std, p.illumination,
                                                    p.swarm_width_um), seed=self.node.seed + 1)
                        if p.camera_fps > 0 else None)
@@ -218,6 +247,19 @@ class Simulator(Plugin):
 def command_drive(cmd: Command) -> Drive:
     """The field a command asks for."""
     return Drive(cmd.alpha_d_rad, cmd.gamma_v_rad, True) if cmd.enabled else FIELD_OFF
+
+
+#: Largest raster (pixels) of the world that the physics or the camera may need; beyond it a node runs out of memory.
+MAX_RASTER_PX = 4e7
+
+
+def simulation_setup(p: SimulatorParams) -> Setup:
+    """How a simulation with these parameters starts (swarm pose, targets, integration grid)."""
+    return Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
+                 start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
+                 target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
+                 min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
+                 physics_um_per_px=p.physics_um_per_px)
 
 
 def swarm_model(p: SimulatorParams) -> SwarmModel:

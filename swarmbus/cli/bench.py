@@ -6,6 +6,11 @@ from pathlib import Path
 
 import typer
 
+from swarmbus.cli.options import finite
+
+#: Every --budget must be a finite number of seconds > 0.
+_BUDGETS_POSITIVE = finite("--budget (seconds)", gt=0.0)
+
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (planners).")
 
 
@@ -15,9 +20,12 @@ def planners(
                                     help="Mazes: builtin names or TOML files (repeatable)."),
     seeds: int = typer.Option(3, "--seeds", min=1, help="Seeds per query."),
     queries: int = typer.Option(3, "--queries", min=1, help="Start-goal pairs per maze."),
-    swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", min=0.0, help="Swarm length l_s in um."),
-    c_h: float = typer.Option(1.75, "--c-h", min=0.0, help="Buffer factor c_h (eq. 1) for every planner."),
-    budget: list[float] = typer.Option([0.05, 0.1, 0.25], "--budget", help="OMPL wall-clock budgets in s."),
+    swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", help="Swarm length l_s in um.",
+                                          callback=finite("--swarm-length-um", ge=0.0)),
+    c_h: float = typer.Option(1.75, "--c-h", help="Buffer factor c_h (eq. 1) for every planner.",
+                              callback=finite("--c-h", ge=0.0)),
+    budget: list[float] = typer.Option([0.05, 0.1, 0.25], "--budget", help="OMPL wall-clock budgets in s.",
+                                       callback=_BUDGETS_POSITIVE),
     standard: bool = typer.Option(True, "--standard/--no-standard", help="Run the standard table."),
     orrt_only: bool = typer.Option(False, "--orrt-only", help="Standard table: ORRT* and the reference only."),
     moving_cycles: int = typer.Option(20, "--moving-cycles", min=0,

@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmbus.cli.options import finite
 from swarmbus.config.profile import load_profile
 from swarmbus.rig.doctor import DEFAULT_WAIT_S, Check, run_doctor
 
@@ -17,7 +18,8 @@ MARK = {"ok": "[green]ok[/green]", "warn": "[yellow]warn[/yellow]", "fail": "[bo
 
 def doctor(profile: Path = typer.Argument(..., help="The rig's profile TOML."),
            host: str = typer.Option(None, "--host", help="The host this machine is ([hosts.NAME])."),
-           wait: float = typer.Option(DEFAULT_WAIT_S, "--wait", help="Seconds to wait for the other hosts to answer.")) -> None:
+           wait: float = typer.Option(DEFAULT_WAIT_S, "--wait", help="Seconds to wait for the other hosts to answer.",
+                                      callback=finite("--wait (seconds)", gt=0.0, le=3600.0))) -> None:
     """Check endpoints, certificates, the other hosts (clock offset, round trip) and plugin versions."""
     prof = load_profile(profile)
     checks = run_doctor(prof, host, wait_s=wait)

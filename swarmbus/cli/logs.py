@@ -21,7 +21,7 @@ def log_dir_of(run: Path) -> Path:
 
 def logs(run: Path = typer.Argument(..., help="A recording (RUN.mcap) or its RUN.logs folder."),
          node: list[str] = typer.Option([], "--node", "-n", help="Only these nodes (repeatable)."),
-         tail: int = typer.Option(0, "--tail", help="Only the last N lines of each log (0: all).")) -> None:
+         tail: int = typer.Option(0, "--tail", min=0, help="Only the last N lines of each log (0: all).")) -> None:
     """Print the logs of a run's nodes, one section per node."""
     folder = log_dir_of(run)
     files = sorted(folder.glob("*.log"))

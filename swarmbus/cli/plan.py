@@ -3,23 +3,32 @@
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from typing import Any
 
 import typer
 
+from swarmbus.cli.options import finite
+from swarmbus.config.world import World
 from swarmbus.config.world_source import open_world
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.params import build_params
 from swarmbus.contract.planning import query_planner
 
 
-def parse_point(text: str, option: str) -> tuple[float, float]:
-    """``"X,Y"`` in micrometres as a pair of floats."""
+def parse_point(text: str, option: str, world: World | None = None) -> tuple[float, float]:
+    """``"X,Y"`` in micrometres as a pair of finite floats, inside ``world`` when one is given."""
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise SwarmbusError(f"{option} {text!r}: expected X,Y in micrometres, e.g. {option} 300,300.") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise SwarmbusError(f"{option} {text!r}: both coordinates must be finite numbers of micrometres "
+                            f"(NaN and infinity are refused).")
+    if world is not None and not (0 <= x <= world.width_um and 0 <= y <= world.height_um):
+        raise SwarmbusError(f"{option} {text!r} lies outside the world {world.name!r}: a point must lie inside "
+                            f"0..{world.width_um:g} x 0..{world.height_um:g} um.")
     return x, y
 
 
@@ -56,8 +65,11 @@ def run_plan(world: str, start: str, goal: str, planner: str, swarm_length_um: f
     """Plan once through the planner's single-query interface and return the JSON fields."""
     cls = planner_class(planner)
     values = build_params(cls, parse_param_values(params), where=f"--planner {planner}: parameter 'params")
-    out = cls.plan_once(values, open_world(world), parse_point(start, "--start"), parse_point(goal, "--goal"),
+    w = open_world(world)
+    out = cls.plan_once(values, w, parse_point(start, "--start", w), parse_point(goal, "--goal", w),
                         swarm_length_um, seed)
+    if not out.success and not out.reason:
+        out.reason = f"{planner} found no path and gave no reason"
     return {**out.to_json(), "planner": planner}
 
 
@@ -69,23 +81,29 @@ def register(app: typer.Typer) -> None:
         goal: str = typer.Option(..., "--goal", help="Goal X,Y in um."),
         planner: str = typer.Option("orrt_star", "--planner", help="Planner plugin (orrt_star, rrt_star, ompl, "
                                                                       "visgraph, ...)."),
-        swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", min=0.0,
+        swarm_length_um: float = typer.Option(200.0, "--swarm-length-um",
                                               help="Swarm length l_s in um (default: the simulator's 200 um); "
-                                                   "the buffer is c_h * l_s / 2; 0 plans without a buffer."),
+                                                   "the buffer is c_h * l_s / 2; 0 plans without a buffer.",
+                                              callback=finite("--swarm-length-um", ge=0.0)),
         param: list[str] = typer.Option([], "--param", help="Planner parameter KEY=VALUE (repeatable)."),
         seed: int = typer.Option(0, "--seed", help="Random seed of the query."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     ) -> None:
-        """Plan one path from START to GOAL in a world and print its length, time and clearance."""
+        """Plan one path from START to GOAL in a world and print its length, time and clearance.
+
+        Exit code 0 when a path was found, 1 when not (the reason is printed, and is in the JSON), 2 for bad
+        input (a point outside the world, an unknown planner or parameter)."""
         result = run_plan(world, start, goal, planner, swarm_length_um, param, seed)
         if as_json:
             typer.echo(json.dumps(result))
-            return
-        from rich.console import Console
+        else:
+            from rich.console import Console
+            from rich.markup import escape
 
-        status = "[green]found[/green]" if result["success"] else "[red]no path[/red]"
-        Console().print(f"{planner}: {status}, length {result['length_um']:.1f} um, {len(result['path'])} "
-                        f"points, {result['time_s'] * 1000:.1f} ms, min clearance {result['min_clearance_um']:.1f} "
-                        f"um (buffer {result['sigma_h_um']:.1f} um)")
+            status = "[green]found[/green]" if result["success"] else "[red]no path[/red]"
+            why = "" if result["success"] else f": {escape(result['reason'])}"
+            Console().print(f"{planner}: {status}, length {result['length_um']:.1f} um, {len(result['path'])} "
+                            f"points, {result['time_s'] * 1000:.1f} ms, min clearance "
+                            f"{result['min_clearance_um']:.1f} um (buffer {result['sigma_h_um']:.1f} um){why}")
         if not result["success"]:
             raise typer.Exit(1)

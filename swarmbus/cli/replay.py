@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from swarmbus.cli.options import finite, port_option
 from swarmbus.record.replay_profile import parse_replace, replay_profile
 from swarmbus.runtime.host import Host
 
@@ -15,14 +16,15 @@ console = Console(stderr=True)
 
 def replay(run: Path = typer.Argument(..., help="The recording to replay."),
            speed: float = typer.Option(1.0, "--speed", help="Times real time on the wall clock; 0 = the sim clock, "
-                                                            "as fast as the nodes allow (deterministic)."),
+                                                            "as fast as the nodes allow (deterministic).",
+                                       callback=finite("--speed", ge=0.0)),
            replace: list[str] = typer.Option([], "--replace", help="NODE=PROFILE.toml[:NODE] or NODE=PLUGIN: run "
                                                                    "this node instead of the recorded one; repeatable."),
            topics: str = typer.Option(None, "--topics", help="Comma-separated topics to replay (default: what the "
                                                              "replacements consume, or every topic)."),
            record: Path = typer.Option(None, "--record", help="Record the replay (default with --replace: "
                                                               "RUN.replay.mcap)."),
-           port: int = typer.Option(None, "--port", help="Loopback port of the hub (default 7447)."),
+           port: int = port_option("Loopback port of the hub (default 7447)."),
            debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
     """Publish a recording's messages at their stamps; with --replace, recorded inputs drive other nodes."""
     from swarmbus.cli.live import monitor_for

@@ -11,6 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from swarmbus.analysis.metrics import RunMetrics, metrics_of
+from swarmbus.cli.options import finite
 
 
 def metrics_table(metrics: RunMetrics, title: str = "") -> Table:
@@ -51,7 +52,8 @@ def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:
 def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a truncated one is read as far as it goes."),
            out: Path = typer.Option(None, "--out", help="Folder for the PNG figures and metrics CSV (default: beside the run)."),
            no_figures: bool = typer.Option(False, "--no-figures", help="Print the table only."),
-           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s).")) -> None:
+           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s).",
+                                              callback=finite("--speed-window (seconds)", gt=0.0))) -> None:
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
     console = Console()
     rec, metrics = metrics_of(str(run), speed_window)

@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from swarmbus.cli.options import finite
 from swarmbus.config.profile import load_profile
 from swarmbus.config.zenoh import DEFAULT_HUB_PORT, host_hub_settings, hub_settings
 from swarmbus.runtime.bus import check_port_free, open_session
@@ -19,7 +20,8 @@ def router(listen: list[str] = typer.Option(None, "--listen", help="Endpoint to 
            connect: list[str] = typer.Option(None, "--connect", help="Endpoint of another router (repeatable)."),
            profile: Path = typer.Option(None, "--profile", help="Take [zenoh] (TLS, access control) from this profile."),
            host: str = typer.Option(None, "--host", help="With --profile: also merge [hosts.NAME.zenoh]."),
-           duration: float = typer.Option(None, "--duration", help="Stop after S seconds (default: until Ctrl-C).")) -> None:
+           duration: float = typer.Option(None, "--duration", help="Stop after S seconds (default: until Ctrl-C).",
+                                          callback=finite("--duration (seconds)", gt=0.0))) -> None:
     """Run a Zenoh session in router mode until Ctrl-C; no multicast scouting, so hosts connect by endpoint."""
     settings = host_hub_settings(load_profile(profile), host) if profile is not None else hub_settings({})
     if listen:

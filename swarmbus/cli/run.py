@@ -11,7 +11,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.config.profile import load_profile
+from swarmbus.cli.options import finite, port_option
+from swarmbus.config.checks import CheckResult, check_profile
+from swarmbus.config.profile import Profile, load_profile
+from swarmbus.config.zenoh import host_hub_settings, local_endpoint
+from swarmbus.runtime.bus import make_config
 from swarmbus.runtime.host import Host, RunResult
 
 console = Console(stderr=True)
@@ -19,9 +23,10 @@ console = Console(stderr=True)
 
 def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
        host: str = typer.Option(None, "--host", help="Run only this host's nodes ([hosts.NAME])."),
-       duration: float = typer.Option(None, "--duration", help="Stop after S seconds of the profile's clock."),
+       duration: float = typer.Option(None, "--duration", help="Stop after S seconds of the profile's clock.",
+                                      callback=finite("--duration (seconds)", gt=0.0)),
        record: Path = typer.Option(None, "--record", help="Write the MCAP recording here."),
-       port: int = typer.Option(None, "--port", help="Loopback port of this host's hub (default 7447)."),
+       port: int = port_option("Loopback port of this host's hub (default 7447)."),
        debug: bool = typer.Option(False, "--debug", help="Show tracebacks.")) -> None:
     """Run the nodes of a profile, each in its own process, until the duration is over or Ctrl-C."""
     from swarmbus.cli import STARTED, state
@@ -29,6 +34,7 @@ def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
     from swarmbus.rig.doctor import preflight
 
     prof = load_profile(profile)
+    verify(prof, host, record)
 
     def before_nodes(settings: dict[str, Any], session: Any, should_stop: Callable[[], bool]) -> None:
         preflight(prof, host, settings, session, console.print, should_stop)
@@ -81,10 +87,25 @@ def run_outcome(path: Path) -> str:
     return "; ".join(parts)
 
 
+def verify(prof: Profile, host: str | None = None, record: Path | None = None) -> CheckResult:
+    """What ``check`` and ``up`` refuse before anything runs, with the warnings printed: the world, each plugin's
+    check of its parameters, the record path, the topic graph and every host's Zenoh settings."""
+    result = check_profile(prof, host, record)
+    for name in ([host] if host is not None else list(prof.hosts) or [None]):
+        settings = host_hub_settings(prof, name)
+        make_config(settings, where=f"{prof.path}: [zenoh]" + (f" with [hosts.{name}.zenoh]" if name else ""))
+        local_endpoint(settings)
+    for warning in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {escape(warning)}", highlight=False, soft_wrap=True)
+    return result
+
+
 def check(profile: Path = typer.Argument(..., help="The profile TOML to validate.")) -> None:
-    """Validate a profile (files, keys, plugins, parameters, world) without running anything."""
+    """Validate a profile (files, keys, plugins, parameters, world, record path, topics) without running it.
+
+    Exit code 0 when it passes (warnings are printed), 2 with a one-paragraph error naming the file and key."""
     prof = load_profile(profile)
-    world = prof.world()
+    world = verify(prof).world
     nodes = ", ".join(f"{n.name} ({n.plugin})" for n in prof.nodes.values())
     where = f"; world {world.name} {world.width_um:g} x {world.height_um:g} um" if world is not None else ""
     console.print(f"[green]ok[/green]: {profile} — rig {prof.rig}, clock {prof.clock['mode']}, nodes {nodes}{where}.")

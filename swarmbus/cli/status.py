@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from swarmbus.cli.options import finite
 from swarmbus.config.profile import Profile, load_profile
 from swarmbus.config.zenoh import DEFAULT_HUB_PORT, client_settings, host_hub_settings, local_endpoint
 from swarmbus.contract.errors import SwarmbusError
@@ -84,7 +85,8 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
            host: str = typer.Option(None, "--host", help="This machine's host in the profile (its hub and certificates)."),
            connect: str = typer.Option(None, "--connect", help="Hub endpoint to ask (default: this machine's hub)."),
            rig: str = typer.Option(None, "--rig", help="Only this rig (default: the profile's rig, else every rig)."),
-           window: float = typer.Option(2.0, "--window", help="Seconds to listen for message rates.")) -> None:
+           window: float = typer.Option(2.0, "--window", help="Seconds to listen for message rates.",
+                                        callback=finite("--window (seconds)", gt=0.0, le=3600.0))) -> None:
     """List the nodes alive on the bus, their hosts, message rates and lags; name the expected ones missing."""
     prof = load_profile(profile) if profile is not None else None
     rig_key = rig or (prof.rig if prof is not None else "*")

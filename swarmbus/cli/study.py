@@ -20,6 +20,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from swarmbus.cli.options import finite
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.study.runner import (
     HEADLINE,
@@ -102,12 +103,13 @@ def _command() -> str:
 
 
 def compare(profiles: list[Path] = typer.Argument(..., help="Two or more profiles; the first is the baseline."),
-            seeds: int = typer.Option(10, "--seeds", help="Number of seeds; every profile runs with the same ones."),
-            first_seed: int = typer.Option(1, "--first-seed", help="The first seed (seeds are consecutive)."),
-            jobs: int = typer.Option(2, "--jobs", "-j", help="Runs at a time on this machine."),
+            seeds: int = typer.Option(10, "--seeds", min=1, help="Number of seeds; every profile runs with the same ones."),
+            first_seed: int = typer.Option(1, "--first-seed", min=0, help="The first seed (seeds are consecutive)."),
+            jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="Runs at a time on this machine."),
             out: Path = typer.Option(Path("study"), "--out", help="Folder for report.md, runs.csv, figures, runs."),
             duration: float = typer.Option(None, "--duration", help="Simulated seconds per run (default: the "
-                                                                    "profile's [clock] duration_s)."),
+                                                                    "profile's [clock] duration_s).",
+                                           callback=finite("--duration (seconds)", gt=0.0)),
             cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
             fresh: bool = typer.Option(False, "--fresh", help="Run everything again instead of reusing finished runs."),
             keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
@@ -128,11 +130,12 @@ def compare(profiles: list[Path] = typer.Argument(..., help="Two or more profile
 def sweep(profile: Path = typer.Argument(..., help="The profile whose parameters are varied."),
           vary: list[str] = typer.Option(..., "--vary", help="dotted.key=START:STOP:STEP or dotted.key=A,B,C; "
                                                              "repeat for a grid."),
-          seeds: int = typer.Option(5, "--seeds", help="Number of seeds per grid point."),
-          first_seed: int = typer.Option(1, "--first-seed", help="The first seed."),
-          jobs: int = typer.Option(2, "--jobs", "-j", help="Runs at a time on this machine."),
+          seeds: int = typer.Option(5, "--seeds", min=1, help="Number of seeds per grid point."),
+          first_seed: int = typer.Option(1, "--first-seed", min=0, help="The first seed."),
+          jobs: int = typer.Option(2, "--jobs", "-j", min=1, help="Runs at a time on this machine."),
           out: Path = typer.Option(Path("sweep"), "--out", help="Folder for report.md, runs.csv and figures."),
-          duration: float = typer.Option(None, "--duration", help="Simulated seconds per run."),
+          duration: float = typer.Option(None, "--duration", help="Simulated seconds per run.",
+                                         callback=finite("--duration (seconds)", gt=0.0)),
           cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
           fresh: bool = typer.Option(False, "--fresh", help="Run everything again."),
           keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")

@@ -11,6 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from swarmbus.cli.options import finite
 from swarmbus.config.world import World
 from swarmbus.config.world_source import open_world
 from swarmbus.contract.errors import SwarmbusError
@@ -75,11 +76,14 @@ def register(app: typer.Typer) -> None:
     @world_app.command("show")
     def show(world: Annotated[str, typer.Argument(help="A registered world name, a TOML file or a maze image.")],
              out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write; default <world>.png.")] = None,
-             um_per_px: Annotated[float, typer.Option("--um-per-px", help="Scale of the picture (um/px).")] = 5.0,
+             um_per_px: Annotated[float, typer.Option("--um-per-px", help="Scale of the picture (um/px).",
+                                                       callback=finite("--um-per-px", gt=0.0))] = 5.0,
              clearance: Annotated[bool, typer.Option("--clearance", help="Shade free space by clearance.")] = False,
-             buffer_um: Annotated[float, typer.Option("--buffer-um", help="Tint free space this near a wall.")] = 0.0,
+             buffer_um: Annotated[float, typer.Option("--buffer-um", help="Tint free space this near a wall.",
+                                                       callback=finite("--buffer-um", ge=0.0))] = 0.0,
              image_um_per_px: Annotated[float | None, typer.Option(
-                 "--image-um-per-px", help="Scale of an image world (um per image pixel).")] = None,
+                 "--image-um-per-px", help="Scale of an image world (um per image pixel).",
+                 callback=finite("--image-um-per-px", gt=0.0))] = None,
              walls: Annotated[str, typer.Option("--walls", help="Walls of an image world: dark or light.")] = "dark",
              ) -> None:
         """Draw a world (walls, start, optionally its clearance field) to a PNG."""

@@ -7,6 +7,8 @@ cycles are refused. Every error names the file, the key path and what is allowed
 from __future__ import annotations
 
 import difflib
+import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +24,17 @@ CLOCK_KEYS = {"mode", "step_s", "node_timeout_s", "duration_s"}
 POLICY_KEYS = {"on_crash", "max_restarts", "backoff_s"}
 RECORD_KEYS = {"path", "enabled", "chunk_size", "compression", "plugin"}
 HOST_KEYS = {"zenoh", "description", "record", "preflight", "preflight_wait_s", "max_clock_offset_ms"}
+#: A rig, node or host name becomes one chunk of a Zenoh key (``swarmbus/<rig>/@sys/alive/<host>/<node>``) and
+#: part of file names, so it is a plain word: no '/', no wildcard, no '@', '$', '#', '?' or space.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+NAME_RULE = ("a single Zenoh key chunk: letters, digits, '_', '-' and '.', not starting with '.' or '-' "
+             "(no '/', '*', '@', '$', '#', '?' or spaces)")
+#: Largest node rate: beyond it a wall-clock node only spins; the sim clock's step bounds the rate anyway.
+MAX_RATE_HZ = 10_000.0
+#: Longest sim clock step (an hour): nanosecond stamps of a step must stay exact integers.
+MAX_STEP_S = 3600.0
+#: The node name of the run's recorder, which the host starts itself.
+RESERVED_NODE_NAMES = ("recorder",)
 
 
 @dataclass
@@ -159,22 +172,34 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
 
     where = str(path)
     _check_keys(where, "", data, TOP_KEYS | {"_world_dir"})
-    _check_type(where, "rig", data.get("rig", "x"), str)
-    _check_type(where, "seed", data.get("seed", 0), int)
+    _check_name(where, "rig", data.get("rig", "default"))
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SwarmbusError(f"{where}: key 'seed' is {seed!r}; it must be a whole number >= 0 (every random draw of "
+                            f"the run derives from it).")
+    _check_type(where, "description", data.get("description", ""), str)
     clock = data.get("clock", {})
     _check_keys(where, "clock", clock, CLOCK_KEYS)
     if clock.get("mode", "wall") not in ("wall", "sim"):
         raise SwarmbusError(f"{where}: key 'clock.mode' is {clock['mode']!r}; allowed: 'wall' (rigs) or 'sim' "
                             f"(studies, as fast as the nodes allow).")
     for key in ("step_s", "node_timeout_s", "duration_s"):
-        if key in clock and not (isinstance(clock[key], (int, float)) and clock[key] > 0):
-            raise SwarmbusError(f"{where}: key 'clock.{key}' must be a positive number of seconds.")
+        if key in clock:
+            top = MAX_STEP_S if key == "step_s" else None
+            _check_number(where, f"clock.{key}", clock[key], gt=0.0, le=top, what="a number of seconds")
     policy = data.get("policy", {})
     _check_keys(where, "policy", policy, POLICY_KEYS)
     if policy.get("on_crash", "stop") not in ("stop", "restart"):
         raise SwarmbusError(f"{where}: key 'policy.on_crash' is {policy['on_crash']!r}; allowed: 'stop' (stop "
                             f"every node) or 'restart' (restart the crashed node with backoff).")
-    _check_keys(where, "record", data.get("record", {}), RECORD_KEYS)
+    restarts = policy.get("max_restarts", 3)
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+        raise SwarmbusError(f"{where}: key 'policy.max_restarts' is {restarts!r}; it must be a whole number >= 0 "
+                            f"(restarts of one node before the run stops).")
+    if "backoff_s" in policy:
+        _check_number(where, "policy.backoff_s", policy["backoff_s"], ge=0.0, le=MAX_STEP_S,
+                      what="a number of seconds (the first restart's delay; it doubles with each restart)")
+    _check_record_table(where, data.get("record", {}))
     _check_type(where, "zenoh", data.get("zenoh", {}), dict)
     nodes = data.get("nodes", {})
     _check_type(where, "nodes", nodes, dict)
@@ -185,13 +210,20 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
     profile = Profile(path=path, data=data)
     for name, spec in nodes.items():
         key = f"nodes.{name}"
+        _check_name(where, key, name, what="node name")
+        if name in RESERVED_NODE_NAMES:
+            raise SwarmbusError(f"{where}: key '{key}': the node name {name!r} is reserved for the run's recorder, "
+                                f"which the host starts itself (configure it in [record]); name this node otherwise.")
         _check_type(where, key, spec, dict)
         _check_keys(where, key, spec, NODE_KEYS)
+        if not isinstance(spec.get("enabled", True), bool):
+            raise SwarmbusError(f"{where}: key '{key}.enabled' must be true or false, not {spec['enabled']!r}.")
         if not spec.get("enabled", True):
             continue
         if "plugin" not in spec:
             raise SwarmbusError(f"{where}: key '{key}.plugin' is missing; name the plugin this node runs "
                                 f"(`swarmbus plugins` lists them).")
+        _check_type(where, f"{key}.plugin", spec["plugin"], str)
         if spec["plugin"] not in reg.plugins:
             raise SwarmbusError(f"{where}: key '{key}.plugin': "
                                 + unknown_name_message("plugin", spec["plugin"], sorted(reg.plugins)))
@@ -200,12 +232,13 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
         _check_type(where, f"{key}.params", params, dict)
         build_params(cls, params, where=f"{where}: key '{key}.params")
         rate = spec.get("rate_hz")
-        if rate is not None and not (isinstance(rate, (int, float)) and rate >= 0):
-            raise SwarmbusError(f"{where}: key '{key}.rate_hz' must be a number >= 0 (0: react to messages only).")
+        if rate is not None:
+            _check_number(where, f"{key}.rate_hz", rate, ge=0.0, le=MAX_RATE_HZ,
+                          what="a rate in Hz (0: react to messages only)")
         host = spec.get("host", "local")
-        _check_type(where, f"{key}.host", host, str)
+        _check_name(where, f"{key}.host", host, what="host name")
         nice = spec.get("nice", 0)
-        if not (isinstance(nice, int) and -20 <= nice <= 19):
+        if isinstance(nice, bool) or not (isinstance(nice, int) and -20 <= nice <= 19):
             raise SwarmbusError(f"{where}: key '{key}.nice' must be an integer from -20 to 19 (a planner that may "
                                 f"hog a core runs well at 10; below 0 needs root).")
         latency = _latency_s(where, key, spec.get("latency_s", 0.0), profile.clock)
@@ -214,6 +247,7 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
     hosts = data.get("hosts", {})
     _check_type(where, "hosts", hosts, dict)
     for name, table in hosts.items():
+        _check_name(where, f"hosts.{name}", name, what="host name")
         _check_hosts_table(where, name, table)
     for n in profile.nodes.values():
         if hosts and n.host != "local" and n.host not in hosts:
@@ -225,7 +259,7 @@ def validate(path: Path, data: dict[str, Any]) -> Profile:
 def _latency_s(where: str, key: str, value: Any, clock: dict[str, Any]) -> float:
     """A node's ``latency_s``: under the sim clock a whole number of steps, so that it can publish at a step."""
     step_s = float(clock["step_s"])
-    number = isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+    number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
     if number and clock["mode"] == "wall":
         return float(value)  # ignored by the wall clock (the host says so), but kept as written
     if not number or abs(value / step_s - round(value / step_s)) > 1e-6:
@@ -249,9 +283,38 @@ def _check_hosts_table(where: str, name: str, table: Any) -> None:
         raise SwarmbusError(f"{where}: key '{key}.preflight' must be true or false (true: run the doctor's checks "
                             f"before starting this host's nodes and refuse to start while one fails).")
     for opt in ("preflight_wait_s", "max_clock_offset_ms"):
-        value = table.get(opt, 1)
-        if isinstance(value, bool) or not (isinstance(value, (int, float)) and value > 0):
-            raise SwarmbusError(f"{where}: key '{key}.{opt}' must be a positive number, not {value!r}.")
+        if opt in table:
+            _check_number(where, f"{key}.{opt}", table[opt], gt=0.0, what="a positive number")
+
+
+def _check_record_table(where: str, table: Any) -> None:
+    """The ``[record]`` table's own keys; the recorder plugin's parameters are checked with the plugin."""
+    _check_keys(where, "record", table, RECORD_KEYS)
+    _check_type(where, "record.path", table.get("path", ""), str)
+    if "path" in table and not table["path"].strip():
+        raise SwarmbusError(f"{where}: key 'record.path' is empty; give a file name such as "
+                            f"\"runs/{{rig}}-{{time}}.mcap\" (or enabled = false to record nothing).")
+    if not isinstance(table.get("enabled", True), bool):
+        raise SwarmbusError(f"{where}: key 'record.enabled' must be true or false, not {table['enabled']!r}.")
+    _check_type(where, "record.plugin", table.get("plugin", ""), str)
+
+
+def _check_number(where: str, key: str, value: Any, *, what: str, gt: float | None = None,
+                  ge: float | None = None, le: float | None = None) -> None:
+    """Refuse anything but a finite int or float within the bounds, naming the key and what is allowed."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) \
+        and (gt is None or value > gt) and (ge is None or value >= ge) and (le is None or value <= le)
+    if not ok:
+        bounds = " and ".join(b for b in (f"> {gt:g}" if gt is not None else "", f">= {ge:g}" if ge is not None
+                                          else "", f"<= {le:g}" if le is not None else "") if b)
+        raise SwarmbusError(f"{where}: key '{key}' is {value!r}; it must be {what}, finite"
+                            + (f" and {bounds}" if bounds else "") + " (NaN and infinity are refused).")
+
+
+def _check_name(where: str, key: str, value: Any, what: str = "rig name") -> None:
+    """A rig, node or host name: one plain Zenoh key chunk (see NAME_PATTERN)."""
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise SwarmbusError(f"{where}: key '{key}' is {value!r}; a {what} must be {NAME_RULE}, e.g. \"lab-1\".")
 
 
 def _check_keys(where: str, prefix: str, table: Any, allowed: set[str]) -> None:

@@ -166,26 +166,40 @@ def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
     return np.array([[xa, ya], [xb, ya], [xb, yb], [xa, yb]], float)
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def world_from_dict(data: dict[str, Any], name: str, source: str = "") -> World:
-    """Build a world from the TOML layout: ``size_um = [W, H]`` and ``[[walls]]`` with ``rect`` or ``polygon``."""
+    """Build a world from the TOML layout: ``size_um = [W, H]`` and ``[[walls]]`` with ``rect`` or ``polygon``.
+
+    Every number must be finite; walls lie inside the arena (0..W x 0..H, the border included), rectangles
+    have a positive width and height, and the suggested start lies in the arena outside every wall.
+    """
     where = source or name
 
     def fail(key: str, what: str) -> SwarmbusError:
         return SwarmbusError(f"{where}: key '{key}' {what}")
 
     size = data.get("size_um")
-    if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, (int, float)) and v > 0 for v in size)):
-        raise fail("size_um", "must be [width, height] in micrometres, both positive.")
+    if not (isinstance(size, list) and len(size) == 2 and all(_finite(v) and v > 0 for v in size)):
+        raise fail("size_um", f"is {size!r}; it must be [width, height] in micrometres, both positive and finite.")
+    width, height = float(size[0]), float(size[1])
+    inside = f"inside the arena, 0..{width:g} x 0..{height:g} um (the border is a wall already)"
     walls = []
+    if not isinstance(data.get("walls", []), list):
+        raise fail("walls", "must be a list of [[walls]] tables, each with rect = [...] or polygon = [...].")
     for i, wall in enumerate(data.get("walls", [])):
         key = f"walls[{i}]"
         if not isinstance(wall, dict) or len({"rect", "polygon"} & set(wall)) != 1:
             raise fail(key, "must hold exactly one of rect = [x0, y0, x1, y1] or polygon = [[x, y], ...].")
         if "rect" in wall:
             r = wall["rect"]
-            if not (isinstance(r, list) and len(r) == 4 and all(isinstance(v, (int, float)) for v in r)):
-                raise fail(f"{key}.rect", "must be [x0, y0, x1, y1] in micrometres.")
-            walls.append(rect(*map(float, r)))
+            if not (isinstance(r, list) and len(r) == 4 and all(_finite(v) for v in r)):
+                raise fail(f"{key}.rect", f"is {r!r}; it must be [x0, y0, x1, y1] in micrometres, finite numbers.")
+            if r[0] == r[2] or r[1] == r[3]:
+                raise fail(f"{key}.rect", f"is {r!r}, a rectangle of zero width or height; x0 != x1 and y0 != y1.")
+            poly = rect(*map(float, r))
         else:
             try:
                 poly = np.array(wall["polygon"], float)
@@ -193,19 +207,49 @@ def world_from_dict(data: dict[str, Any], name: str, source: str = "") -> World:
                 poly = np.zeros((0,))
             if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
                 raise fail(f"{key}.polygon", "must be a list of at least three [x, y] vertices in micrometres.")
+            if not np.isfinite(poly).all() or not all(_finite(v) for xy in wall["polygon"] for v in xy):
+                raise fail(f"{key}.polygon", "has a vertex that is not a finite number; give [x, y] in micrometres.")
             if not shapely.Polygon(poly).is_valid or shapely.Polygon(poly).area <= 0:
                 raise fail(f"{key}.polygon", "must be a simple polygon with positive area (its edges may not cross).")
-            walls.append(poly)
+        if poly[:, 0].min() < 0 or poly[:, 1].min() < 0 or poly[:, 0].max() > width or poly[:, 1].max() > height:
+            what = "rect" if "rect" in wall else "polygon"
+            raise fail(f"{key}.{what}", f"reaches outside the world: every wall must lie {inside}.")
+        walls.append(poly)
     start = data.get("start_um")
-    if start is not None and not (isinstance(start, list) and len(start) == 2
-                                  and all(isinstance(v, (int, float)) for v in start)):
-        raise fail("start_um", "must be [x, y] in micrometres.")
-    for i, t in enumerate(data.get("targets_um", [])):
-        if not (isinstance(t, list) and len(t) == 2 and all(isinstance(v, (int, float)) for v in t)):
-            raise fail(f"targets_um[{i}]", "must be [x, y] in micrometres.")
-    targets = tuple(tuple(map(float, t)) for t in data.get("targets_um", []))
-    return World(name=data.get("name", name), size_um=(float(size[0]), float(size[1])), walls=tuple(walls),
-                 start_um=tuple(map(float, start)) if start else None, targets_um=targets, source=source)
+    if start is not None and not (isinstance(start, list) and len(start) == 2 and all(_finite(v) for v in start)):
+        raise fail("start_um", f"is {start!r}; it must be [x, y] in micrometres, finite numbers.")
+    targets = data.get("targets_um", [])
+    if not isinstance(targets, list):
+        raise fail("targets_um", "must be a list of [x, y] points in micrometres.")
+    for i, t in enumerate(targets):
+        if not (isinstance(t, list) and len(t) == 2 and all(_finite(v) for v in t)):
+            raise fail(f"targets_um[{i}]", f"is {t!r}; it must be [x, y] in micrometres, finite numbers.")
+        if not (0 <= t[0] <= width and 0 <= t[1] <= height):
+            raise fail(f"targets_um[{i}]", f"is {t!r}, outside the world; a target must lie {inside}.")
+    world = World(name=str(data.get("name", name)), size_um=(width, height), walls=tuple(walls),
+                  start_um=tuple(map(float, start)) if start else None,
+                  targets_um=tuple(tuple(map(float, t)) for t in targets), source=source)
+    if world.start_um is not None:
+        problem = start_problem(world, world.start_um)
+        if problem:
+            raise fail("start_um", problem)
+    return world
+
+
+def start_problem(world: World, xy_um: tuple[float, float]) -> str:
+    """Why ``xy_um`` cannot be a start of the swarm (outside the arena or inside a wall), or "" when it can.
+
+    A start in a wall is refused rather than moved, so a study never runs from a place its profile does not say.
+    """
+    x, y = xy_um
+    if not (0 <= x <= world.width_um and 0 <= y <= world.height_um):
+        return (f"is [{x:g}, {y:g}], outside the world; a start must lie inside 0..{world.width_um:g} x "
+                f"0..{world.height_um:g} um.")
+    for i, wall in enumerate(world.walls):
+        if shapely.Polygon(wall).covers(shapely.Point(x, y)):
+            return (f"is [{x:g}, {y:g}], inside wall {i} of world {world.name!r}; a start must lie in free space "
+                    f"(`swarmbus world show {world.source or world.name}` draws the maze).")
+    return ""
 
 
 def load_world_toml(path: str | Path) -> World:
@@ -215,6 +259,11 @@ def load_world_toml(path: str | Path) -> World:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise SwarmbusError(f"{path}: world file not found.") from None
+    except IsADirectoryError:
+        raise SwarmbusError(f"{path}: is a directory, not a world file (TOML).") from None
+    except UnicodeDecodeError:
+        raise SwarmbusError(f"{path}: not a text file; a world file is TOML (an image world is given with "
+                            f"image = \"maze.png\" and um_per_px).") from None
     except tomllib.TOMLDecodeError as exc:
         raise SwarmbusError(f"{path}: not valid TOML: {exc}.") from None
     return world_from_dict(data, path.stem, str(path))
@@ -235,8 +284,8 @@ def load_world_image(path: str | Path, um_per_px: float, walls: str = "dark", th
         raise SwarmbusError(f"{path}: not a readable image (PNG, JPEG, BMP or TIFF expected).")
     if walls not in ("dark", "light"):
         raise SwarmbusError(f"{path}: walls must be 'dark' or 'light', not {walls!r}.")
-    if not (um_per_px > 0):
-        raise SwarmbusError(f"{path}: um_per_px must be positive, not {um_per_px!r}.")
+    if not (um_per_px > 0 and math.isfinite(um_per_px)):
+        raise SwarmbusError(f"{path}: um_per_px must be a positive finite number, not {um_per_px!r}.")
     mask = ((img < threshold) if walls == "dark" else (img >= threshold)).astype(np.uint8)
     rows, cols = mask.shape
     return World(name=path.stem, size_um=(cols * um_per_px, rows * um_per_px),

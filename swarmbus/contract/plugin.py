@@ -60,6 +60,14 @@ class Plugin:
     #: True for nodes that take every data topic of the rig as raw JSON bytes (recorders, bridges).
     wants_raw: ClassVar[bool] = False
 
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """Check a node's built ``params`` against the profile's ``world`` (None without one) before anything
+        runs: ``swarmbus check`` and ``swarmbus up`` call it. Raise ``SwarmbusError`` (or ``ValueError``) with
+        what :meth:`start` would refuse, so the run is refused up front; return warnings (one sentence each)
+        for what start() would silently change. The default checks nothing."""
+        return []
+
     def __init__(self, params: Any, node: Node) -> None:
         self.params = params
         self.node = node
