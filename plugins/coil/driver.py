@@ -25,8 +25,9 @@ class CoilParams:
     sense: int = param(1, "Sense of rotation: +1 right-handed about the rotation axis, -1 reversed",
                        choices=(1, -1))
     coil_mT_per_A: list[float] = param([2.0, 2.0, 2.0], "Field per ampere of the x, y and z coil pairs")
-    max_current_A: list[float] = param([8.0, 8.0, 8.0], "Largest |current| per axis; larger fields are scaled down")
-    max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s")
+    max_current_A: list[float] = param([8.0, 8.0, 8.0], "Largest |current| per axis; larger fields are scaled down",
+                                     ge=0)
+    max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s", ge=0)
     watchdog_s: float = param(0.5, "Field off when no command arrived for this long", ge=0)
     lost_timeout_s: float = param(1.0, "Field off when the swarm has been reported lost for longer", ge=0)
     max_command_age_s: float = param(0.5, "Ignore a command whose stamp is older than this on arrival "

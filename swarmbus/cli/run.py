@@ -15,6 +15,7 @@ from swarmbus.cli.options import finite, port_option
 from swarmbus.config.checks import CheckResult, check_profile
 from swarmbus.config.profile import Profile, load_profile
 from swarmbus.config.zenoh import host_hub_settings, local_endpoint
+from swarmbus.contract.errors import SwarmbusError
 from swarmbus.runtime.bus import make_config
 from swarmbus.runtime.host import Host, RunResult
 
@@ -34,7 +35,7 @@ def up(profile: Path = typer.Argument(..., help="The profile TOML to run."),
     from swarmbus.rig.doctor import preflight
 
     prof = load_profile(profile)
-    verify(prof, host, record)
+    verify(prof, host, record, port)
 
     def before_nodes(settings: dict[str, Any], session: Any, should_stop: Callable[[], bool]) -> None:
         preflight(prof, host, settings, session, console.print, should_stop)
@@ -87,14 +88,19 @@ def run_outcome(path: Path) -> str:
     return "; ".join(parts)
 
 
-def verify(prof: Profile, host: str | None = None, record: Path | None = None) -> CheckResult:
+def verify(prof: Profile, host: str | None = None, record: Path | None = None,
+           port: int | None = None) -> CheckResult:
     """What ``check`` and ``up`` refuse before anything runs, with the warnings printed: the world, each plugin's
     check of its parameters, the record path, the topic graph and every host's Zenoh settings."""
     result = check_profile(prof, host, record)
     for name in ([host] if host is not None else list(prof.hosts) or [None]):
-        settings = host_hub_settings(prof, name)
-        make_config(settings, where=f"{prof.path}: [zenoh]" + (f" with [hosts.{name}.zenoh]" if name else ""))
-        local_endpoint(settings)
+        settings = host_hub_settings(prof, name, port)
+        where = f"{prof.path}: [zenoh]" + (f" with [hosts.{name}.zenoh]" if name else "")
+        make_config(settings, where=where)
+        try:
+            local_endpoint(settings)
+        except SwarmbusError as exc:
+            raise SwarmbusError(f"{where}: {exc}") from None
     for warning in result.warnings:
         console.print(f"[yellow]warning:[/yellow] {escape(warning)}", highlight=False, soft_wrap=True)
     return result

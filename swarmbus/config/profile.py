@@ -126,15 +126,19 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def _read_toml(path: Path, named_by: str | None) -> dict[str, Any]:
+    by = f" (named by {named_by})" if named_by else ""
     try:
         return tomllib.loads(path.read_text())
     except FileNotFoundError:
-        by = f" (named by {named_by})" if named_by else ""
         raise SwarmbusError(f"{path}: profile file not found{by}.") from None
     except IsADirectoryError:
-        raise SwarmbusError(f"{path}: is a directory, not a profile file.") from None
+        raise SwarmbusError(f"{path}: is a directory, not a profile file{by}.") from None
+    except PermissionError:
+        raise SwarmbusError(f"{path}: cannot be read by this user (permission denied){by}.") from None
+    except UnicodeDecodeError:
+        raise SwarmbusError(f"{path}: not a text file{by}; a profile is TOML text (UTF-8).") from None
     except tomllib.TOMLDecodeError as exc:
-        raise SwarmbusError(f"{path}: not valid TOML: {exc}. Fix the syntax at that line.") from None
+        raise SwarmbusError(f"{path}: not valid TOML{by}: {exc}. Fix the syntax at that line.") from None
 
 
 def load_raw(path: Path, chain: tuple[Path, ...] = (), named_by: str | None = None) -> dict[str, Any]:

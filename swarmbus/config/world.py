@@ -166,6 +166,10 @@ def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
     return np.array([[xa, ya], [xb, ya], [xb, yb], [xa, yb]], float)
 
 
+#: The keys of a world table (a world TOML file, or what World.to_dict writes).
+WORLD_KEYS = {"name", "description", "size_um", "walls", "start_um", "targets_um"}
+
+
 def _finite(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -181,6 +185,10 @@ def world_from_dict(data: dict[str, Any], name: str, source: str = "") -> World:
     def fail(key: str, what: str) -> SwarmbusError:
         return SwarmbusError(f"{where}: key '{key}' {what}")
 
+    unknown = sorted(set(data) - WORLD_KEYS)
+    if unknown:
+        raise fail(unknown[0], f"is not a world key; allowed: {', '.join(sorted(WORLD_KEYS))} (a key written after "
+                               f"a [[walls]] table belongs to that wall: put world keys above the first one).")
     size = data.get("size_um")
     if not (isinstance(size, list) and len(size) == 2 and all(_finite(v) and v > 0 for v in size)):
         raise fail("size_um", f"is {size!r}; it must be [width, height] in micrometres, both positive and finite.")
@@ -191,8 +199,11 @@ def world_from_dict(data: dict[str, Any], name: str, source: str = "") -> World:
         raise fail("walls", "must be a list of [[walls]] tables, each with rect = [...] or polygon = [...].")
     for i, wall in enumerate(data.get("walls", [])):
         key = f"walls[{i}]"
-        if not isinstance(wall, dict) or len({"rect", "polygon"} & set(wall)) != 1:
-            raise fail(key, "must hold exactly one of rect = [x0, y0, x1, y1] or polygon = [[x, y], ...].")
+        if not isinstance(wall, dict) or len({"rect", "polygon"} & set(wall)) != 1 or len(wall) != 1:
+            extra = sorted(set(wall) - {"rect", "polygon"}) if isinstance(wall, dict) else []
+            also = f" It also holds {', '.join(extra)}; a key written after [[walls]] belongs to that wall." \
+                if extra else ""
+            raise fail(key, f"must hold exactly one of rect = [x0, y0, x1, y1] or polygon = [[x, y], ...].{also}")
         if "rect" in wall:
             r = wall["rect"]
             if not (isinstance(r, list) and len(r) == 4 and all(_finite(v) for v in r)):
