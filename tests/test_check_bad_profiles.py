@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import textwrap
 import uuid
 from pathlib import Path
 
 import pytest
 from conftest import SWARMBUS, run_cli
-
-from swarmbus.cli import main
+from support.inprocess import cli_in_process
 
 BASE = """
 rig = "t"
@@ -155,21 +153,6 @@ def assert_refused(out: subprocess.CompletedProcess[str], profile: Path, fragmen
         assert fragment in message, (fragment, message)
     assert "Traceback" not in out.stderr and "unexpected" not in message, message
     assert message.count("error:") == 1, message
-
-
-def cli_in_process(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
-                   monkeypatch: pytest.MonkeyPatch) -> subprocess.CompletedProcess[str]:
-    """``swarmbus ARGS`` through the console entry point in this process (the registry loads once)."""
-    monkeypatch.chdir(cwd)
-    monkeypatch.setattr(sys, "argv", ["swarmbus", *args])
-    capsys.readouterr()
-    try:
-        main()
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out = capsys.readouterr()
-    return subprocess.CompletedProcess(args, code, out.out, out.err)
 
 
 @pytest.mark.parametrize("files, fragments", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
