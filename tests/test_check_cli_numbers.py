@@ -5,12 +5,17 @@ world and exits 1, with the reason, whenever it finds no path."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
+import typer
 from conftest import run_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from support.inprocess import cli_in_process
 
+from swarmbus.cli.options import finite
 from swarmbus.config.registry import registry
 from swarmbus.config.world_source import open_world
 
@@ -133,3 +138,14 @@ def test_plan_once_fails_with_a_reason_for_a_point_outside_the_world(world: Path
     planner = registry().plugins["orrt_star"].cls
     out = planner.plan_once(planner.Params(), w, (250.0, 250.0), (5000.0, 5000.0), 100.0)
     assert not out.success and out.points_um == [] and "goal (5000, 5000) um lies outside the world" in out.reason
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(st.floats(allow_nan=True, allow_infinity=True))
+def test_a_number_option_takes_exactly_the_finite_values_in_range(value: float) -> None:
+    check = finite("--duration (seconds)", gt=0.0, le=100.0)
+    allowed = math.isfinite(value) and 0.0 < value <= 100.0
+    try:
+        assert check(value) == value and allowed
+    except typer.BadParameter as exc:
+        assert not allowed and "--duration (seconds) must be a finite number > 0 and <= 100" in str(exc)
