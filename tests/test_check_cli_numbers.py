@@ -149,3 +149,41 @@ def test_a_number_option_takes_exactly_the_finite_values_in_range(value: float) 
         assert check(value) == value and allowed
     except typer.BadParameter as exc:
         assert not allowed and "--duration (seconds) must be a finite number > 0 and <= 100" in str(exc)
+
+
+STUDY = """rig = "s"
+[clock]
+mode = "sim"
+duration_s = 1.0
+[world]
+name = "maze-default"
+[nodes.sim]
+plugin = "simulator"
+[nodes.sim.params]
+n_targets = 1
+camera_fps = 0.0
+[nodes.det]
+plugin = "truth"
+"""
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["sweep", "P", "--vary", "nodes.sim.params.watchdog_s=0:nan:1"], ["--vary", "must be finite numbers"]),
+    (["sweep", "P", "--vary", "nodes.sim.params.watchdog_s=0:inf:1"], ["--vary", "must be finite numbers"]),
+    (["sweep", "P", "--vary", "nodes.sim.params.watchdog_s=nan,1"],
+     ["variant 'watchdog_s=nan'", "nodes.sim.params.watchdog_s' is nan"]),
+    (["sweep", "P", "--vary", "nodes.sim.params.target_diameter_um=200,2900"],
+     ["variant 'target_diameter_um=2900'", "no free place for a target"]),
+    (["compare", "P", "B"], ["B: [world].start_um", "inside wall 0"]),
+])
+def test_studies_refuse_a_bad_variant_before_any_run(tmp_path: Path, args: list[str], fragments: list[str],
+                                                     capsys: pytest.CaptureFixture[str],
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "P").write_text(STUDY)
+    (tmp_path / "B").write_text(STUDY.replace('name = "maze-default"', 'name = "maze-default"\nstart_um = [600, 600]'))
+    out = cli_in_process([*args, "--out", str(tmp_path / "study")], tmp_path, capsys, monkeypatch)
+    message = " ".join(out.stderr.split())
+    assert out.returncode == 2, message
+    for fragment in fragments:
+        assert fragment in message, (fragment, message)
+    assert "Traceback" not in message and not (tmp_path / "study").exists()

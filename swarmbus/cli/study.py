@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -21,6 +22,8 @@ from rich.progress import (
 from rich.table import Table
 
 from swarmbus.cli.options import finite
+from swarmbus.config.checks import check_profile
+from swarmbus.config.profile import load_profile
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.study.runner import (
     HEADLINE,
@@ -40,10 +43,37 @@ from swarmbus.study.runner import (
 console = Console(width=None if Console().is_terminal else 170)
 
 
+def check_variants(variants: list[Variant]) -> None:
+    """Refuse, before any run, a variant whose profile ``swarmbus check`` would refuse (world, plugin checks,
+    record path), naming the variant; the keys themselves are checked again when the runs are planned."""
+    for v in variants:
+        try:
+            check_profile(load_profile(v.profile, v.overrides))
+        except SwarmbusError as exc:
+            what = f"variant {v.label!r}: " if v.overrides else ""
+            raise SwarmbusError(f"{what}{exc}") from None
+
+
+def check_vary(items: list[str]) -> None:
+    """A ``--vary KEY=START:STOP:STEP`` range of finite numbers (NaN would make the grid's size undefined)."""
+    for text in items:
+        spec = text.partition("=")[2]
+        if spec.count(":") != 2:
+            continue
+        try:
+            numbers = [float(part) for part in spec.split(":")]
+        except ValueError:
+            continue  # the runner names what is wrong
+        if not all(math.isfinite(n) for n in numbers):
+            raise SwarmbusError(f"--vary {text!r}: START, STOP and STEP must be finite numbers "
+                                f"(NaN and infinity are refused).")
+
+
 def _run(variants: list[Variant], seeds: int, first_seed: int, jobs: int, out: Path, duration: float | None,
          cluster: str | None, fresh: bool, keep_frames: bool) -> StudyResult:
     if seeds < 1:
         raise SwarmbusError(f"--seeds {seeds}: give at least one seed.")
+    check_variants(variants)
     seed_list = list(range(first_seed, first_seed + seeds))
     columns = (TextColumn("[bold]runs[/bold]"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[last]}"),
                TimeElapsedColumn(), TimeRemainingColumn())
@@ -141,6 +171,7 @@ def sweep(profile: Path = typer.Argument(..., help="The profile whose parameters
           keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
           ) -> None:
     """Run a grid of parameter values over seeds and plot every metric against every varied parameter."""
+    check_vary(vary)
     variants, keys = sweep_variants(profile, vary)
     result = _run(variants, seeds, first_seed, jobs, out, duration, cluster, fresh, keep_frames)
     summary, md = write_report(result, _command(), sweep_params=keys)
