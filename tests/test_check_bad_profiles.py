@@ -127,6 +127,13 @@ CASES = [
      ["nodes.sim.params.watchdog_s", "is inf"]),
     ("planner c_h nan", extend('[nodes.planner]\nplugin = "orrt_star"\n[nodes.planner.params]\nc_h = nan\n'),
      ["nodes.planner.params.c_h", "is nan", ">= 0"]),
+    ("video source missing", extend('[nodes.cam]\nplugin = "video"\n[nodes.cam.params]\nsource = "nope.mp4"\n'),
+     ["nodes.cam.params", "source 'nope.mp4' is neither a device index nor an existing video file"]),
+    ("fixed path of one point", extend('[nodes.path]\nplugin = "fixed_path"\n[nodes.path.params]\nshape = "points"\n'
+                                       'points_um = [[1.0, 2.0]]\n'), ["nodes.path.params", "at least two"]),
+    ("blob reference unreadable", extend('[nodes.blob]\nplugin = "blob"\n[nodes.blob.params]\nwalls = "reference"\n'
+                                         'reference_image = "none.png"\n'),
+     ["nodes.blob.params", "reference_image 'none.png' is not a readable image"]),
     ("zenoh without loopback", extend('[zenoh]\nlisten = {endpoints = ["tcp/0.0.0.0:7999"]}\n'),
      ["tcp/127.0.0.1", "listen.endpoints"]),
     ("extends a binary file", {"b.toml": "\udcff", "bad.toml": 'extends = "b.toml"\n'}, ["b.toml", "not a text file"]),

@@ -69,6 +69,14 @@ class VideoCamera(Plugin):
     outputs = ("frame",)
     default_rate_hz = 30.0
 
+    @classmethod
+    def check_config(cls, params: VideoParams, world: Any) -> list[str]:
+        """A source that is neither a device index nor an existing file is refused before the run."""
+        if not params.source.strip().isdigit() and not Path(params.source).is_file():
+            raise SwarmbusError(f"source {params.source!r} is neither a device index nor an existing video file "
+                                f"(a relative path is taken from the folder `swarmbus up` runs in)")
+        return []
+
     def __init__(self, params: VideoParams, node: Any) -> None:
         super().__init__(params, node)
         self.cap: Any = None

@@ -110,6 +110,23 @@ class BlobDetector(Plugin):
     inputs = ("frame",)
     outputs = ("swarm", "targets")
 
+    @classmethod
+    def check_config(cls, params: BlobParams, world: Any) -> list[str]:
+        """What the first frame would refuse: no scale without a world, a bad origin, walls from a world that
+        is not there, or an unreadable reference image."""
+        if params.um_per_px <= 0 and world is None:
+            raise SwarmbusError("um_per_px is 0 (take the scale from the world) but the profile has no [world]; "
+                                "set um_per_px to the camera's scale")
+        if len(params.origin_um) != 2:
+            raise SwarmbusError(f"origin_um must be [x, y] in um, not {params.origin_um}")
+        if params.walls == "world" and world is None:
+            raise SwarmbusError("walls is 'world' but the profile has no [world]")
+        if params.walls == "reference" and (not params.reference_image
+                                            or cv2.imread(params.reference_image, cv2.IMREAD_GRAYSCALE) is None):
+            raise SwarmbusError(f"reference_image {params.reference_image!r} is not a readable image; walls = "
+                                f"'reference' needs a frame of the empty arena")
+        return []
+
     def __init__(self, params: BlobParams, node: Any) -> None:
         super().__init__(params, node)
         # The target association's solver takes 0.3 s to import: do it at start, not on the first frame

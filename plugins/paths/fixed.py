@@ -72,6 +72,12 @@ class FixedPath(Plugin):
     default_rate_hz: ClassVar[float] = 1.0
     reactive: ClassVar[bool] = False
 
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """The path is built as start() builds it, so its errors come before the run."""
+        build_points(params, world)
+        return []
+
     def start(self) -> None:
         self.points = build_points(self.params, self.node.world)
         self.length_um = path_length(self.points)
