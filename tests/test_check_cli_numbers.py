@@ -187,3 +187,20 @@ def test_studies_refuse_a_bad_variant_before_any_run(tmp_path: Path, args: list[
     for fragment in fragments:
         assert fragment in message, (fragment, message)
     assert "Traceback" not in message and not (tmp_path / "study").exists()
+
+
+@pytest.mark.parametrize("record, fragment", [
+    ("afile/run.mcap", "--record: the recording {tmp}/afile/run.mcap would lie under {tmp}/afile, which is a file"),
+    ("adir", "--record: {tmp}/adir is a directory; give the recording's file name"),
+])
+def test_up_refuses_a_record_path_under_a_file_or_a_folder(tmp_path: Path, record: str, fragment: str, port: int,
+                                                           capsys: pytest.CaptureFixture[str],
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "P").write_text(PROFILE)
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "adir").mkdir()
+    out = cli_in_process(["up", "P", "--record", str(tmp_path / record), "--port", str(port)], tmp_path, capsys,
+                         monkeypatch)
+    message = " ".join(out.stderr.split())
+    assert out.returncode == 2 and fragment.format(tmp=tmp_path) in message, message
+    assert list(tmp_path.iterdir()) and not (tmp_path / "adir.logs").exists()
