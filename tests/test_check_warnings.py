@@ -89,3 +89,28 @@ def test_an_existing_recording_is_named_before_it_is_replaced(tmp_path: Path) ->
                                               '"shortest_path"\n[nodes.ctl]\nplugin = "sm"\n'))
     notes = check_profile(prof, record=tmp_path / "old.mcap").warnings
     assert notes == [f"--record: {tmp_path / 'old.mcap'} exists and the run replaces it; give another path to keep it."]
+
+
+def test_a_child_that_names_another_world_replaces_the_base_world(tmp_path: Path) -> None:
+    base = tmp_path / "base.toml"
+    base.write_text(BASE.replace('name = "open"', 'name = "maze-default"\nstart_um = [300, 300]'))
+    (tmp_path / "w.toml").write_text("size_um = [1500, 1500]\n")
+    child = tmp_path / "child.toml"
+    child.write_text('extends = "base.toml"\n[world]\nfile = "w.toml"\n')
+    prof = load_profile(child)
+    assert prof.data["world"] == {"file": "w.toml"}
+    world = prof.world()
+    assert world.size_um == (1500.0, 1500.0) and world.start_um is None
+    other = tmp_path / "start.toml"
+    other.write_text('extends = "base.toml"\n[world]\nstart_um = [900, 300]\n')
+    assert load_profile(other).world().start_um == (900.0, 300.0)  # a table without a source still merges
+
+
+def test_a_child_that_only_moves_the_start_keeps_the_base_world_file(tmp_path: Path) -> None:
+    (tmp_path / "base").mkdir()
+    (tmp_path / "base" / "w.toml").write_text("size_um = [1500, 1500]\n")
+    (tmp_path / "base" / "base.toml").write_text(BASE.replace('name = "open"', 'file = "w.toml"'))
+    child = tmp_path / "child.toml"
+    child.write_text('extends = "base/base.toml"\n[world]\nstart_um = [900, 300]\n')
+    world = load_profile(child).world()
+    assert world.size_um == (1500.0, 1500.0) and world.start_um == (900.0, 300.0)

@@ -1,7 +1,8 @@
 """Profiles: TOML files that say which nodes run with which parameters, on which host, with which clock.
 
 ``extends = "base.toml"`` (or a list) deep-merges base files first, paths relative to the file naming them;
-cycles are refused. Every error names the file, the key path and what is allowed.
+cycles are refused. A ``[world]`` that names its source (``name``, ``file`` or ``image``) replaces the base's
+``[world]`` as a whole, so an A/B pair may differ in its maze. Every error names the file, the key path and what is allowed.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ NAME_RULE = ("a single Zenoh key chunk: letters, digits, '_', '-' and '.', not s
 MAX_RATE_HZ = 10_000.0
 #: Longest sim clock step (an hour): nanosecond stamps of a step must stay exact integers.
 MAX_STEP_S = 3600.0
+#: The keys of [world] that say where the world comes from; a profile that gives one replaces the base's table.
+WORLD_SOURCE_KEYS = {"name", "file", "image"}
 #: The node name of the run's recorder, which the host starts itself.
 RESERVED_NODE_NAMES = ("recorder",)
 
@@ -156,7 +159,8 @@ def load_raw(path: Path, chain: tuple[Path, ...] = (), named_by: str | None = No
     merged: dict[str, Any] = {}
     for base in extends:
         merged = deep_merge(merged, load_raw(path.parent / base, (*chain, path), named_by=f"{path}: extends"))
-    if "world" in data:
+    if "world" in data and (not isinstance(data["world"], dict) or WORLD_SOURCE_KEYS & set(data["world"])):
+        merged.pop("world", None)  # a world named anew replaces the base's [world] (start, scale) as a whole
         data["_world_dir"] = str(path.parent)  # a world file is relative to the profile that names it
     return deep_merge(merged, data)
 
