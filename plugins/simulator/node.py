@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
 from swarmbus_plugins.simulator.physics import (
     FIELD_OFF,
     Drive,
@@ -14,6 +15,8 @@ from swarmbus_plugins.simulator.physics import (
     SwarmModel,
     SwarmState,
     TargetState,
+    Walls,
+    swarm_start,
 )
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
@@ -162,13 +165,24 @@ class Simulator(Plugin):
             if problem:
                 raise ValueError(f"start_um {problem}")
         setup = simulation_setup(p)
-        sim = Simulation(world, swarm_model(p), setup)  # places the swarm and the targets as start() will
+        # The swarm is placed as start() places it; the targets only as far as start() can fail: the first
+        # random one needs a free place far enough from the swarm (later ones may overlap when space is short).
+        walls = Walls(world, setup.physics_um_per_px)
+        contact_um = swarm_model(p).contact_radius_um
+        placed = swarm_start(world, walls, start, contact_um)
+        r = setup.target_radius_um
+        given_ok = [t for t in world.targets_um if walls.clearance(*t) >= r]
+        if p.n_targets > len(given_ok):
+            free = walls.free_points(r + walls.s)
+            away_um = max(setup.min_start_distance_um, r)
+            if not (np.hypot(free[:, 0] - placed[0], free[:, 1] - placed[1]) >= away_um).any():
+                raise ValueError(f"world {world.name!r} has no free place for a target of radius {r} um at least "
+                                 f"{away_um:g} um (min_start_distance_um) from the swarm")
         given = start or world.start_um or (world.width_um / 2, world.height_um / 2)
-        placed = (sim.swarm.x_um, sim.swarm.y_um)
         if math.dist(given, placed) > 1e-6:
             return [f"the swarm start ({given[0]:g}, {given[1]:g}) um is closer than the contact radius "
-                    f"{sim.model.contact_radius_um:g} um to a wall or the border, so the simulator starts it at the "
-                    f"nearest place with that clearance, ({placed[0]:.0f}, {placed[1]:.0f}) um"]
+                    f"{contact_um:g} um to a wall or the border, so the simulator starts it at the nearest place "
+                    f"with that clearance, ({placed[0]:.0f}, {placed[1]:.0f}) um"]
         return []
 
     def start(self) -> None:

@@ -168,6 +168,20 @@ class Walls:
         return np.stack([(cols + 0.5) * self.s, self.height_um - (rows + 0.5) * self.s], axis=1)
 
 
+def swarm_start(world: World, walls: Walls, start_um: tuple[float, float] | None,
+                contact_radius_um: float) -> tuple[float, float]:
+    """Where a simulation starts the swarm: ``start_um`` (else the world's start, else the arena centre), or the
+    nearest place with ``contact_radius_um`` clearance when that one is closer to a wall."""
+    x, y = start_um or world.start_um or (world.width_um / 2, world.height_um / 2)
+    if walls.clearance(x, y) >= contact_radius_um:
+        return float(x), float(y)
+    free = walls.free_points(contact_radius_um)
+    if not len(free):
+        raise ValueError(f"world {world.name!r} has no place with {contact_radius_um} um clearance for the swarm")
+    i = int(np.argmin(np.hypot(free[:, 0] - x, free[:, 1] - y)))
+    return float(free[i, 0]), float(free[i, 1])
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -322,16 +336,7 @@ class Simulation:
         self.targets = self._initial_targets(init_rng)
 
     def _valid_start(self) -> tuple[float, float]:
-        w = self.world
-        x, y = self.setup.start_um or w.start_um or (w.width_um / 2, w.height_um / 2)
-        need = self.model.contact_radius_um
-        if self.walls.clearance(x, y) >= need:
-            return float(x), float(y)
-        free = self.walls.free_points(need)
-        if not len(free):
-            raise ValueError(f"world {w.name!r} has no place with {need} um clearance for the swarm")
-        i = int(np.argmin(np.hypot(free[:, 0] - x, free[:, 1] - y)))
-        return float(free[i, 0]), float(free[i, 1])
+        return swarm_start(self.world, self.walls, self.setup.start_um, self.model.contact_radius_um)
 
     def _initial_targets(self, rng: np.random.Generator) -> list[TargetState]:
         st = self.setup
