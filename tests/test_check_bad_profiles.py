@@ -46,11 +46,11 @@ def extend(text: str) -> dict[str, str]:
 
 #: (case id, files, fragments the message must hold besides the profile's path)
 CASES = [
-    ("rate_hz inf", extend("[nodes.det]\nrate_hz = inf\n"), ["nodes.det.rate_hz", "is inf", "finite"]),
-    ("rate_hz nan", extend("[nodes.det]\nrate_hz = nan\n"), ["nodes.det.rate_hz", "is nan"]),
-    ("step_s inf", extend("[clock]\nstep_s = inf\n"), ["clock.step_s", "is inf", "finite"]),
-    ("node_timeout_s nan", extend("[clock]\nnode_timeout_s = nan\n"), ["clock.node_timeout_s", "is nan"]),
-    ("duration_s inf", extend("[clock]\nduration_s = inf\n"), ["clock.duration_s", "is inf"]),
+    ("rate_hz inf", extend("[nodes.det]\nrate_hz = inf\n"), ["nodes.det.rate_hz", "not inf", "finite"]),
+    ("rate_hz nan", extend("[nodes.det]\nrate_hz = nan\n"), ["nodes.det.rate_hz", "not nan"]),
+    ("step_s inf", extend("[clock]\nstep_s = inf\n"), ["clock.step_s", "not inf", "finite"]),
+    ("node_timeout_s nan", extend("[clock]\nnode_timeout_s = nan\n"), ["clock.node_timeout_s", "not nan"]),
+    ("duration_s inf", extend("[clock]\nduration_s = inf\n"), ["clock.duration_s", "not inf"]),
     ("latency_s inf", extend("[nodes.det]\nlatency_s = inf\n"), ["nodes.det.latency_s", "whole number of clock"]),
     ("rig empty", extend('rig = ""\n'), ["key 'rig' is ''", "single Zenoh key chunk"]),
     ("rig wildcard", extend('rig = "a/b/**"\n'), ["key 'rig' is 'a/b/**'", "single Zenoh key chunk", "no '/', '*'"]),
@@ -60,7 +60,7 @@ CASES = [
     ("node named recorder", extend('[nodes.recorder]\nplugin = "truth"\n'), ["nodes.recorder", "reserved"]),
     ("seed negative", extend("seed = -1\n"), ["key 'seed' is -1", ">= 0"]),
     ("max_restarts text", extend('[policy]\nmax_restarts = "x"\n'), ["policy.max_restarts"]),
-    ("backoff_s nan", extend("[policy]\nbackoff_s = nan\n"), ["policy.backoff_s", "is nan"]),
+    ("backoff_s nan", extend("[policy]\nbackoff_s = nan\n"), ["policy.backoff_s", "not nan"]),
     ("wall outside the world", world_profile("size_um = [1000, 1000]\n[[walls]]\nrect = [2000, 2000, 3000, 3000]\n"),
      ["[world].file", "walls[0].rect", "outside the world", "0..1000 x 0..1000"]),
     ("wall partly outside", world_profile("size_um = [1000, 1000]\n[[walls]]\npolygon = [[900, 0], [1100, 0], "

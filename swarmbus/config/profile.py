@@ -315,8 +315,8 @@ def _check_number(where: str, key: str, value: Any, *, what: str, gt: float | No
     if not ok:
         bounds = " and ".join(b for b in (f"> {gt:g}" if gt is not None else "", f">= {ge:g}" if ge is not None
                                           else "", f"<= {le:g}" if le is not None else "") if b)
-        raise SwarmbusError(f"{where}: key '{key}' is {value!r}; it must be {what}, finite"
-                            + (f" and {bounds}" if bounds else "") + " (NaN and infinity are refused).")
+        raise SwarmbusError(f"{where}: key '{key}' must be {what}, finite" + (f" and {bounds}" if bounds else "")
+                            + f", not {value!r} (NaN and infinity are refused).")
 
 
 def _check_name(where: str, key: str, value: Any, what: str = "rig name") -> None:
