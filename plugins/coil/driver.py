@@ -28,8 +28,9 @@ class CoilParams:
     sense: int = param(1, "Sense of rotation: +1 right-handed about the rotation axis, -1 reversed",
                        choices=(1, -1))
     coil_mT_per_A: list[float] = param([2.0, 2.0, 2.0], "Field per ampere of the x, y and z coil pairs")
-    max_current_A: list[float] = param([8.0, 8.0, 8.0], "Largest |current| per axis; larger fields are scaled down")
-    max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s")
+    max_current_A: list[float] = param([8.0, 8.0, 8.0], "Largest |current| per axis; larger fields are scaled down",
+                                     ge=0)
+    max_slew_A_s: list[float] = param([2000.0, 2000.0, 2000.0], "Largest |dI/dt| per axis in A/s", ge=0)
     camera_rotation_rad: float = param(0.0, "How the camera's axes sit on the coil's (swarmbus calibrate axes): a "
                                        "coil direction a appears in the image at this + (-a if camera_mirrored else "
                                        "a); commanded directions, in the image's frame, are turned back")
@@ -90,6 +91,7 @@ class CoilDriver(Plugin):
     kind = "actuator"
     Params = CoilParams
     inputs = ("command", "swarm", "mode")
+    optional_inputs = ("mode",)
     outputs = ("coil",)
     default_rate_hz = 100.0
     reactive = False

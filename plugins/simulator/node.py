@@ -17,6 +17,8 @@ from swarmbus_plugins.simulator.physics import (
     SwarmModel,
     SwarmState,
     TargetState,
+    Walls,
+    swarm_start,
 )
 from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_frame
 
@@ -190,9 +192,55 @@ class Simulator(Plugin):
     kind: ClassVar[str] = "actuator"
     Params: ClassVar[type] = SimulatorParams
     inputs: ClassVar[tuple[str, ...]] = ("command", "mode")
+    optional_inputs: ClassVar[tuple[str, ...]] = ("mode",)
     outputs: ClassVar[tuple[str, ...]] = ("frame", "truth")
     default_rate_hz: ClassVar[float] = 10.0
     reactive: ClassVar[bool] = False
+
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """What :meth:`start` would refuse (no world, a start in a wall, no room for the targets, a raster too
+        large), as an error; a start that the physics moves off a wall, as a warning."""
+        p: SimulatorParams = params
+        if world is None:
+            raise ValueError("the simulator needs a world: set [world] in the profile")
+        if p.start_um and len(p.start_um) != 2:
+            raise ValueError(f"start_um must be [x, y] in um, not {p.start_um}")
+        if len(p.drift_um_s) != 2:
+            raise ValueError(f"drift_um_s must be [vx, vy] in um/s, not {p.drift_um_s}")
+        for key, scale in (("physics_um_per_px", p.physics_um_per_px), ("um_per_px", p.um_per_px)):
+            pixels = (world.width_um / scale) * (world.height_um / scale)
+            if pixels > MAX_RASTER_PX:
+                raise ValueError(f"{key} = {scale:g} makes a raster of {pixels:.3g} pixels of the "
+                                 f"{world.width_um:g} x {world.height_um:g} um world, more than {MAX_RASTER_PX:.0e}; "
+                                 f"raise {key}")
+        start = (float(p.start_um[0]), float(p.start_um[1])) if p.start_um else None
+        if start is not None:
+            from swarmbus.config.world import start_problem
+
+            problem = start_problem(world, start)
+            if problem:
+                raise ValueError(f"start_um {problem}")
+        setup = simulation_setup(p)
+        # The swarm is placed as start() places it; the targets only as far as start() can fail: the first
+        # random one needs a free place far enough from the swarm (later ones may overlap when space is short).
+        walls = Walls(world, setup.physics_um_per_px)
+        contact_um = swarm_model(p).contact_radius_um
+        placed = swarm_start(world, walls, start, contact_um)
+        r = setup.target_radius_um
+        given_ok = [t for t in world.targets_um if walls.clearance(*t) >= r]
+        if p.n_targets > len(given_ok):
+            free = walls.free_points(r + walls.s)
+            away_um = max(setup.min_start_distance_um, r)
+            if not (np.hypot(free[:, 0] - placed[0], free[:, 1] - placed[1]) >= away_um).any():
+                raise ValueError(f"world {world.name!r} has no free place for a target of radius {r} um at least "
+                                 f"{away_um:g} um (min_start_distance_um) from the swarm")
+        given = start or world.start_um or (world.width_um / 2, world.height_um / 2)
+        if math.dist(given, placed) > 1e-6:
+            return [f"the swarm start ({given[0]:g}, {given[1]:g}) um is closer than the contact radius "
+                    f"{contact_um:g} um to a wall or the border, so the simulator starts it at the nearest place "
+                    f"with that clearance, ({placed[0]:.0f}, {placed[1]:.0f}) um"]
+        return []
 
     def start(self) -> None:
         p: SimulatorParams = self.params
@@ -204,12 +252,7 @@ class Simulator(Plugin):
         if len(p.drift_um_s) != 2:
             raise ValueError(f"simulator.params.drift_um_s must be [vx, vy], not {p.drift_um_s}")
         model = swarm_model(p)
-        setup = Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
-                      start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
-                      target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
-                      min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
-                      physics_um_per_px=p.physics_um_per_px)
-        self.sim = Simulation(world, model, setup, seed=self.node.seed)
+        self.sim = Simulation(world, model, simulation_setup(p), seed=self.node.seed)
         self.camera = (Camera(world, RenderOptions(p.um_per_px, p.blur_px, p.noise_std, p.illumination,
                                                    p.swarm_width_um), seed=self.node.seed + 1)
                        if p.camera_fps > 0 else None)
@@ -309,6 +352,19 @@ def mount_image(image: np.ndarray, rotation_rad: float, mirrored: bool, backgrou
     m = flip_y @ np.array([[c, -s], [s, c]]) @ mirror @ flip_y  # pixels -> pixels, about the centre
     affine = np.hstack([m, (np.array([cx, cy]) - m @ np.array([cx, cy]))[:, None]])
     return cv2.warpAffine(image, affine, (cols, rows), flags=cv2.INTER_LINEAR, borderValue=background)
+
+
+#: Largest raster (pixels) of the world that the physics or the camera may need; beyond it a node runs out of memory.
+MAX_RASTER_PX = 4e7
+
+
+def simulation_setup(p: SimulatorParams) -> Setup:
+    """How a simulation with these parameters starts (swarm pose, targets, integration grid)."""
+    return Setup(start_um=(p.start_um[0], p.start_um[1]) if p.start_um else None,
+                 start_heading_rad=p.start_heading_rad, n_targets=p.n_targets,
+                 target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
+                 min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
+                 physics_um_per_px=p.physics_um_per_px)
 
 
 def swarm_model(p: SimulatorParams) -> SwarmModel:

@@ -38,7 +38,9 @@ class Teleop(Plugin):
     kind = "controller"
     Params = TeleopParams
     inputs = ("manual",)
+    optional_inputs = ("manual",)  # sent by `swarmbus teleop`, a tool on the bus, not a node of the profile
     outputs = ("command", "mode")
+    override_outputs = ("command",)
     default_rate_hz = 10.0
     reactive = False
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import typer
 
+from swarmbus.cli.options import finite
+
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (planners).")
 
 DEFAULT_PLANNERS = ["orrt_star", "rrt_star", "ompl:BITstar", "visgraph"]
@@ -26,8 +28,9 @@ def planners(
                                           "(repeatable)."),
     seeds: int = typer.Option(2, "--seeds", min=1, help="Seeds per query and planner."),
     queries: int = typer.Option(3, "--queries", min=1, help="Start-goal pairs per world."),
-    swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", min=0.0, help="Swarm length l_s in um."),
-    c_h: float = typer.Option(1.75, "--c-h", min=0.0,
+    swarm_length_um: float = typer.Option(200.0, "--swarm-length-um", help="Swarm length l_s in um.",
+                                          callback=finite("--swarm-length-um", ge=0.0)),
+    c_h: float = typer.Option(1.75, "--c-h", callback=finite("--c-h", ge=0.0),
                               help="Buffer factor c_h (eq. 1) for every planner that has one, unless its spec "
                                    "sets c_h."),
     reference: str = typer.Option("visgraph", "--reference", help="The planner whose path is the optimum."),

@@ -59,6 +59,19 @@ class Plugin:
     reactive: ClassVar[bool] = True
     #: True for nodes that take every data topic of the rig as raw JSON bytes (recorders, bridges).
     wants_raw: ClassVar[bool] = False
+    #: Inputs the plugin works without (``swarmbus check`` says nothing when no node publishes them).
+    optional_inputs: ClassVar[tuple[str, ...]] = ()
+    #: Outputs it publishes only while it holds control on ``mode`` (a person's override), so another
+    #: publisher of them is expected and not warned about.
+    override_outputs: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """Check a node's built ``params`` against the profile's ``world`` (None without one) before anything
+        runs: ``swarmbus check`` and ``swarmbus up`` call it. Raise ``SwarmbusError`` (or ``ValueError``) with
+        what :meth:`start` would refuse, so the run is refused up front; return warnings (one sentence each)
+        for what start() would silently change. The default checks nothing."""
+        return []
 
     def __init__(self, params: Any, node: Node) -> None:
         self.params = params
