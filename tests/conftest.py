@@ -1,5 +1,9 @@
-"""Shared fixtures: the swarmbus CLI as a subprocess, free loopback ports, and a third-party plugin
-distribution built from tests/fixtures/thirdparty and installed for the test session.
+"""Shared fixtures: free loopback ports, and a third-party plugin distribution built from
+tests/fixtures/thirdparty and installed for the test session. Tests call the CLI through tests/support/cli.py.
+
+Tests marked ``slow`` start hosts, routers or other long-running processes (real runs); ``pytest -m "not slow"``
+runs the rest in a fraction of the time. A test module whose every test is a real run marks itself with
+``pytestmark = pytest.mark.slow``.
 
 Test distributions are installed into a folder of their own that the session puts on PYTHONPATH, so the
 CLI and every node process it starts find them through the entry points, while the virtual environment
@@ -14,23 +18,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from support.cli import SWARMBUS, stop_all, swarmbus
 
 from swarmbus.runtime.bus import free_port
 
-SWARMBUS = str(Path(sys.executable).with_name("swarmbus"))
 FIXTURES = Path(__file__).parent / "fixtures"
 
-
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120.0, check: bool = False,
-            extra_path: Path | None = None) -> subprocess.CompletedProcess[str]:
-    """Run ``swarmbus ARGS`` and capture its output; ``extra_path`` goes in front of PYTHONPATH."""
-    env = {**os.environ, "COLUMNS": "200"}
-    if extra_path is not None:
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(extra_path), env.get("PYTHONPATH", "")) if p)
-    proc = subprocess.run([SWARMBUS, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"swarmbus {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
-    return proc
+#: The old name of :func:`support.cli.swarmbus`, for tests written before it; new tests import that.
+run_cli = swarmbus
+__all__ = ["SWARMBUS", "pip_install", "run_cli"]
 
 
 def pip_install(src: Path, tmp: Path) -> Path:
@@ -59,3 +55,10 @@ def walker_dist(tmp_path_factory: pytest.TempPathFactory):
 @pytest.fixture
 def port() -> int:
     return free_port()
+
+
+@pytest.fixture(autouse=True)
+def _no_cli_process_outlives_its_test():
+    """A test that fails half-way still stops what it started with ``support.cli.start_swarmbus``."""
+    yield
+    stop_all()

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
 import textwrap
 
-from conftest import SWARMBUS
+import pytest
+from support.cli import swarmbus
 
 from swarmbus.record.mcap_file import read_recording
+
+pytestmark = pytest.mark.slow
 
 PROFILE = """
 rig = "coilbus"
@@ -37,8 +39,9 @@ def test_watchdog_turns_the_field_off_when_commands_stop(walker_dist, tmp_path, 
     profile.write_text(textwrap.dedent(PROFILE))
     record = tmp_path / "run.mcap"
     # The walker dies after 1.5 s and is restarted only after 30 s, so commands stop while everything else runs.
-    subprocess.run([SWARMBUS, "up", str(profile), "--duration", "4", "--record", str(record), "--port", str(port)],
-                   capture_output=True, text=True, timeout=60)
+    out = swarmbus("up", str(profile), "--duration", "4", "--record", str(record), "--port", str(port), timeout=60)
+    err = " ".join(out.stderr.split())
+    assert "node 'walk' (plugin walker) crashed" in err and "restarting 'walk' in 30.0 s" in err, out.stderr
     rec = read_recording(record)
     commands = rec.topic("command")
     coil = rec.topic("coil")

@@ -10,6 +10,7 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
 from swarmbus_plugins.coil.driver import CoilDriver
 from swarmbus_plugins.coil.safety import Safety
 
@@ -149,6 +150,7 @@ def _currents(log: Path) -> list[tuple[float, ...]]:
     return [tuple(map(float, line.split(","))) for line in log.read_text().splitlines()]
 
 
+@pytest.mark.slow
 def test_crash_of_the_host_process_zeroes_the_coil(tmp_path: Path) -> None:
     proc, log = _child(tmp_path, "raise")
     proc.wait(timeout=30)
@@ -157,6 +159,7 @@ def test_crash_of_the_host_process_zeroes_the_coil(tmp_path: Path) -> None:
     assert any(np.linalg.norm(r) > 1 for r in rows) and rows[-1] == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.slow
 def test_sigterm_zeroes_the_coil_and_still_ends_the_process(tmp_path: Path) -> None:
     proc, log = _child(tmp_path, "sleep")
     assert np.linalg.norm(_currents(log)[-1]) > 1

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import io
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 from rich.console import Console
+from support.cli import start_swarmbus, swarmbus
 
 from swarmbus.analysis.latency import latency_chain, summarize
 from swarmbus.cli.status import status_rows
@@ -25,7 +24,6 @@ from swarmbus.runtime.host import Host
 from swarmbus.runtime.presence import AliveEntry, alive, declare_node, ping
 
 ROOT = Path(__file__).resolve().parent.parent
-SWARMBUS = str(Path(sys.executable).with_name("swarmbus"))
 
 
 @pytest.fixture(scope="module")
@@ -106,10 +104,9 @@ def test_doctor_names_missing_certificate_files(tmp_path: Path) -> None:
 
 
 def test_make_certs_cli_reuses_the_ca(tmp_path: Path) -> None:
-    tool = [SWARMBUS, "certs", str(tmp_path)]
-    subprocess.run([*tool, "--host", "x=127.0.0.1"], check=True, capture_output=True)
+    swarmbus("certs", str(tmp_path), "--host", "x=127.0.0.1", check=True)
     ca = (tmp_path / "ca.pem").read_bytes()
-    out = subprocess.run([*tool, "--host", "y=127.0.0.1,y.lab"], check=True, capture_output=True, text=True).stdout
+    out = swarmbus("certs", str(tmp_path), "--host", "y=127.0.0.1,y.lab", check=True).stdout
     assert "using the CA" in out and (tmp_path / "ca.pem").read_bytes() == ca
     assert (tmp_path / "y.key").stat().st_mode & 0o077 == 0  # private keys are not world-readable
 
@@ -235,19 +232,20 @@ def test_status_rows_name_missing_and_starting_nodes() -> None:
 
 
 # --- pre-flight and router ---------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_preflight_refuses_to_start_while_the_other_host_is_away(tmp_path: Path) -> None:
     prof = _two_host_profile(tmp_path, free_port(), free_port(), preflight=True, wait_s=2)
-    done = subprocess.run([SWARMBUS, "up", str(prof), "--host", "a", "--duration", "5"], capture_output=True,
-                          text=True, timeout=60, cwd=tmp_path, env={"COLUMNS": "300", "PATH": "/usr/bin:/bin"})
+    done = swarmbus("up", str(prof), "--host", "a", "--duration", "5", timeout=60, cwd=tmp_path,
+                    env={"COLUMNS": "300", "PATH": "/usr/bin:/bin"})
     assert done.returncode == 1, done.stderr
     assert "pre-flight check failed on host 'a'" in done.stderr and "[host b] no answer" in done.stderr
     assert not list(tmp_path.glob("**/path.log")), "a node was started although the pre-flight failed"
 
 
+@pytest.mark.slow
 def test_router_routes_between_clients() -> None:
     port = free_port()
-    proc = subprocess.Popen([SWARMBUS, "router", "--listen", f"tcp/127.0.0.1:{port}", "--duration", "20"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_swarmbus("router", "--listen", f"tcp/127.0.0.1:{port}", "--duration", "20")
     try:
         assert "router" in proc.stderr.readline()  # type: ignore[union-attr]
         got: list[bytes] = []

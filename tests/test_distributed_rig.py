@@ -20,7 +20,7 @@ from swarmbus.analysis.latency import latency_chain, summarize
 
 WATCHDOG_S = 0.3
 REASON = unavailable()
-pytestmark = pytest.mark.skipif(bool(REASON), reason=f"two-host rig test skipped: {REASON}")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(bool(REASON), reason=f"two-host rig test skipped: {REASON}")]
 
 
 def _coil(enabled: bool) -> Any:

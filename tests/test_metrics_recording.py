@@ -34,6 +34,7 @@ def circle_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_circle_run_metrics(circle_run: Path) -> None:
     rec, m = metrics_of(str(circle_run))
     v = m.flat()
@@ -65,6 +66,7 @@ def test_missing_topics_are_named_and_the_rest_reported(tmp_path: Path) -> None:
     assert "error_mean_um" not in m.metrics
 
 
+@pytest.mark.slow
 def test_truncated_recording_is_read_as_far_as_it_goes(circle_run: Path, tmp_path: Path) -> None:
     cut = tmp_path / "cut.mcap"
     shutil.copy(circle_run, cut)

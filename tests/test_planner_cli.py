@@ -6,8 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-import typer
-from typer.testing import CliRunner
+from support.cli import swarmbus
 
 from swarmbus.cli import plan as plan_cli
 from swarmbus.contract.errors import SwarmbusError
@@ -27,19 +26,11 @@ def world(tmp_path: Path) -> Path:
     return path
 
 
-def app() -> typer.Typer:
-    a = typer.Typer()
-    plan_cli.register(a)
-    a.command("noop")(lambda: None)  # keep `plan` a sub-command, as in the real CLI
-    return a
-
-
 @pytest.mark.parametrize("planner", ["orrt_star", "visgraph", "rrt_star"])
 def test_plan_json(world: Path, planner: str) -> None:
-    res = CliRunner().invoke(app(), ["plan", "--world", str(world), "--start", "250,250", "--goal", "1750,250",
-                                     "--planner", planner, "--swarm-length-um", "100", "--param", "c_h=2",
-                                     "--json"])
-    assert res.exit_code == 0, res.output
+    res = swarmbus("plan", "--world", str(world), "--start", "250,250", "--goal", "1750,250", "--planner", planner,
+                   "--swarm-length-um", "100", "--param", "c_h=2", "--json")
+    assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert {"success", "path", "length_um", "time_s", "min_clearance_um"} <= set(out)
     assert out["success"] and out["path"][0] == [250.0, 250.0] and out["path"][-1] == [1750.0, 250.0]

@@ -42,6 +42,7 @@ def test_unknown_planner_is_refused(ws: Workspace) -> None:
         plan_ompl(ws, np.array([250.0, 250.0]), np.array([1750.0, 250.0]), 0.0, "AORRTC", 0)
 
 
+@pytest.mark.slow
 def test_no_reference_leak_warnings_at_exit() -> None:
     code = ("import numpy as np; from swarmbus.config.world import world_from_dict; "
             "from swarmbus_plugins.planners.geometry import Workspace; "

@@ -15,6 +15,7 @@ from swarmbus.runtime.bus import free_port
 from swarmbus.runtime.host import Host
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
+pytestmark = pytest.mark.slow  # every test replays a real recorded run
 
 
 @pytest.fixture(scope="module")

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from support.cli import swarmbus
 
 from swarmbus.config.profile import load_profile
 from swarmbus.contract.messages import Swarm, encode
@@ -16,7 +14,6 @@ from swarmbus.runtime.bus import free_port
 from swarmbus.runtime.host import Host
 
 PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
-SWARMBUS = [sys.executable, "-c", "from swarmbus.cli import main; main()"]
 
 
 @pytest.fixture(scope="module")
@@ -27,9 +24,9 @@ def planner_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_report_prints_table_and_writes_figures(planner_run: Path, tmp_path: Path) -> None:
-    proc = subprocess.run([*SWARMBUS, "report", str(planner_run), "--out", str(tmp_path)], capture_output=True,
-                          text=True, timeout=60, env={**os.environ, "COLUMNS": "160"})
+    proc = swarmbus("report", str(planner_run), "--out", str(tmp_path), timeout=60)
     assert proc.returncode == 0, proc.stderr
     for label in ("distance error, mean", "planned path length, mean", "planner achieved rate", "wall collisions"):
         assert label in proc.stdout
@@ -46,14 +43,12 @@ def test_report_names_missing_topics(tmp_path: Path) -> None:
     for i in range(20):
         rec.write("swarm", encode(Swarm(stamp_ns=i * 100_000_000, x_um=5.0 * i, y_um=1.0)), i)
     rec.finish()
-    proc = subprocess.run([*SWARMBUS, "report", str(path), "--no-figures"], capture_output=True, text=True,
-                          timeout=60, env={**os.environ, "COLUMNS": "200"})
+    proc = swarmbus("report", str(path), "--no-figures", timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert "executed trajectory length" in proc.stdout
     assert "needs topic 'path'" in proc.stdout and "needs topic 'candidates'" in proc.stdout
 
 
 def test_report_of_missing_file_is_one_paragraph(tmp_path: Path) -> None:
-    proc = subprocess.run([*SWARMBUS, "report", str(tmp_path / "nope.mcap")], capture_output=True, text=True,
-                          timeout=60)
-    assert proc.returncode != 0 and "recording not found" in proc.stderr and "Traceback" not in proc.stderr
+    proc = swarmbus("report", str(tmp_path / "nope.mcap"), timeout=60)
+    assert proc.returncode == 2 and "recording not found" in proc.stderr and "Traceback" not in proc.stderr

@@ -8,7 +8,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from support.cli import swarmbus
 
 from swarmbus.config.profile import load_profile
 from swarmbus.contract.errors import SwarmbusError
@@ -48,7 +48,7 @@ def run(tmp_path: Path, port: int, latency: float, name: str, command_latency: f
     prof = tmp_path / f"{name}.toml"
     prof.write_text(textwrap.dedent(LOOP.format(latency=latency, command_latency=command_latency)))
     rec = tmp_path / f"{name}.mcap"
-    run_cli("up", str(prof), "--duration", "3", "--record", str(rec), "--port", str(port), check=True)
+    swarmbus("up", str(prof), "--duration", "3", "--record", str(rec), "--port", str(port), check=True)
     return read_recording(rec).messages
 
 
@@ -63,6 +63,7 @@ def truths_before(messages: list, topic: str) -> dict[int, int]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("latency, steps", [(0.0, 0), (0.2, 2)])
 def test_a_nodes_messages_are_published_latency_s_after_their_tick(tmp_path, port, latency, steps):
     messages = run(tmp_path, port, latency, "run")
@@ -78,12 +79,14 @@ def test_a_nodes_messages_are_published_latency_s_after_their_tick(tmp_path, por
     assert "arrived when the physics" not in (tmp_path / "run.logs" / "sim.log").read_text()
 
 
+@pytest.mark.slow
 def test_the_simulator_warns_when_commands_come_later_than_their_latency(tmp_path, port):
     run(tmp_path, port, 0.2, "late", command_latency=0.1)
     log = (tmp_path / "late.logs" / "sim.log").read_text()
     assert log.count("arrived when the physics") == 1 and "command_latency_s" in log
 
 
+@pytest.mark.slow
 def test_latency_runs_are_deterministic_and_differ_from_the_ideal_rig(tmp_path, port):
     def payloads(msgs: list) -> list[str]:
         return sorted(json.dumps(m.data, sort_keys=True) for m in msgs if m.topic in ("swarm", "command", "truth"))
@@ -102,7 +105,7 @@ def test_latency_must_be_whole_clock_steps(tmp_path, value):
         load_profile(prof)
     message = str(err.value)
     assert str(prof) in message and "nodes.detector.latency_s" in message and "whole number of clock steps" in message
-    out = run_cli("check", str(prof))
+    out = swarmbus("check", str(prof))
     assert out.returncode == 2 and "Traceback" not in out.stderr
 
 
@@ -121,11 +124,12 @@ def test_a_tick_takes_only_the_messages_it_counts():
     assert delivered == {"swarm": 3, "path": 1}
 
 
+@pytest.mark.slow
 def test_the_wall_clock_keeps_any_latency_and_says_it_ignores_it(tmp_path, port):
     prof = tmp_path / "wall.toml"
     prof.write_text(textwrap.dedent(LOOP.format(latency=0.15, command_latency=0.0)).replace('mode = "sim"',
                                                                                             'mode = "wall"'))
     assert load_profile(prof).nodes["detector"].latency_s == 0.15
-    out = run_cli("up", str(prof), "--duration", "1", "--record", str(tmp_path / "w.mcap"), "--port", str(port),
+    out = swarmbus("up", str(prof), "--duration", "1", "--record", str(tmp_path / "w.mcap"), "--port", str(port),
                   check=True)
     assert "nodes.detector.latency_s applies under the sim clock only" in " ".join(out.stderr.split())

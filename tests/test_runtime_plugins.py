@@ -6,7 +6,9 @@ import json
 import textwrap
 from pathlib import Path
 
-from conftest import pip_install, run_cli
+import pytest
+from conftest import pip_install
+from support.cli import swarmbus
 
 from swarmbus.record.mcap_file import read_recording
 
@@ -17,7 +19,7 @@ BUILTINS = {"simulator": "actuator", "coil": "actuator", "blob": "detector", "tr
 
 
 def test_plugins_json_lists_builtins_with_kind_distribution_and_params():
-    out = run_cli("plugins", "--json", check=True)
+    out = swarmbus("plugins", "--json", check=True)
     listed = {p["name"]: p for p in json.loads(out.stdout)}
     for name, kind in BUILTINS.items():
         assert listed[name]["kind"] == kind
@@ -26,8 +28,9 @@ def test_plugins_json_lists_builtins_with_kind_distribution_and_params():
     assert c_h["type"] == "float" and c_h["default"] == 1.75 and c_h["doc"]
 
 
+@pytest.mark.slow
 def test_third_party_distribution_runs_as_a_node(walker_dist, tmp_path, port):
-    listed = {p["name"]: p for p in json.loads(run_cli("plugins", "--json", check=True).stdout)}
+    listed = {p["name"]: p for p in json.loads(swarmbus("plugins", "--json", check=True).stdout)}
     assert listed["walker"]["distribution"] == "swarmbus-walker" and listed["walker"]["version"] == "0.3.1"
     profile = tmp_path / "p.toml"
     profile.write_text(textwrap.dedent("""
@@ -42,7 +45,7 @@ def test_third_party_distribution_runs_as_a_node(walker_dist, tmp_path, port):
         [nodes.home]
         plugin = "homing"
     """))
-    run_cli("up", str(profile), "--duration", "2", "--record", str(tmp_path / "r.mcap"), "--port", str(port),
+    swarmbus("up", str(profile), "--duration", "2", "--record", str(tmp_path / "r.mcap"), "--port", str(port),
             check=True)
     rec = read_recording(tmp_path / "r.mcap")
     assert not rec.truncated
@@ -52,6 +55,7 @@ def test_third_party_distribution_runs_as_a_node(walker_dist, tmp_path, port):
     assert cmd["source"] == "home" and cmd["parents"] == ["walk/1"]
 
 
+@pytest.mark.slow  # builds and installs a distribution
 def test_a_misspelled_hook_is_refused(tmp_path: Path):
     src = tmp_path / "typo"
     (src / "swarmbus_typo").mkdir(parents=True)
@@ -74,8 +78,8 @@ def test_a_misspelled_hook_is_refused(tmp_path: Path):
         def register_plugin(register):
             pass
     """))
-    out = run_cli("plugins", extra_path=pip_install(src, tmp_path / "build"))
-    assert out.returncode != 0
+    out = swarmbus("plugins", extra_path=pip_install(src, tmp_path / "build"))
+    assert out.returncode == 2
     message = " ".join(out.stderr.split())
     assert "register_plugin" in message and "register_plugins" in message and "swarmbus_typo" in message
     assert "Traceback" not in out.stderr

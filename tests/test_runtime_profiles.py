@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from support.cli import swarmbus
 
 from swarmbus.config.profile import load_profile
 from swarmbus.contract.errors import SwarmbusError
@@ -67,7 +68,7 @@ def test_extends_cycle_is_refused(tmp_path):
 ])
 def test_check_reports_bad_input_in_one_paragraph(tmp_path, text, expected):
     profile = write(tmp_path / "bad.toml", text)
-    out = run_cli("check", str(profile))
+    out = swarmbus("check", str(profile))
     assert out.returncode == 2
     message = " ".join(out.stderr.split())
     assert str(profile) in message
@@ -77,22 +78,29 @@ def test_check_reports_bad_input_in_one_paragraph(tmp_path, text, expected):
 
 
 def test_missing_profile_file_is_named(tmp_path):
-    out = run_cli("up", str(tmp_path / "nope.toml"))
+    out = swarmbus("up", str(tmp_path / "nope.toml"))
     assert out.returncode == 2 and "nope.toml: profile file not found" in " ".join(out.stderr.split())
 
 
 def test_debug_shows_the_traceback(tmp_path):
-    out = run_cli("--debug", "check", str(write(tmp_path / "bad.toml", "rig = \n")))
+    out = swarmbus("--debug", "check", str(write(tmp_path / "bad.toml", "rig = \n")))
     assert out.returncode == 2 and "Traceback" in out.stderr
 
 
-def test_check_accepts_a_good_profile(tmp_path):
-    out = run_cli("check", str(write(tmp_path / "good.toml", BASE)))
-    assert out.returncode == 0 and "ok" in out.stderr and "open" in out.stderr
+def test_check_accepts_a_good_profile_and_says_so_on_stdout(tmp_path):
+    good = write(tmp_path / "good.toml", BASE)
+    out = swarmbus("check", str(good))
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert " ".join(out.stdout.split()) == (f"ok: {good} — rig t, clock sim, nodes sim (simulator), det (truth); "
+                                            f"world open 3000 x 3000 um.")
+    data = json.loads(swarmbus("check", str(good), "--json", check=True).stdout)
+    assert data["ok"] is True and data["rig"] == "t" and data["clock"] == "sim"
+    assert [(n["name"], n["plugin"]) for n in data["nodes"]] == [("sim", "simulator"), ("det", "truth")]
+    assert data["world"]["name"] == "open"
 
 
 def test_usage_errors_name_the_problem_and_exit_2():
-    out = run_cli("up")
+    out = swarmbus("up")
     assert out.returncode == 2 and "Missing argument 'profile'" in out.stderr and "Traceback" not in out.stderr
-    out = run_cli("frobnicate")
+    out = swarmbus("frobnicate")
     assert out.returncode == 2 and "No such command 'frobnicate'" in out.stderr

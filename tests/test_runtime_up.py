@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SWARMBUS, run_cli
+from support.cli import alive, children_of, start_swarmbus, swarmbus
 
 from swarmbus.record.mcap_file import read_recording, recover
 
@@ -64,30 +64,6 @@ def profile(tmp_path: Path, text: str, name: str = "p.toml") -> Path:
     return path
 
 
-def children_of(pid: int) -> set[int]:
-    found = set()
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    found.add(int(entry.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return found
-
-
-def alive(pids: set[int]) -> set[int]:
-    out = set()
-    for pid in pids:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            out.add(pid)
-    return out
-
-
 def survivors_report(pids: set[int], log_dir: Path) -> str:
     """Where surviving nodes are stuck (their thread dumps, via faulthandler on SIGUSR1); then kill them."""
     for pid in pids:
@@ -109,9 +85,10 @@ def comparable(path: Path) -> list[tuple[str, str]]:
     return [(m.topic, json.dumps(m.data, sort_keys=True)) for m in read_recording(path).messages]
 
 
+@pytest.mark.slow
 def test_pipeline_records_every_topic_with_schemas_and_metadata(tmp_path, port):
     rec_path = tmp_path / "run.mcap"
-    out = run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=4))), "--duration", "3", "--record", str(rec_path),
+    out = swarmbus("up", str(profile(tmp_path, PIPELINE.format(seed=4))), "--duration", "3", "--record", str(rec_path),
                   "--port", str(port), check=True)
     assert str(rec_path) in " ".join(out.stderr.split())
     rec = read_recording(rec_path)
@@ -129,43 +106,25 @@ def test_pipeline_records_every_topic_with_schemas_and_metadata(tmp_path, port):
     assert command["stamp_ns"] == 500_000_000 and command["parents"]
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_messages(tmp_path, port):
     runs = []
     for i in range(2):
         path = tmp_path / f"r{i}.mcap"
-        run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=9))), "--duration", "4", "--record", str(path),
+        swarmbus("up", str(profile(tmp_path, PIPELINE.format(seed=9))), "--duration", "4", "--record", str(path),
                 "--port", str(port), check=True)
         runs.append(comparable(path))
     assert sorted(runs[0]) == sorted(runs[1])
     other = tmp_path / "other.mcap"
-    run_cli("up", str(profile(tmp_path, PIPELINE.format(seed=10), "q.toml")), "--duration", "4", "--record",
+    swarmbus("up", str(profile(tmp_path, PIPELINE.format(seed=10), "q.toml")), "--duration", "4", "--record",
             str(other), "--port", str(port), check=True)
     assert sorted(comparable(other)) != sorted(runs[0])
 
 
-_hosts: list[subprocess.Popen[str]] = []
-
-
-@pytest.fixture(autouse=True)
-def _no_host_outlives_its_test():
-    """A test that fails half-way still stops the host it started (which stops its nodes)."""
-    yield
-    while _hosts:
-        host = _hosts.pop()
-        if host.poll() is None:
-            host.send_signal(signal.SIGINT)
-            try:
-                host.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                host.kill()
-                host.wait()
-
-
 def start_up(tmp_path: Path, text: str, port: int, *extra: str) -> subprocess.Popen[str]:
-    host = subprocess.Popen([SWARMBUS, "up", str(profile(tmp_path, text)), "--record", str(tmp_path / "run.mcap"),
-                             "--port", str(port), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _hosts.append(host)
-    return host
+    """``swarmbus up`` of ``text`` in the background, recording to run.mcap (conftest stops it after the test)."""
+    return start_swarmbus("up", str(profile(tmp_path, text)), "--record", str(tmp_path / "run.mcap"), "--port",
+                          str(port), *extra)
 
 
 def wait_for_messages(path: Path, timeout: float = 30.0) -> None:
@@ -177,6 +136,7 @@ def wait_for_messages(path: Path, timeout: float = 30.0) -> None:
     raise AssertionError("the run recorded nothing")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_stops_everything_within_two_seconds_and_keeps_the_recording(walker_dist, tmp_path, port, sig):
     host = start_up(tmp_path, WALKERS.format(mode="wall", policy="stop", walk_params="step_um = 1.0"), port)
@@ -187,12 +147,14 @@ def test_signal_stops_everything_within_two_seconds_and_keeps_the_recording(walk
     host.send_signal(sig)
     host.wait(timeout=10)
     assert time.monotonic() - t0 < 2.0
+    assert host.returncode == 130  # interrupted (docs/cli.md), for Ctrl-C and SIGTERM alike
     time.sleep(0.1)
     assert not alive(nodes)
     rec = read_recording(tmp_path / "run.mcap")
     assert not rec.truncated and len(rec.topic("swarm")) >= 5
 
 
+@pytest.mark.slow
 def test_crash_with_stop_policy_reports_the_traceback_and_fails(walker_dist, tmp_path, port):
     host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="crash_after = 5"), port)
     _, err = host.communicate(timeout=60)
@@ -203,6 +165,7 @@ def test_crash_with_stop_policy_reports_the_traceback_and_fails(walker_dist, tmp
     assert not rec.truncated and len(rec.topic("swarm")) == 4
 
 
+@pytest.mark.slow
 def test_crash_with_restart_policy_restarts_with_backoff(walker_dist, tmp_path, port):
     host = start_up(tmp_path, WALKERS.format(mode="wall", policy="restart", walk_params="crash_after = 3"), port)
     _, err = host.communicate(timeout=60)
@@ -211,6 +174,7 @@ def test_crash_with_restart_policy_restarts_with_backoff(walker_dist, tmp_path, 
     assert host.returncode == 1
 
 
+@pytest.mark.slow
 def test_node_raising_at_start_is_one_paragraph_and_leaves_no_process(walker_dist, tmp_path, port):
     host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="fail_at_start = true"), port)
     seen: set[int] = set()
@@ -225,6 +189,7 @@ def test_node_raising_at_start_is_one_paragraph_and_leaves_no_process(walker_dis
     assert seen and not alive(seen)
 
 
+@pytest.mark.slow
 def test_a_hanging_node_is_named_after_its_wall_time_limit(walker_dist, tmp_path, port):
     text = WALKERS.format(mode="sim", policy="stop", walk_params="hang_at = 3").replace(
         'mode = "sim"', 'mode = "sim"\nnode_timeout_s = 1.0')
@@ -240,13 +205,14 @@ def test_port_in_use_is_named(walker_dist, tmp_path, port):
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))
         s.listen()
-        out = run_cli("up", str(profile(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params=""))),
+        out = swarmbus("up", str(profile(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params=""))),
                       "--duration", "1", "--port", str(port))
     message = " ".join(out.stderr.split())
     assert out.returncode == 2
     assert f"cannot listen on tcp/127.0.0.1:{port}" in message and "Address already in use" in message
 
 
+@pytest.mark.slow
 def test_host_killed_outright_takes_its_nodes_and_loses_at_most_a_chunk(walker_dist, tmp_path, port):
     host = start_up(tmp_path, WALKERS.format(mode="wall", policy="stop", walk_params="step_um = 1.0"), port)
     wait_for_messages(tmp_path / "run.mcap")
@@ -269,15 +235,16 @@ def test_sim_clock_refuses_to_split_across_hosts(tmp_path, port):
     text = PIPELINE.format(seed=1) + '\n[hosts.a]\n[hosts.b]\n'
     text = text.replace('plugin = "simulator"', 'plugin = "simulator"\nhost = "a"').replace(
         'plugin = "sm"', 'plugin = "sm"\nhost = "b"')
-    out = run_cli("up", str(profile(tmp_path, text)), "--host", "a", "--duration", "1", "--port", str(port))
+    out = swarmbus("up", str(profile(tmp_path, text)), "--host", "a", "--duration", "1", "--port", str(port))
     assert out.returncode == 2
     assert "the sim clock steps every node from one host" in " ".join(out.stderr.split())
 
 
+@pytest.mark.slow
 def test_logs_show_a_crashed_nodes_traceback(walker_dist, tmp_path, port):
     host = start_up(tmp_path, WALKERS.format(mode="sim", policy="stop", walk_params="crash_after = 2"), port)
     host.communicate(timeout=60)
-    out = run_cli("logs", str(tmp_path / "run.mcap"), "--node", "walk", check=True)
+    out = swarmbus("logs", str(tmp_path / "run.mcap"), "--node", "walk", check=True)
     assert "ZeroDivisionError: walker crashed on purpose" in out.stdout and "home" not in out.stdout
-    bad = run_cli("logs", str(tmp_path / "run.mcap"), "--node", "nope")
+    bad = swarmbus("logs", str(tmp_path / "run.mcap"), "--node", "nope")
     assert bad.returncode == 2 and "nodes with logs: home, recorder, walk" in " ".join(bad.stderr.split())

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
 import pytest
 
+from swarmbus.config.profile import load_profile
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.record.mcap_file import read_recording
 from swarmbus.study.runner import (
     compare_variants,
     median_ci,
@@ -23,6 +26,17 @@ PROFILES = Path(__file__).resolve().parents[1] / "profiles" / "ab"
 PAIR = [PROFILES / "circle-sm.toml", PROFILES / "circle-pid.toml"]
 
 
+def messages(path: str) -> list[tuple[str, str]]:
+    """Every recorded message with its topic, minus the receipt times and order: what determinism promises."""
+    return sorted((m.topic, json.dumps(m.data, sort_keys=True)) for m in read_recording(path).messages)
+
+
+def sim_metrics(row: dict) -> dict[str, float]:
+    """A run's metrics except the wall-clock latencies (the machine's timing, not the simulated run's)."""
+    return {k: v for k, v in row["metrics"].items() if not k.startswith("latency_")}
+
+
+@pytest.mark.slow
 def test_compare_writes_report_and_resumes(tmp_path: Path) -> None:
     variants = compare_variants(PAIR)
     seen: list[int] = []
@@ -36,15 +50,27 @@ def test_compare_writes_report_and_resumes(tmp_path: Path) -> None:
     assert [(r["variant"], r["seed"]) for r in rows] == [("circle-sm", "1"), ("circle-sm", "2"),
                                                          ("circle-pid", "1"), ("circle-pid", "2")]
     assert all(float(r["error_mean_um"]) > 0 for r in rows)
-    # Seeds change the run; the same seed gives the same run (sim clock).
+    # Seeds change the run; the same seed gives the same run (sim clock): seed 1 run again from scratch
+    # records the same messages and gives the same metrics.
     assert rows[0]["error_mean_um"] != rows[1]["error_mean_um"]
+    rerun = run_study(variants[:1], [1], tmp_path / "rerun", jobs=1, duration_s=2.0)
+    assert rerun.reused == 0 and rerun.rows[0]["exit_code"] == 0
+    assert messages(rerun.rows[0]["record"]) == messages(res.rows[0]["record"])
+    assert sim_metrics(rerun.rows[0]) == sim_metrics(res.rows[0])
+    assert messages(res.rows[0]["record"]) != messages(res.rows[1]["record"])
     assert (tmp_path / "figures" / "trajectory-circle-sm.png").exists()
-    # The frames were dropped from the kept recordings, the metrics kept.
+    # The frames were dropped from the kept recordings (the simulator did render them), the metrics kept.
+    assert load_profile(PAIR[0]).nodes["sim"].params["camera_fps"] > 0
+    for row in res.rows:
+        kept = read_recording(row["record"])
+        assert not kept.topic("frame") and kept.topic("truth") and kept.topic("command"), row["record"]
+    # A second call reuses the finished runs: the same metrics, without running them again.
     again = run_study(variants, [1, 2, 3], tmp_path, jobs=2, duration_s=2.0)
     assert again.reused == 4 and len(again.rows) == 6
     assert again.rows[0]["metrics"] == res.rows[0]["metrics"]
 
 
+@pytest.mark.slow
 def test_sweep_grid_and_plots(tmp_path: Path) -> None:
     variants, keys = sweep_variants(PAIR[0], ["nodes.controller.params.k=1:5:4"])
     assert [v.label for v in variants] == ["k=1", "k=5"] and keys == ["nodes.controller.params.k"]
@@ -61,6 +87,7 @@ def test_sweep_rejects_an_unknown_parameter(tmp_path: Path) -> None:
         run_study(variants, [1], tmp_path, duration_s=1.0)
 
 
+@pytest.mark.slow
 def test_cluster_runs_on_a_local_dask_cluster(tmp_path: Path) -> None:
     from distributed import LocalCluster
 

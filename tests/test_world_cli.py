@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import json
 
 import cv2
 import numpy as np
-
-
-def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from swarmbus.cli import main; main()", *args],
-                          capture_output=True, text=True, cwd=cwd, timeout=120)
+from support.cli import swarmbus as _cli
 
 
 def test_world_list_names_every_builtin_world():
@@ -19,6 +14,10 @@ def test_world_list_names_every_builtin_world():
     assert r.returncode == 0, r.stderr
     for name in ("maze-default", "maze-easy", "maze-hard", "open"):
         assert name in r.stdout
+    listed = {w["name"]: w for w in json.loads(_cli("world", "list", "--json", check=True).stdout)}
+    assert {"maze-default", "maze-easy", "maze-hard", "open"} <= set(listed)
+    assert listed["maze-default"]["size_um"] == [3000.0, 3000.0] and listed["maze-default"]["walls"] == 11
+    assert listed["maze-default"]["start_um"] == [300.0, 300.0] and listed["open"]["walls"] == 0
 
 
 def test_world_show_draws_walls_and_start_to_png(tmp_path):

@@ -17,10 +17,19 @@ MARK = {"ok": "[green]ok[/green]", "warn": "[yellow]warn[/yellow]", "fail": "[bo
 
 def doctor(profile: Path = typer.Argument(..., help="The rig's profile TOML."),
            host: str = typer.Option(None, "--host", help="The host this machine is ([hosts.NAME])."),
-           wait: float = typer.Option(DEFAULT_WAIT_S, "--wait", help="Seconds to wait for the other hosts to answer.")) -> None:
+           wait: float = typer.Option(DEFAULT_WAIT_S, "--wait", help="Seconds to wait for the other hosts to answer."),
+           as_json: bool = typer.Option(False, "--json", help="Print the checks as JSON.")) -> None:
     """Check endpoints, certificates, the other hosts (clock offset, round trip) and plugin versions."""
     prof = load_profile(profile)
     checks = run_doctor(prof, host, wait_s=wait)
+    if as_json:
+        from swarmbus.cli import print_json
+
+        print_json({"profile": str(profile), "host": host, "rig": prof.rig, "passed": not any(c.failed for c in checks),
+                    "checks": [{"name": c.name, "status": c.status, "detail": c.detail, "fix": c.fix} for c in checks]})
+        if any(c.failed for c in checks):
+            raise typer.Exit(1)
+        return
     console = Console()
     print_checks(console, checks, f"swarmbus doctor {profile.name} --host {host or 'local'} (rig {prof.rig})")
     failed = [c for c in checks if c.failed]

@@ -9,11 +9,15 @@ from rich.console import Console
 from rich.table import Table
 
 from swarmbus.config.registry import registry
+from swarmbus.contract.errors import SwarmbusError, unknown_name_message
+from swarmbus.contract.plugin import KINDS
 
 
 def plugins(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
             kind: str = typer.Option(None, "--kind", help="Only plugins of this kind.")) -> None:
     """List installed plugins: name, kind, distribution, version and parameters."""
+    if kind is not None and kind not in KINDS:
+        raise SwarmbusError(f"--kind: {unknown_name_message('kind', kind, list(KINDS))}")
     infos = [p for p in sorted(registry().plugins.values(), key=lambda p: (p.kind, p.name))
              if kind is None or p.kind == kind]
     if as_json:

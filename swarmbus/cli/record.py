@@ -25,10 +25,19 @@ def recover_cmd(src: Path = typer.Argument(..., help="A recording that may be tr
 
 
 @record_app.command("info")
-def info_cmd(path: Path = typer.Argument(..., help="A recording.")) -> None:
+def info_cmd(path: Path = typer.Argument(..., help="A recording."),
+             as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")) -> None:
     """Topics, message counts, time span and metadata of a recording."""
     rec = read_recording(path, decode=False)
     counts = Counter(m.topic for m in rec.messages)
+    if as_json:
+        from swarmbus.cli import print_json
+
+        print_json({"path": str(path), "truncated": rec.truncated, "topics": [
+            {"topic": t, "schema": rec.schemas.get(t), "messages": counts[t],
+             "first_s": rec.topic(t)[0].stamp_ns / 1e9, "last_s": rec.topic(t)[-1].stamp_ns / 1e9}
+            for t in sorted(counts)], "metadata": rec.metadata})
+        return
     console = Console()
     table = Table(title=f"{path}{' (truncated)' if rec.truncated else ''}")
     for col in ("topic", "schema", "messages", "first s", "last s"):

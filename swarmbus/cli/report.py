@@ -51,14 +51,18 @@ def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:
 def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a truncated one is read as far as it goes."),
            out: Path = typer.Option(None, "--out", help="Folder for the PNG figures and metrics CSV (default: beside the run)."),
            no_figures: bool = typer.Option(False, "--no-figures", help="Print the table only."),
-           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s).")) -> None:
+           speed_window: float = typer.Option(1.0, "--speed-window", help="Window of the speed estimate (s)."),
+           as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON (figures are still written).")
+           ) -> None:
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
-    console = Console()
+    console = Console(quiet=as_json)  # with --json, stdout holds the JSON document alone
     rec, metrics = metrics_of(str(run), speed_window)
     console.print(metrics_table(metrics, title=f"{run}{' (truncated)' if rec.truncated else ''}"))
     for problem in metrics.problems:
         console.print(f"[yellow]not reported[/yellow]: {escape(problem)}", highlight=False)
     if no_figures:
+        if as_json:
+            print_report_json(run, rec.truncated, metrics, [])
         return
     out = out or run.parent
     out.mkdir(parents=True, exist_ok=True)
@@ -74,6 +78,18 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
             w.writeheader()
             w.writerows(metrics.plans)
     console.print("figures: " + ", ".join(str(p) for p in made))
+    if as_json:
+        print_report_json(run, rec.truncated, metrics, made)
+
+
+def print_report_json(run: Path, truncated: bool, metrics: RunMetrics, figures: list[Path]) -> None:
+    """What ``swarmbus report --json`` prints: every metric by key, the problems and the figures written."""
+    from swarmbus.cli import print_json
+
+    print_json({"run": str(run), "truncated": truncated,
+                "metrics": {m.key: {"label": m.label, "value": m.value, "unit": m.unit, "group": m.group}
+                            for m in metrics.metrics.values()},
+                "problems": metrics.problems, "figures": [str(p) for p in figures]})
 
 
 def register(app: typer.Typer) -> None:

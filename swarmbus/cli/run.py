@@ -81,13 +81,23 @@ def run_outcome(path: Path) -> str:
     return "; ".join(parts)
 
 
-def check(profile: Path = typer.Argument(..., help="The profile TOML to validate.")) -> None:
+def check(profile: Path = typer.Argument(..., help="The profile TOML to validate."),
+          as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")) -> None:
     """Validate a profile (files, keys, plugins, parameters, world) without running anything."""
     prof = load_profile(profile)
     world = prof.world()
+    if as_json:
+        from swarmbus.cli import print_json
+
+        print_json({"ok": True, "profile": str(profile), "rig": prof.rig, "clock": prof.clock["mode"],
+                    "nodes": [{"name": n.name, "plugin": n.plugin, "host": n.host} for n in prof.nodes.values()],
+                    "world": None if world is None else {"name": world.name,
+                                                         "size_um": [world.width_um, world.height_um]}})
+        return
     nodes = ", ".join(f"{n.name} ({n.plugin})" for n in prof.nodes.values())
     where = f"; world {world.name} {world.width_um:g} x {world.height_um:g} um" if world is not None else ""
-    console.print(f"[green]ok[/green]: {profile} — rig {prof.rig}, clock {prof.clock['mode']}, nodes {nodes}{where}.")
+    Console().print(f"[green]ok[/green]: {escape(str(profile))} — rig {prof.rig}, clock {prof.clock['mode']}, "
+                    f"nodes {escape(nodes)}{escape(where)}.", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

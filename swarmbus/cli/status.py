@@ -84,7 +84,8 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
            host: str = typer.Option(None, "--host", help="This machine's host in the profile (its hub and certificates)."),
            connect: str = typer.Option(None, "--connect", help="Hub endpoint to ask (default: this machine's hub)."),
            rig: str = typer.Option(None, "--rig", help="Only this rig (default: the profile's rig, else every rig)."),
-           window: float = typer.Option(2.0, "--window", help="Seconds to listen for message rates.")) -> None:
+           window: float = typer.Option(2.0, "--window", help="Seconds to listen for message rates."),
+           as_json: bool = typer.Option(False, "--json", help="Print nodes, hosts and what is missing as JSON.")) -> None:
     """List the nodes alive on the bus, their hosts, message rates and lags; name the expected ones missing."""
     prof = load_profile(profile) if profile is not None else None
     rig_key = rig or (prof.rig if prof is not None else "*")
@@ -101,6 +102,8 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
         pings = {(r.info.get("rig", rig_key), r.host): r for r in ping(session, rig_key, "*").values()}
         traffic = sample_traffic(session, rig_key, window)
     rows = status_rows(entries, pings, traffic, window, prof, time.time_ns())
+    if as_json:
+        print_status_json(endpoint, rows, entries, pings, prof)
     console = Console()
     hosts = sorted({(e.rig, e.host) for e in entries if e.node is None})
     table = Table(title=f"swarmbus status via {endpoint} — hosts: "
@@ -130,6 +133,24 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     if not rows:
         console.print(f"[yellow]no node is alive on the bus reached through {endpoint}[/yellow]")
         raise typer.Exit(1)
+
+
+def print_status_json(endpoint: str, rows: list[NodeRow], entries: list[AliveEntry],
+                      pings: dict[tuple[str, str], PingResult], prof: Profile | None) -> None:
+    """What ``swarmbus status --json`` prints; exits 1 when an expected node or host is missing or none is alive."""
+    from dataclasses import asdict
+
+    from swarmbus.cli import print_json
+
+    on_bus = {e.host for e in entries if e.node is None}
+    absent = sorted(h for h in (set(prof.hosts) - on_bus if prof is not None else ()) if prof.nodes_on(h))
+    missing = [r.node for r in rows if r.state not in (*WAITING, "running", "alive")]
+    print_json({"endpoint": endpoint, "nodes": [asdict(r) for r in rows], "missing": missing,
+                "hosts_absent": absent,
+                "hosts": [{"rig": r_, "host": h, "hostname": p.info.get("hostname"), "clock_offset_ms": p.offset_s * 1e3,
+                           "round_trip_ms": p.rtt_s * 1e3, "swarmbus": p.info.get("swarmbus")}
+                          for (r_, h), p in sorted(pings.items())]})
+    raise typer.Exit(1 if missing or not rows else 0)
 
 
 def register(app: typer.Typer) -> None:

@@ -110,7 +110,8 @@ def compare(profiles: list[Path] = typer.Argument(..., help="Two or more profile
                                                                     "profile's [clock] duration_s)."),
             cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
             fresh: bool = typer.Option(False, "--fresh", help="Run everything again instead of reusing finished runs."),
-            keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
+            keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings."),
+            as_json: bool = typer.Option(False, "--json", help="Print the statistics as JSON instead of a table.")
             ) -> None:
     """Run profiles over the same seeds under the sim clock and compare them with paired statistics."""
     if len(profiles) < 2:
@@ -118,9 +119,12 @@ def compare(profiles: list[Path] = typer.Argument(..., help="Two or more profile
                             "use `swarmbus sweep`.")
     result = _run(compare_variants(profiles), seeds, first_seed, jobs, out, duration, cluster, fresh, keep_frames)
     summary, md = write_report(result, _command())
-    _print(result, summary, transpose=False)
-    console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'} ({result.reused} runs reused, "
-                  f"{result.wall_s:.1f} s)")
+    if as_json:
+        print_study_json(result, summary, md)
+    else:
+        _print(result, summary, transpose=False)
+        console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'} ({result.reused} runs reused, "
+                      f"{result.wall_s:.1f} s)")
     if any(r.get("exit_code") != 0 for r in result.rows):
         raise typer.Exit(1)
 
@@ -135,16 +139,38 @@ def sweep(profile: Path = typer.Argument(..., help="The profile whose parameters
           duration: float = typer.Option(None, "--duration", help="Simulated seconds per run."),
           cluster: str = typer.Option(None, "--cluster", help="Address of a Dask scheduler to run the tasks on."),
           fresh: bool = typer.Option(False, "--fresh", help="Run everything again."),
-          keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings.")
+          keep_frames: bool = typer.Option(False, "--keep-frames", help="Keep camera frames in the recordings."),
+          as_json: bool = typer.Option(False, "--json", help="Print the statistics as JSON instead of a table.")
           ) -> None:
     """Run a grid of parameter values over seeds and plot every metric against every varied parameter."""
     variants, keys = sweep_variants(profile, vary)
     result = _run(variants, seeds, first_seed, jobs, out, duration, cluster, fresh, keep_frames)
     summary, md = write_report(result, _command(), sweep_params=keys)
-    _print(result, summary, transpose=True)
-    console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'}")
+    if as_json:
+        print_study_json(result, summary, md)
+    else:
+        _print(result, summary, transpose=True)
+        console.print(f"report: {md}; per-run metrics: {out / 'runs.csv'}")
     if any(r.get("exit_code") != 0 for r in result.rows):
         raise typer.Exit(1)
+
+
+def print_study_json(result: StudyResult, summary: list[SummaryRow], md: Path) -> None:
+    """What ``--json`` of compare and sweep prints: per metric and variant the median, its 95 % interval and n,
+    and every variant against the first (paired median difference, Wilcoxon p); then the failed runs."""
+    from swarmbus.cli import print_json
+
+    print_json({
+        "variants": [{"label": v.label, "profile": str(v.profile), "settings": v.settings} for v in result.variants],
+        "seeds": result.seeds, "report": str(md), "runs_csv": str(result.out / "runs.csv"),
+        "reused": result.reused, "wall_s": result.wall_s,
+        "metrics": [{"key": r.key, "label": r.label, "unit": r.unit,
+                     "stats": {lab: {"median": med, "ci_low": lo, "ci_high": hi, "n": n}
+                               for lab, (med, lo, hi, n) in r.stats.items()},
+                     "vs_baseline": {lab: {"n": t.n, "median_diff": t.median_diff, "p": t.p}
+                                     for lab, t in r.tests.items()}} for r in summary],
+        "failed": [{"variant": r["variant"], "seed": r["seed"], "reason": failure_line(r)}
+                   for r in result.rows if r.get("exit_code") != 0]})
 
 
 def register(app: typer.Typer) -> None:

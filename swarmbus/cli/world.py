@@ -60,16 +60,24 @@ def register(app: typer.Typer) -> None:
     app.add_typer(world_app, name="world")
 
     @world_app.command("list")
-    def list_worlds() -> None:
+    def list_worlds(as_json: Annotated[bool, typer.Option("--json", help="Print the list as JSON.")] = False) -> None:
         """List the registered worlds with their size, wall count and start."""
         from swarmbus.config.registry import registry
 
         table = Table("world", "size (um)", "walls", "start (um)", "widest free disc (um)")
+        rows = []
         for name, factory in sorted(registry().worlds.items()):
             w = factory()
             start = "-" if w.start_um is None else f"{w.start_um[0]:g}, {w.start_um[1]:g}"
             widest = 2 * float(w.raster(10.0).clearance_um.max())
             table.add_row(name, f"{w.width_um:g} x {w.height_um:g}", str(len(w.walls)), start, f"{widest:.0f}")
+            rows.append({"name": name, "size_um": [w.width_um, w.height_um], "walls": len(w.walls),
+                         "start_um": None if w.start_um is None else list(w.start_um), "widest_free_disc_um": widest})
+        if as_json:
+            from swarmbus.cli import print_json
+
+            print_json(rows)
+            return
         Console().print(table)
 
     @world_app.command("show")

@@ -295,8 +295,11 @@ def _tls_handshake(sock: socket.socket, addr: str, tls: dict[str, Any]) -> str:
 
 # --- checks over the bus -----------------------------------------------------------------------------------
 def check_hosts(session: zenoh.Session, profile: Profile, host: str | None, wait_s: float,
-                max_offset_ms: float = DEFAULT_MAX_OFFSET_MS) -> list[Check]:
-    """Every other host answers the ping within ``wait_s``; its clock, round trip and versions are in bounds."""
+                max_offset_ms: float = DEFAULT_MAX_OFFSET_MS,
+                should_stop: Callable[[], bool] | None = None) -> list[Check]:
+    """Every other host answers the ping within ``wait_s``; its clock, round trip and versions are in bounds.
+
+    ``should_stop`` ends the wait early (Ctrl-C during a host's pre-flight)."""
     expected = other_hosts(profile, host)
     if not expected:
         return []
@@ -304,7 +307,7 @@ def check_hosts(session: zenoh.Session, profile: Profile, host: str | None, wait
     deadline = time.monotonic() + wait_s
     while True:
         answers.update(ping(session, profile.rig, "*", timeout_s=min(1.0, max(0.2, wait_s)), tries=1))
-        if all(h in answers for h in expected) or time.monotonic() >= deadline:
+        if all(h in answers for h in expected) or time.monotonic() >= deadline or (should_stop and should_stop()):
             break
         time.sleep(0.2)
     for name in expected:  # refine clock figures with the shortest of a few round trips
@@ -408,7 +411,7 @@ def preflight(profile: Profile, host: str | None, settings: dict[str, Any], sess
             checks += check_connect(settings)
         if not any(c.failed for c in checks):
             left = max(0.5, deadline - time.monotonic())
-            checks += check_hosts(session, profile, host, left, max_offset)
+            checks += check_hosts(session, profile, host, left, max_offset, should_stop)
         failed = [c for c in checks if c.failed]
         if not failed:
             for c in checks:

@@ -347,8 +347,9 @@ class Host:
             else:
                 self._run_wall()
         except SwarmbusError as exc:
-            self.failures.append(str(exc))
-            self.request_stop(str(exc))
+            if self.stop_reason != "interrupted":  # Ctrl-C during start-up is an interruption (130), not a failure
+                self.failures.append(str(exc))
+                self.request_stop(str(exc))
         finally:
             self._shutdown()
             for s, handler in previous.items():
