@@ -130,6 +130,8 @@ TWO_HOSTS = """
 rig = "int{pa}"
 [clock]
 mode = "wall"
+[world]
+name = "open"
 [hosts.a]
 preflight = true
 preflight_wait_s = 120
@@ -150,6 +152,8 @@ ONE_HOST = """
 rig = "int{port}"
 [clock]
 mode = "wall"
+[world]
+name = "open"
 [nodes.path]
 plugin = "fixed_path"
 [nodes.controller]
@@ -201,12 +205,16 @@ def test_ctrl_c_while_the_nodes_start_exits_130_and_leaves_no_process(tmp_path: 
         time.sleep(0.005)
     assert nodes, "the host started no node"
     host.send_signal(signal.SIGINT)
-    _, err = host.communicate(timeout=30)
+    deadline = time.monotonic() + 30
+    while host.poll() is None and time.monotonic() < deadline:
+        nodes |= children_of(host.pid)  # every node it started, also those it spawned after the signal
+        time.sleep(0.02)
+    _, err = host.communicate(timeout=5)
     assert host.returncode == 130, err
     assert "nodes ready after" not in err, "the interrupt came after start-up; this test wants it during"
     assert "interrupted" in err and "Traceback" not in err
     time.sleep(0.2)
-    assert not alive(nodes | children_of(host.pid))
+    assert not alive(nodes), "node processes outlived their host"
 
 
 @pytest.mark.slow
@@ -219,10 +227,10 @@ def test_status_json_lists_the_nodes_of_a_running_host(tmp_path: Path) -> None:
     while True:
         out = swarmbus("status", str(profile), "--json", "--window", "1")
         data = json.loads(out.stdout) if out.stdout else {}
-        if out.returncode == 0 or time.monotonic() > deadline:
+        if out.returncode == 0 or time.monotonic() > deadline or host.poll() is not None:
             break
         time.sleep(0.5)
-    assert out.returncode == 0, (out.stdout, out.stderr)
+    assert out.returncode == 0, (out.stdout, out.stderr, host.poll() is not None and host.communicate())
     nodes = {n["node"]: n for n in data["nodes"]}
     assert {"path", "controller"} <= set(nodes) and data["missing"] == []
     assert nodes["path"]["plugin"] == "fixed_path" and nodes["path"]["state"] in ("running", "alive")

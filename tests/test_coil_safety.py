@@ -154,7 +154,7 @@ def _currents(log: Path) -> list[tuple[float, ...]]:
 def test_crash_of_the_host_process_zeroes_the_coil(tmp_path: Path) -> None:
     proc, log = _child(tmp_path, "raise")
     proc.wait(timeout=30)
-    assert proc.returncode != 0
+    assert proc.returncode == 1 and "RuntimeError: the host crashed" in proc.stderr.read()  # type: ignore[union-attr]
     rows = _currents(log)
     assert any(np.linalg.norm(r) > 1 for r in rows) and rows[-1] == (0.0, 0.0, 0.0)
 

@@ -260,6 +260,7 @@ def test_router_routes_between_clients() -> None:
     finally:
         proc.terminate()
         proc.wait(10)
+    assert proc.returncode == 130  # interrupted (docs/cli.md)
 
 
 # --- latency chain -----------------------------------------------------------------------------------------

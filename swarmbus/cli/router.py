@@ -36,11 +36,13 @@ def router(listen: list[str] = typer.Option(None, "--listen", help="Endpoint to 
             console.print(f"router {session.zid()} listening on {', '.join(settings['listen']['endpoints'])}"
                           + (f", connecting to {', '.join(settings['connect']['endpoints'])}"
                              if settings.get("connect", {}).get("endpoints") else "") + "; Ctrl-C stops it.")
-            stop.wait(duration)
+            interrupted = stop.wait(duration)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
     console.print("router stopped.")
+    if interrupted:  # Ctrl-C or SIGTERM, not the end of --duration
+        raise typer.Exit(130)
 
 
 def register(app: typer.Typer) -> None:

@@ -34,7 +34,7 @@ class Node(Protocol):
 
     @property
     def world(self) -> Any:
-        """The profile's world (:class:`swarmbus.world.World`); loaded on first use."""
+        """The profile's world (:class:`swarmbus.config.world.World`); loaded on first use."""
 
     def request_stop(self, reason: str) -> None:
         """Ask the host to end the run (for instance when every target is tracked)."""

@@ -15,7 +15,7 @@ from swarmbus.contract.plugin import Plugin
 
 
 class LocalNode:
-    """Implements :class:`swarmbus.plugin.Node` in memory; ``published`` holds ``(topic, msg)`` pairs."""
+    """Implements :class:`swarmbus.contract.plugin.Node` in memory; ``published`` holds ``(topic, msg)`` pairs."""
 
     def __init__(self, name: str = "node", world: Any = None, seed: int = 0, rig: str = "test") -> None:
         self.name = name

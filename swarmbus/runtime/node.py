@@ -63,7 +63,7 @@ def _name_process(name: str) -> None:
 
 
 class NodeRuntime:
-    """Implements :class:`swarmbus.plugin.Node` for one plugin instance over the bus."""
+    """Implements :class:`swarmbus.contract.plugin.Node` for one plugin instance over the bus."""
 
     def __init__(self, spec: dict[str, Any]) -> None:
         self.spec = spec
