@@ -227,13 +227,14 @@ def test_status_json_lists_the_nodes_of_a_running_host(tmp_path: Path) -> None:
     while True:
         out = swarmbus("status", str(profile), "--json", "--window", "1")
         data = json.loads(out.stdout) if out.stdout else {}
-        if out.returncode == 0 or time.monotonic() > deadline or host.poll() is not None:
-            break
+        running = out.returncode == 0 and all(n["state"] == "running" for n in data["nodes"])
+        if running or time.monotonic() > deadline or host.poll() is not None:
+            break  # (nodes still starting count as present too, with exit code 0)
         time.sleep(0.5)
     assert out.returncode == 0, (out.stdout, out.stderr, host.poll() is not None and host.communicate())
     nodes = {n["node"]: n for n in data["nodes"]}
     assert {"path", "controller"} <= set(nodes) and data["missing"] == []
-    assert nodes["path"]["plugin"] == "fixed_path" and nodes["path"]["state"] in ("running", "alive")
+    assert nodes["path"]["plugin"] == "fixed_path" and nodes["path"]["state"] == "running"
     assert data["endpoint"] == f"tcp/127.0.0.1:{port}"
     host.send_signal(signal.SIGINT)
     host.communicate(timeout=30)
