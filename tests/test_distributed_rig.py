@@ -23,7 +23,7 @@ COIL_RATE_HZ = 100.0
 #: docs/safety.md: the margin a loaded machine may add to the watchdog (one scheduling slice).
 SCHEDULING_SLICE_S = 0.25
 REASON = unavailable()
-pytestmark = pytest.mark.skipif(bool(REASON), reason=f"two-host rig test skipped: {REASON}")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(bool(REASON), reason=f"two-host rig test skipped: {REASON}")]
 
 
 def _coil(enabled: bool) -> Any:

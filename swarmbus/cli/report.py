@@ -57,9 +57,11 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
                                               callback=finite("--speed-window (seconds)", gt=0.0)),
            eta_baseline: str = typer.Option(None, "--eta-baseline",
                                             help="For a run with several planners: the planner (as recorded in "
-                                                 "its paths) the others' path lengths are divided by (eta).")) -> None:
+                                                 "its paths) the others' path lengths are divided by (eta)."),
+           as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON (figures are still written).")
+           ) -> None:
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
-    console = Console()
+    console = Console(quiet=as_json)  # with --json, stdout holds the JSON document alone
     rec, metrics = metrics_of(str(run), speed_window, eta_baseline)
     if not rec.messages:
         raise SwarmbusError(f"{run}: the recording holds no readable message of the topics a report reads "
@@ -74,6 +76,8 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
     for problem in metrics.problems:
         console.print(f"[yellow]not reported[/yellow]: {escape(problem)}", highlight=False)
     if no_figures:
+        if as_json:
+            print_report_json(run, rec.truncated, metrics, [])
         return
     out = out or run.parent
     out.mkdir(parents=True, exist_ok=True)
@@ -89,6 +93,18 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
             w.writeheader()
             w.writerows(metrics.plans)
     console.print("figures: " + ", ".join(str(p) for p in made))
+    if as_json:
+        print_report_json(run, rec.truncated, metrics, made)
+
+
+def print_report_json(run: Path, truncated: bool, metrics: RunMetrics, figures: list[Path]) -> None:
+    """What ``swarmbus report --json`` prints: every metric by key, the problems and the figures written."""
+    from swarmbus.cli import print_json
+
+    print_json({"run": str(run), "truncated": truncated,
+                "metrics": {m.key: {"label": m.label, "value": m.value, "unit": m.unit, "group": m.group}
+                            for m in metrics.metrics.values()},
+                "problems": metrics.problems, "figures": [str(p) for p in figures]})
 
 
 def register(app: typer.Typer) -> None:
