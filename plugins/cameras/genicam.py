@@ -18,7 +18,7 @@ import numpy as np
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.plugin import param
 
-from .machine_vision import CameraUnavailable, MachineVisionCamera, MachineVisionParams
+from .machine_vision import CameraUnavailable, MachineVisionCamera, MachineVisionParams, feature_settings
 
 
 @dataclass
@@ -35,11 +35,6 @@ def producers(cti: str) -> list[str]:
         if folder:
             found += sorted(glob.glob(os.path.join(folder, "*.cti")))
     return found
-
-
-#: GenICam feature names (SFNC) for the shared parameters, each with its fallbacks.
-SFNC = {"exposure_us": ("ExposureTime", "ExposureTimeAbs"), "gain_db": ("Gain", "GainAbs"),
-        "fps": ("AcquisitionFrameRate", "AcquisitionFrameRateAbs")}
 
 
 class GenICamCamera(MachineVisionCamera):
@@ -92,21 +87,7 @@ class GenICamCamera(MachineVisionCamera):
             raise CameraUnavailable(f"harvesters could not open the camera: {exc}") from None
 
     def _configure(self, nodemap: Any) -> None:
-        p = self.params
-        wanted: list[tuple[tuple[str, ...], Any]] = [(("PixelFormat",), p.pixel_format)]
-        if p.width or p.height:
-            wanted += [(("OffsetX",), 0), (("OffsetY",), 0)]
-            wanted += [(("Width",), p.width)] if p.width else []
-            wanted += [(("Height",), p.height)] if p.height else []
-            wanted += [(("OffsetX",), p.offset_x), (("OffsetY",), p.offset_y)]
-        if p.exposure_us:
-            wanted += [(("ExposureAuto",), "Off"), (SFNC["exposure_us"], float(p.exposure_us))]
-        if p.gain_db >= 0:
-            wanted += [(("GainAuto",), "Off"), (SFNC["gain_db"], float(p.gain_db))]
-        if p.fps:
-            wanted += [(("AcquisitionFrameRateEnable",), True), (SFNC["fps"], float(p.fps))]
-        wanted += [((name,), value) for name, value in p.features.items()]
-        for names, value in wanted:
+        for names, value in feature_settings(self.params):
             if not any(self._set(nodemap, n, value) for n in names):
                 self.node.log.warning("camera has no writable feature %s; %r not applied", "/".join(names), value)
 

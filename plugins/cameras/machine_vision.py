@@ -51,6 +51,25 @@ class MachineVisionParams:
     frame_id: str = param("camera", "frame_id of the published foxglove.CompressedImage")
 
 
+def feature_settings(p: MachineVisionParams) -> list[tuple[tuple[str, ...], Any]]:
+    """The GenICam features (SFNC names, each with its fallbacks) that the parameters ask for, in the order a
+    camera accepts them: pixel format, region of interest, exposure, gain, frame rate, then ``features``."""
+    wanted: list[tuple[tuple[str, ...], Any]] = [(("PixelFormat",), p.pixel_format)]
+    if p.width or p.height:
+        wanted += [(("OffsetX",), 0), (("OffsetY",), 0)]
+        wanted += [(("Width",), p.width)] if p.width else []
+        wanted += [(("Height",), p.height)] if p.height else []
+        wanted += [(("OffsetX",), p.offset_x), (("OffsetY",), p.offset_y)]
+    if p.exposure_us:
+        wanted += [(("ExposureAuto",), "Off"), (("ExposureTime", "ExposureTimeAbs"), float(p.exposure_us))]
+    if p.gain_db >= 0:
+        wanted += [(("GainAuto",), "Off"), (("Gain", "GainAbs"), float(p.gain_db))]
+    if p.fps:
+        wanted += [(("AcquisitionFrameRateEnable",), True),
+                   (("AcquisitionFrameRate", "AcquisitionFrameRateAbs"), float(p.fps))]
+    return wanted + [((name,), value) for name, value in p.features.items()]
+
+
 class DeviceClock:
     """Maps a camera's timestamps onto the host's wall clock.
 

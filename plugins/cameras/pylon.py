@@ -13,7 +13,7 @@ import numpy as np
 
 from swarmbus.contract.errors import SwarmbusError
 
-from .machine_vision import CameraUnavailable, MachineVisionCamera, MachineVisionParams
+from .machine_vision import CameraUnavailable, MachineVisionCamera, MachineVisionParams, feature_settings
 
 
 def _pylon() -> tuple[Any, Any]:
@@ -80,22 +80,8 @@ class PylonCamera(MachineVisionCamera):
         return f"{info.GetModelName()} {info.GetSerialNumber()}"
 
     def _configure(self) -> None:
-        p, nodemap, genicam = self.params, self.camera.GetNodeMap(), self.genicam
-        wanted: list[tuple[tuple[str, ...], Any]] = [(("PixelFormat",), p.pixel_format)]
-        if p.width or p.height:
-            wanted += [(("OffsetX",), 0), (("OffsetY",), 0)]
-            wanted += [(("Width",), p.width)] if p.width else []
-            wanted += [(("Height",), p.height)] if p.height else []
-            wanted += [(("OffsetX",), p.offset_x), (("OffsetY",), p.offset_y)]
-        if p.exposure_us:
-            wanted += [(("ExposureAuto",), "Off"), (("ExposureTime", "ExposureTimeAbs"), float(p.exposure_us))]
-        if p.gain_db >= 0:
-            wanted += [(("GainAuto",), "Off"), (("Gain", "GainAbs"), float(p.gain_db))]
-        if p.fps:
-            wanted += [(("AcquisitionFrameRateEnable",), True),
-                       (("AcquisitionFrameRate", "AcquisitionFrameRateAbs"), float(p.fps))]
-        wanted += [((name,), value) for name, value in p.features.items()]
-        for names, value in wanted:
+        nodemap, genicam = self.camera.GetNodeMap(), self.genicam
+        for names, value in feature_settings(self.params):
             try:
                 done = any(set_feature(nodemap, n, value, genicam) for n in names)
             except genicam.GenericException as exc:

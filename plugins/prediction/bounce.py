@@ -18,41 +18,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from swarmbus_plugins.simulator.physics import Walls
 
 from swarmbus.config.world import World
 
 
-class Arena:
-    """The clearance field of a world at ``um_per_px`` (nearest-pixel lookups) and its normals."""
+class Arena(Walls):
+    """The simulator's own clearance field and wall normals (the lookups its targets bounce by), with the world
+    and its width, so a prediction follows the same model as the simulation."""
 
     def __init__(self, world: World, um_per_px: float = 2.0) -> None:
-        raster = world.raster(um_per_px)
+        super().__init__(world, um_per_px)
         self.world = world
-        self.s = raster.um_per_px
-        self.height_um = world.height_um
         self.width_um = world.width_um
-        self.clearance_um = raster.clearance_um
-        self.rows, self.cols = raster.clearance_um.shape
-
-    def _index(self, x_um: float, y_um: float) -> tuple[int, int]:
-        col = min(max(int(x_um / self.s), 0), self.cols - 1)
-        row = min(max(int((self.height_um - y_um) / self.s), 0), self.rows - 1)
-        return row, col
-
-    def clearance(self, x_um: float, y_um: float) -> float:
-        """Distance to the nearest wall or the border (um); 0 in a wall and outside the arena."""
-        if not (0.0 <= x_um <= self.width_um and 0.0 <= y_um <= self.height_um):
-            return 0.0
-        return float(self.clearance_um.item(*self._index(x_um, y_um)))
-
-    def normal(self, x_um: float, y_um: float) -> tuple[float, float]:
-        """Unit vector away from the nearest wall (the clearance gradient), or (0, 0) where it is flat."""
-        r, c = self._index(x_um, y_um)
-        cl = self.clearance_um
-        gx = cl.item(r, min(c + 1, self.cols - 1)) - cl.item(r, max(c - 1, 0))
-        gy = cl.item(max(r - 1, 0), c) - cl.item(min(r + 1, self.rows - 1), c)
-        norm = math.hypot(gx, gy)
-        return (gx / norm, gy / norm) if norm > 0 else (0.0, 0.0)
 
 
 @dataclass
