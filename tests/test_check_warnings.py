@@ -71,7 +71,7 @@ def test_check_prints_the_warnings_and_passes(tmp_path: Path) -> None:
     text = " ".join(out.stderr.split())
     assert out.returncode == 0, text
     assert "warning: " in text and "topic 'swarm' has 2 publishers: det (truth), det2 (truth)" in text
-    assert "node sim (simulator) reads 'command'" in text and "ok:" in text
+    assert "node sim (simulator) reads 'command'" in text and out.stdout.startswith("ok:")
 
 
 def test_up_prints_the_same_warnings(tmp_path: Path, port: int) -> None:

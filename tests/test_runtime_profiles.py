@@ -90,7 +90,10 @@ def test_debug_shows_the_traceback(tmp_path):
 def test_check_accepts_a_good_profile_and_says_so_on_stdout(tmp_path):
     good = write(tmp_path / "good.toml", BASE)
     out = swarmbus("check", str(good))
-    assert out.returncode == 0 and out.stderr == "", out.stderr
+    # Results on stdout; stderr holds warnings only (this profile has no controller, which check names).
+    assert out.returncode == 0 and all(line.startswith("warning: ") for line in out.stderr.splitlines()
+                                       if not line.startswith(" ")), out.stderr
+    assert "reads 'command', which no node of the profile publishes" in " ".join(out.stderr.split())
     assert " ".join(out.stdout.split()) == (f"ok: {good} — rig t, clock sim, nodes sim (simulator), det (truth); "
                                             f"world open 3000 x 3000 um.")
     data = json.loads(swarmbus("check", str(good), "--json", check=True).stdout)

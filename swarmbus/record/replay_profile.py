@@ -94,6 +94,8 @@ def replay_profile(recording: str | Path, replacements: list[Replacement], speed
         nodes[r.node] = r.table
     if topics is None:
         topics = sorted((consumed - produced) | ({"truth"} & set(recorded))) if replacements else recorded
+    optional = {t for r in replacements for t in registry().plugin(r.table["plugin"]).cls.optional_inputs}
+    topics = [t for t in topics if t in recorded or t not in optional]  # a plugin works without those
     missing = [t for t in topics if t not in recorded]
     if missing:
         raise SwarmbusError(f"{recording}: the replacement nodes consume topic(s) {', '.join(missing)}, which the "
