@@ -76,6 +76,11 @@ def secured_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 time.sleep(0.5)
                 insider.put("swarmbus/lab/command", intruder_command("insider"), attachment=b"insider:1")
                 time.sleep(0.5)
+            # the doctor, run beside the secured rig, asks through its hub as the rig's own user
+            (d / "doctor.toml").write_text(f'extends = "secured.toml"\n[zenoh.listen]\n'
+                                           f'endpoints = ["tcp/127.0.0.1:{port}"]\n')
+            out["doctor"] = subprocess.run([SWARMBUS, "doctor", str(d / "doctor.toml"), "--json"], capture_output=True,
+                                           text=True, timeout=60)
         out["viewer_saw_coil"] = len(seen)
         _, err = proc.communicate(timeout=90)
     finally:
@@ -104,3 +109,10 @@ def test_a_viewer_reads_the_rig_but_its_commands_and_stop_are_refused(secured_ru
 
 def test_the_rigs_own_user_may_command_which_shows_the_refusal_is_the_access_control(secured_run) -> None:
     assert "insider" in {m.data["source"] for m in secured_run["rec"].topic("command")}
+
+
+def test_the_doctor_checks_a_running_secured_rig_with_the_rigs_credentials(secured_run) -> None:
+    done = secured_run["doctor"]
+    assert done.returncode == 0, done.stdout + done.stderr
+    checks = json.loads(done.stdout)["checks"]
+    assert not [c for c in checks if c["status"] == "fail"], checks

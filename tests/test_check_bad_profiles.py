@@ -119,6 +119,9 @@ CASES = [
     ("coil max_slew_A_s scalar nan", extend('[nodes.coil]\nplugin = "coil"\n[nodes.coil.params]\n'
                                             'max_slew_A_s = nan\n'),
      ["nodes.coil.params.max_slew_A_s", "Expected `array`"]),
+    ("coil mT per A zero", extend('[nodes.coil]\nplugin = "coil"\n[nodes.coil.params]\n'
+                                  'coil_mT_per_A = [2.0, 0.0, 2.0]\n'),
+     ["nodes.coil.params", "coil_mT_per_A must be three finite positive numbers", "[2.0, 0.0, 2.0]"]),
     ("coil field_mT nan", extend('[nodes.coil]\nplugin = "coil"\n[nodes.coil.params]\nfield_mT = nan\n'),
      ["nodes.coil.params.field_mT", "is nan, not a finite number", ">= 0"]),
     ("coil watchdog_s nan", extend('[nodes.coil]\nplugin = "coil"\n[nodes.coil.params]\nwatchdog_s = nan\n'),

@@ -67,7 +67,10 @@ def test_estop_latches_the_field_off_until_cleared(walker_dist, tmp_path, port):
     assert "E-STOP latched" in out and "e-stop cleared" in out
 
 
-def test_estop_without_a_rig_says_nothing_holds_it(port):
-    done = subprocess.run([SWARMBUS, "estop", "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True,
+@pytest.mark.parametrize(("verb", "advice"), [("estop", "hardware stop"), ("status", "swarmbus router")])
+def test_a_tool_without_a_hub_names_the_endpoint_and_what_to_do(port, verb, advice):
+    done = subprocess.run([SWARMBUS, verb, "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True,
                           timeout=30)
-    assert done.returncode == 2 and "no hub answers" in done.stderr and "hardware stop" in done.stderr
+    assert done.returncode == 2, done
+    assert f"swarmbus {verb}: no hub answers at tcp/127.0.0.1:{port}" in done.stderr and advice in done.stderr
+    assert "Traceback" not in done.stderr

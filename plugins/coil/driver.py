@@ -96,17 +96,27 @@ class CoilDriver(Plugin):
     default_rate_hz = 100.0
     reactive = False
 
+    @classmethod
+    def check_config(cls, params: Any, world: Any) -> list[str]:
+        """Per-axis calibrations and limits must be three finite positive numbers: a zero field per ampere
+        would ask for infinite currents, a zero limit would hold the field off."""
+        p: CoilParams = params
+        for key in ("coil_mT_per_A", "max_current_A", "max_slew_A_s", "nidaq_A_per_V"):
+            value = getattr(p, key)
+            if len(value) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in value):
+                raise ValueError(f"{key} must be three finite positive numbers (x, y, z), not {value}")
+        for key in ("field_mT", "frequency_hz", "watchdog_s", "lost_timeout_s", "max_command_age_s", "nidaq_max_V"):
+            if not math.isfinite(getattr(p, key)):
+                raise ValueError(f"{key} must be a finite number, not {getattr(p, key)}; a NaN or infinite limit "
+                                 f"would switch the limit off")
+        return []
+
     def __init__(self, params: CoilParams, node: Any) -> None:
         super().__init__(params, node)
-        for key in ("coil_mT_per_A", "max_current_A", "max_slew_A_s", "nidaq_A_per_V"):
-            value = getattr(params, key)
-            if len(value) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in value):
-                raise SwarmbusError(f"node {node.name}: params.{key} must be three finite positive numbers "
-                                    f"(x, y, z), not {value}.")
-        for key in ("field_mT", "frequency_hz", "watchdog_s", "lost_timeout_s", "max_command_age_s", "nidaq_max_V"):
-            if not math.isfinite(getattr(params, key)):
-                raise SwarmbusError(f"node {node.name}: params.{key} must be a finite number, not "
-                                    f"{getattr(params, key)}; a NaN or infinite limit would switch the limit off.")
+        try:
+            self.check_config(params, None)
+        except ValueError as exc:
+            raise SwarmbusError(f"node {node.name}: params.{exc}.") from None
         self.safety = Safety(params.watchdog_s, params.lost_timeout_s)
         self.backend: Backend | None = None
         self.failsafe: Failsafe | None = None

@@ -14,10 +14,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from swarmbus.cli.client import tool_session_settings
+from swarmbus.cli.client import open_tool_session
 from swarmbus.config.profile import load_profile
-from swarmbus.contract.errors import SwarmbusError
-from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.estop import query_estop, send_estop
 
 CONFIRM_S = 3.0
@@ -32,14 +30,10 @@ def estop(profile: Path = typer.Argument(None, help="The rig's profile (its rig 
     """Latch the rig's emergency stop (every actuator off at once and kept off), or release it with --clear."""
     prof = load_profile(profile) if profile is not None else None
     rig_name = rig or (prof.rig if prof is not None else "default")
-    settings = tool_session_settings(prof, host, connect)
-    endpoint = settings["connect"]["endpoints"][0]
     console = Console()
-    try:
-        session = open_session(settings, where="swarmbus estop")
-    except SwarmbusError:
-        raise SwarmbusError(f"swarmbus estop: no hub answers at {endpoint}, so the latch could not be sent. Use the "
-                            f"rig's hardware stop, or ask another hub with --connect tcp/ADDRESS:PORT.") from None
+    session, endpoint = open_tool_session(prof, host, connect, "estop",
+                                          "the latch could not be sent. Use the rig's hardware stop, or ask another "
+                                          "hub with --connect tcp/ADDRESS:PORT.")
     with session:
         sent = send_estop(session, rig_name, not clear, reason)
         deadline = time.monotonic() + CONFIRM_S

@@ -17,11 +17,9 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.cli.client import tool_session_settings
+from swarmbus.cli.client import open_tool_session
 from swarmbus.cli.options import finite
 from swarmbus.config.profile import Profile, load_profile
-from swarmbus.contract.errors import SwarmbusError
-from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.host import dropped_lines
 from swarmbus.runtime.presence import AliveEntry, PingResult, Traffic, alive, ping, sample_traffic
 
@@ -86,14 +84,9 @@ def status(profile: Path = typer.Argument(None, help="The rig's profile: names t
     """List the nodes alive on the bus, their hosts, message rates and lags; name the expected ones missing."""
     prof = load_profile(profile) if profile is not None else None
     rig_key = rig or (prof.rig if prof is not None else "*")
-    settings = tool_session_settings(prof, host, connect)
-    endpoint = settings["connect"]["endpoints"][0]
-    try:
-        session = open_session(settings, where="swarmbus status")
-    except SwarmbusError:
-        raise SwarmbusError(f"swarmbus status: no hub answers at {endpoint}. Start `swarmbus up PROFILE --host NAME` "
-                            f"(or `swarmbus router`) on this machine, or ask another hub with --connect "
-                            f"tcp/ADDRESS:PORT.") from None
+    session, endpoint = open_tool_session(prof, host, connect, "status",
+                                          "start `swarmbus up PROFILE --host NAME` (or `swarmbus router`) on this "
+                                          "machine, or ask another hub with --connect tcp/ADDRESS:PORT.")
     with session:
         entries = alive(session, rig_key)
         pings = {(r.info.get("rig", rig_key), r.host): r for r in ping(session, rig_key, "*").values()}

@@ -22,11 +22,11 @@ from typing import Any
 
 import typer
 
-from swarmbus.cli.client import tool_session_settings
+from swarmbus.cli.client import open_tool_session
 from swarmbus.config.profile import load_profile
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.messages import Manual, encode
-from swarmbus.runtime.bus import data_key, open_session
+from swarmbus.runtime.bus import data_key
 from swarmbus.runtime.estop import person
 
 PERIOD_S = 0.1
@@ -111,12 +111,8 @@ def teleop(profile: Path = typer.Argument(None, help="The rig's profile (its rig
         raise SwarmbusError(f"{prof.path}: no node runs the teleop plugin, so nothing would act on the keys; add "
                             f"[nodes.teleop] plugin = \"teleop\" (see docs/rig.md).")
     rig_name = rig or (prof.rig if prof is not None else "default")
-    settings = tool_session_settings(prof, host, connect)
-    try:
-        session = open_session(settings, where="swarmbus teleop")
-    except SwarmbusError:
-        raise SwarmbusError(f"swarmbus teleop: no hub answers at {settings['connect']['endpoints'][0]}; start "
-                            f"`swarmbus up` first, or name a hub with --connect.") from None
+    session, _ = open_tool_session(prof, host, connect, "teleop",
+                                   "start `swarmbus up` first, or name a hub with --connect.")
     steer, pad, seq, by = Steering(), _gamepad(), 0, person()
     old = termios.tcgetattr(sys.stdin)
     with session:

@@ -33,6 +33,7 @@ from swarmbus.rig.tls import (
     read_cert,
     verify_signed_by,
 )
+from swarmbus.runtime.auth import resolve_usrpwd, with_credentials
 from swarmbus.runtime.bus import open_session
 from swarmbus.runtime.presence import PingResult, ping
 
@@ -380,8 +381,11 @@ def run_doctor(profile: Profile, host: str | None, wait_s: float = DEFAULT_WAIT_
         return checks
     table = profile.host_table(host)
     max_offset = float(table.get("max_clock_offset_ms", DEFAULT_MAX_OFFSET_MS))
-    # Without a running hub the doctor stands in for it, so that hosts that connect to this one can reach it.
-    session_settings = client_settings(local_endpoint(settings)) if hub_up else settings
+    # Without a running hub the doctor stands in for it, so that hosts that connect to this one can reach it;
+    # either way it authenticates as the rig's hub does, where the rig authenticates sessions.
+    hub_settings, credentials = resolve_usrpwd(settings, profile.base_dir, f"{profile.path}: [zenoh]")
+    session_settings = (with_credentials(client_settings(local_endpoint(settings)), credentials) if hub_up
+                        else hub_settings)
     try:
         session = open_session(session_settings, where=f"{profile.path}: doctor session")
     except SwarmbusError as exc:
