@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from swarmbus_plugins.planners.geometry import Workspace
 from swarmbus_plugins.planners.ompl_backend import PLANNERS, UNUSABLE, plan_ompl
-from swarmbus_plugins.planners.plugins import OMPLPlanner
+from swarmbus_plugins.planners.plugins import OMPLPlanner, RRTStar
 
 from swarmbus.config.registry import registry
 from swarmbus.config.world import world_from_dict
@@ -38,6 +38,36 @@ def test_same_seed_same_path(ws: Workspace) -> None:
     a = plan_ompl(ws, np.array([250.0, 250.0]), np.array([1750.0, 250.0]), 50.0, "RRTstar", 11, iterations=400)
     b = plan_ompl(ws, np.array([250.0, 250.0]), np.array([1750.0, 250.0]), 50.0, "RRTstar", 11, iterations=400)
     assert a.success and np.array_equal(a.points, b.points)
+
+
+def test_an_iteration_budget_is_hard_and_reproducible(ws: Workspace) -> None:
+    """iterations = max_iterations = N runs exactly N iterations (the Fig. 6 profiles' matched budget): too
+    few fail instead of running on to a first solution, and a fixed seed gives the same path."""
+    start, goal = np.array([250.0, 250.0]), np.array([1750.0, 250.0])
+    few = plan_ompl(ws, start, goal, 50.0, "RRTstar", 3, iterations=5, max_iterations=5)
+    assert not few.success and few.iterations == 6  # five iterations and the check that ended them
+    a = plan_ompl(ws, start, goal, 50.0, "RRTstar", 3, iterations=1500, max_iterations=1500)
+    b = plan_ompl(ws, start, goal, 50.0, "RRTstar", 3, iterations=1500, max_iterations=1500)
+    assert a.success and a.iterations == 1501 and np.array_equal(a.points, b.points)
+
+
+def test_a_cpu_budget_is_honoured_on_a_busy_machine(ws: Workspace) -> None:
+    """cpu_budget_s counts the planning thread's CPU time: the query runs at least that long in CPU time
+    and stops soon after (0.5 s margin: one iteration takes well under a millisecond)."""
+    import time
+
+    t0 = time.thread_time()
+    res = plan_ompl(ws, np.array([250.0, 250.0]), np.array([1750.0, 250.0]), 50.0, "RRTstar", 4,
+                    cpu_budget_s=0.3)
+    spent = time.thread_time() - t0
+    assert res.success and res.iterations > 10
+    assert 0.3 <= spent <= 0.3 + 0.5
+
+
+def test_the_plugin_reports_which_budget_ran_out() -> None:
+    params = build_params(RRTStar, {"iterations": 3, "max_iterations": 3}, where="rrt_star")
+    res = RRTStar.plan_once(params, WORLD, (250.0, 250.0), (1750.0, 250.0), 200.0, 0)
+    assert not res.success and "max_iterations = 3" in res.reason
 
 
 def test_unknown_planner_is_refused(ws: Workspace) -> None:

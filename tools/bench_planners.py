@@ -3,11 +3,16 @@
 
     nice -n 10 .venv/bin/python tools/bench_planners.py table --out bench-planners      # = swarmbus bench planners
     nice -n 10 .venv/bin/python tools/bench_planners.py eta --rate-hz 2 --out bench-eta  # Fig. 6 eta at matched budgets
+    nice -n 10 .venv/bin/python tools/bench_planners.py calibrate --out bench-eta       # Fig. 6 iteration budgets
     nice -n 10 .venv/bin/python tools/bench_planners.py moving --cycles 20 --seeds 3    # warm start vs cold, live
 
-``eta``: ORRT* cold on the worlds, then OMPL's RRT* with a wall-clock budget equal to ORRT*'s median plan
-time and with the paper's replanning period (1 / rate), each with the buffer (c_h = 1.75) and without (c_h =
+``eta``: ORRT* cold on the worlds, then OMPL's RRT* with a CPU-time budget equal to ORRT*'s median CPU time
+per plan and with the paper's replanning period (1 / rate), each with the buffer (c_h = 1.75) and without (c_h =
 0, the paper's basic RRT*); eta = l_RRT* / l_ORRT* per query and seed, by world family.
+``calibrate``: the iteration budgets of the Fig. 6 profiles (profiles/ab/planner-rrt-*.toml). In the study's
+world it measures ORRT*'s CPU time per cold plan and how many iterations OMPL's RRT* (with and without the
+buffer) runs in that CPU time and in the replanning period; the profiles give RRT* those counts as a hard
+budget (``iterations = max_iterations = N``), which a fixed seed reproduces exactly, unlike a time budget.
 ``moving``: ORRT* replanning against moving targets through the planner node, with and without warm start
 (``reuse_previous``): length ratio to the optimum, plan times, and the replanning rate the CPU time allows.
 """
@@ -37,21 +42,79 @@ def eta_study(worlds: list[str] = typer.Option(["builtin", "corpus"], "--worlds"
     cases = pb.resolve_worlds(worlds)
     kw = dict(seeds=seeds, queries=queries, warm=False)
     orrt = pb.bench_planners(cases, [pb.parse_planner("orrt_star")], **kw)
-    t_match = statistics.median(r.time_s for r in orrt)
+    t_match = statistics.median(r.cpu_s for r in orrt)
     budgets = {"equal time": t_match, "replanning period": 1.0 / rate_hz}
-    specs = [pb.parse_planner(f"rrt_star:c_h={c_h},time_budget_s={b:.4f}") for b in budgets.values()
+    specs = [pb.parse_planner(f"rrt_star:c_h={c_h},cpu_budget_s={b:.4f}") for b in budgets.values()
              for c_h in (1.75, 0.0)]
     rrt = pb.bench_planners(cases, specs, **kw)
     rows = pb.eta(orrt + rrt)
     out.mkdir(parents=True, exist_ok=True)
     (out / "eta.json").write_text(json.dumps({"budgets_s": budgets, "eta": rows,
                                               "summary": pb.summarize(orrt + rrt)}, indent=1))
-    typer.echo(f"ORRT* median plan time {1000 * t_match:.0f} ms; budgets {budgets}")
+    typer.echo(f"ORRT* median CPU time per plan {1000 * t_match:.0f} ms; CPU budgets {budgets}")
     typer.echo("| family | RRT* | eta median | eta range | n |\n|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["family"] != "all", r["family"], r["planner"])):
         typer.echo(f"| {r['family']} | {r['planner']} | {r['eta_median']:.3f} | {r['eta_min']:.3f}-"
                    f"{r['eta_max']:.3f} | {r['n']} |")
     typer.echo(pb.markdown(pb.summarize(orrt + rrt, by_family=False)))
+
+
+@app.command("calibrate")
+def calibrate(world_name: str = typer.Option("maze-default", "--world", help="The study's world."),
+              queries: int = typer.Option(8, "--queries"), seeds: int = typer.Option(3, "--seeds"),
+              rate_hz: float = typer.Option(2.0, "--rate-hz", help="The paper's replanning rate."),
+              swarm_length_um: float = typer.Option(200.0, "--swarm-length-um"),
+              c_h: float = typer.Option(1.75, "--c-h", help="ORRT*'s buffer factor (and the buffered RRT*'s)."),
+              out: Path = typer.Option(Path("bench-eta"), "--out")) -> None:
+    """Iteration budgets for RRT* equal to ORRT*'s CPU time per plan and to the replanning period."""
+    import time
+
+    import numpy as np
+    from swarmbus_plugins.planners.geometry import Workspace
+    from swarmbus_plugins.planners.ompl_backend import plan_ompl
+
+    from swarmbus.analysis import planner_bench as pb
+
+    world = pb.resolve_worlds([world_name])[0].load()
+    sigma = c_h * swarm_length_um / 2.0
+    ref_cls, ref_params = pb.build_planner(pb.parse_planner("visgraph"), c_h)
+    pairs = pb.make_queries(world, sigma, queries, 7919, lambda a, b: ref_cls.plan_once(
+        ref_params, world, tuple(a), tuple(b), swarm_length_um, 0))
+    orrt_cls, orrt_params = pb.build_planner(pb.parse_planner("orrt_star:reuse_previous=false"), c_h)
+
+    def orrt(s: np.ndarray, g: np.ndarray, seed: int) -> float:
+        t0 = time.thread_time()
+        orrt_cls.plan_once(orrt_params, world, tuple(s), tuple(g), swarm_length_um, seed)
+        return time.thread_time() - t0
+
+    orrt(*pairs[0], 0)  # the planner node keeps its world's caches from cycle to cycle: time it warm
+    cpu = [orrt(s, g, seed) for s, g in pairs for seed in range(seeds)]
+    t_orrt = statistics.median(cpu)
+    ws = Workspace.from_world(world)
+    rows = []
+    for budget_name, budget in (("equal time", t_orrt), ("replanning period", 1.0 / rate_hz)):
+        for buffered in (False, True):
+            its, ok = [], 0
+            for s, g in pairs:
+                for seed in range(seeds):
+                    res = plan_ompl(ws, s, g, sigma if buffered else 0.0, "RRTstar", seed, cpu_budget_s=budget)
+                    its.append(res.iterations - 1)  # the last check of the condition ran no iteration
+                    ok += res.success
+            rows.append({"budget": budget_name, "cpu_budget_s": budget, "c_h": c_h if buffered else 0.0,
+                         "iterations_median": int(statistics.median(its)), "iterations_min": min(its),
+                         "iterations_max": max(its), "success": ok / len(its)})
+    out.mkdir(parents=True, exist_ok=True)
+    load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else []
+    (out / "calibration.json").write_text(json.dumps({
+        "world": world_name, "queries": len(pairs), "seeds": seeds, "orrt_cpu_s": cpu,
+        "orrt_cpu_median_s": t_orrt, "loadavg": load, "rrt_star": rows}, indent=1))
+    typer.echo(f"ORRT* cold in {world_name}: median {1000 * t_orrt:.1f} ms CPU per plan "
+               f"({len(cpu)} plans, {1000 * min(cpu):.1f}-{1000 * max(cpu):.1f} ms); load average {' '.join(load)}")
+    typer.echo("| RRT* budget | CPU s | c_h | iterations median (range) | success in the CPU budget |")
+    typer.echo("|---|---|---|---|---|")
+    for r in rows:
+        typer.echo(f"| {r['budget']} | {r['cpu_budget_s']:.3f} | {r['c_h']:g} | {r['iterations_median']} "
+                   f"({r['iterations_min']}-{r['iterations_max']}) | {100 * r['success']:.0f} % |")
 
 
 @app.command("moving")

@@ -3,7 +3,9 @@
 States are valid when they keep sigma_h from every wall; motions are checked by an exact segment test (a
 :class:`ompl.base.MotionValidator` subclass), not OMPL's default sampled check, which lets paths cut wall
 corners. Runs are reproducible: OMPL's RNG is seeded before every query and the termination condition
-counts planner iterations unless a wall-clock budget is asked for.
+counts planner iterations unless a time budget is asked for: CPU time of the planning thread
+(``cpu_budget_s``, independent of the machine's load but not of its speed, so not reproducible to the
+iteration) or wall time (``time_budget_s``, which a loaded machine shortens).
 """
 
 from __future__ import annotations
@@ -79,13 +81,17 @@ class OMPLResult:
 
 def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, planner: str, seed: int,
               *, iterations: int = 2000, time_budget_s: float = 0.0, max_time_s: float = 5.0, range_um: float = 0.0,
-              goal_bias: float = 0.05, simplify: str = "none") -> OMPLResult:
+              goal_bias: float = 0.05, simplify: str = "none", cpu_budget_s: float = 0.0,
+              max_iterations: int = 0) -> OMPLResult:
     """Plan with the OMPL geometric planner named ``planner`` in the buffered space of ``sigma_um``.
 
     The query ends after ``iterations`` evaluations of the termination condition (one per planner
     iteration for the tree planners) once a solution exists, or at the first solution for the planners that
-    do not optimise; without a solution it goes on until ``max_time_s`` of CPU time. With ``time_budget_s``
-    > 0 it ends after that much wall time instead.
+    do not optimise; without a solution it goes on until ``max_time_s`` of CPU time, or until
+    ``max_iterations`` (> 0) in all: ``iterations = max_iterations = N`` is a hard budget of exactly N
+    iterations, the deterministic stand-in for a time budget (N calibrated by ``tools/bench_planners.py
+    calibrate``). With ``cpu_budget_s`` > 0 it ends after that much CPU time of the planning thread instead,
+    with ``time_budget_s`` > 0 after that much wall time (the time budgets take precedence, CPU first).
     ``simplify`` post-processes the solution: ``reduce`` (OMPL's reduceVertices shortcutting) or
     ``bspline`` (reduceVertices then smoothBSpline), every step checked by the exact motion validator.
     """
@@ -133,7 +139,17 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     algo.setup()
 
     count = [0]
-    if time_budget_s > 0:
+    if cpu_budget_s > 0:
+        # The planning thread's CPU time: other processes on a loaded machine do not shorten the budget, and
+        # neither do the node's own communication threads (time.process_time would count them).
+        cpu_end = time.thread_time() + cpu_budget_s
+
+        def out_of_cpu() -> bool:
+            count[0] += 1
+            return time.thread_time() >= cpu_end
+
+        algo.solve(ob.PlannerTerminationCondition(out_of_cpu))
+    elif time_budget_s > 0:
         algo.solve(ob.timedPlannerTerminationCondition(time_budget_s))
     else:
         # Chunks of ``iterations`` condition checks; most planners hand their solution to the problem
@@ -149,12 +165,14 @@ def plan_ompl(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                 return True
             if planner not in ONE_SHOT and chunk[0] > iterations:
                 return True
+            if 0 < max_iterations < count[0]:
+                return True
             return chunk[0] % 64 == 0 and time.process_time() > deadline
 
         while True:  # a fresh condition per chunk: a condition stays true once it was
             chunk[0] = 0
             algo.solve(ob.PlannerTerminationCondition(done))
-            if pdef.hasExactSolution() or time.process_time() > deadline:
+            if pdef.hasExactSolution() or time.process_time() > deadline or 0 < max_iterations < count[0]:
                 break
             if planner in ONE_SHOT and algo.getNumSamples() < 64000:  # retry with twice the samples
                 algo.clear()

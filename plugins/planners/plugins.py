@@ -131,6 +131,11 @@ class OMPLBudget:
 
     iterations: int = param(2000, "planner iterations (termination condition checks); the query goes on past "
                                   "them until a first solution or max_time_s", ge=1)
+    max_iterations: int = param(0, "hard cap on planner iterations even without a solution (0: none); "
+                                   "iterations = max_iterations = N is a deterministic budget of N iterations",
+                                ge=0)
+    cpu_budget_s: float = param(0.0, "CPU-time budget of the planning thread in s instead of iterations (0: "
+                                     "iterations); load-independent, not reproducible to the iteration", ge=0.0)
     time_budget_s: float = param(0.0, "wall-clock budget in s instead of iterations (0: iterations)", ge=0.0)
     max_time_s: float = param(5.0, "with iterations: give up after this much CPU time without a solution",
                               ge=0.0)
@@ -143,7 +148,8 @@ class RRTStar(PlannerPlugin):
 
     States and motions are checked exactly (an exact segment test replaces OMPL's sampled motion check,
     which cuts corners). The query ends after ``iterations`` planner iterations (reproducible for a seed:
-    OMPL's RNG is seeded per query) or after ``time_budget_s`` of wall time when that is positive. Set
+    OMPL's RNG is seeded per query; with ``max_iterations`` the same number also caps a query without a
+    solution), or after ``cpu_budget_s`` of CPU time or ``time_budget_s`` of wall time when positive. Set
     ``c_h`` > 0 to plan with the buffer sigma_h = c_h * l_s / 2; ``simplify`` applies OMPL's path
     simplification. Reference-leak warnings of the OMPL bindings at exit are suppressed.
     """
@@ -163,15 +169,25 @@ class RRTStar(PlannerPlugin):
               hint: np.ndarray | None, fresh: bool = False) -> Solution:
         res = plan_ompl(ws, start, goal, sigma_um, getattr(params, "planner", cls.planner), seed,
                         iterations=params.iterations, time_budget_s=params.time_budget_s,
-                        max_time_s=params.max_time_s,
+                        max_time_s=params.max_time_s, cpu_budget_s=params.cpu_budget_s,
+                        max_iterations=params.max_iterations,
                         range_um=params.range_um, goal_bias=params.goal_bias, simplify=params.simplify)
         reason = "" if res.success else (
             f"OMPL's {getattr(params, 'planner', cls.planner)} found no path that keeps {sigma_um:.0f} um from "
-            f"every wall: " + (f"the wall-clock budget time_budget_s = {params.time_budget_s:g} s ran out"
-                               if params.time_budget_s > 0 else
-                               f"{res.iterations} iterations and max_time_s = {params.max_time_s:g} s of CPU "
-                               f"time ran out; the goal may be walled off, or raise max_time_s"))
+            f"every wall: " + _spent(params, res.iterations))
         return Solution(res.points, res.success, res.tree_size, res.iterations, res.simplify_time_s, reason=reason)
+
+
+def _spent(params: Any, iterations: int) -> str:
+    """Which budget of an OMPL query ran out, for the reason of a failed plan."""
+    if params.cpu_budget_s > 0:
+        return f"the CPU-time budget cpu_budget_s = {params.cpu_budget_s:g} s ran out"
+    if params.time_budget_s > 0:
+        return f"the wall-clock budget time_budget_s = {params.time_budget_s:g} s ran out"
+    if 0 < params.max_iterations < iterations:
+        return f"the iteration budget max_iterations = {params.max_iterations} ran out"
+    return (f"{iterations} iterations and max_time_s = {params.max_time_s:g} s of CPU time ran out; the goal may "
+            f"be walled off, or raise max_time_s")
 
 
 class OMPLPlanner(RRTStar):
@@ -179,7 +195,8 @@ class OMPLPlanner(RRTStar):
     BFMT, KPIECE1, ...), in the same buffered space as ORRT* by default, with exact motion checks.
 
     ``iterations`` counts termination-condition checks (one per iteration for the tree planners; planners
-    that do not optimise stop at their first solution), ``time_budget_s`` > 0 uses wall time instead.
+    that do not optimise stop at their first solution), ``max_iterations`` caps it even without a solution,
+    ``cpu_budget_s`` > 0 uses CPU time and ``time_budget_s`` > 0 wall time instead.
     ``simplify = "bspline"`` is OMPL's shortcutting followed by B-spline smoothing. AORRTC (crashes on mazes)
     and PRM/PRMstar (their roadmap thread deadlocks with a Python validity checker) are not offered.
     """
