@@ -4,6 +4,7 @@
     nice -n 10 .venv/bin/python tools/bench_planners.py table --out bench-planners      # = swarmbus bench planners
     nice -n 10 .venv/bin/python tools/bench_planners.py eta --rate-hz 2 --out bench-eta  # Fig. 6 eta at matched budgets
     nice -n 10 .venv/bin/python tools/bench_planners.py calibrate --out bench-eta       # Fig. 6 iteration budgets
+    nice -n 10 .venv/bin/python tools/bench_planners.py replay-eta study-fig6 --replace P.toml ...  # Fig. 6 eta
     nice -n 10 .venv/bin/python tools/bench_planners.py moving --cycles 20 --seeds 3    # warm start vs cold, live
 
 ``eta``: ORRT* cold on the worlds, then OMPL's RRT* with a CPU-time budget equal to ORRT*'s median CPU time
@@ -13,12 +14,17 @@ per plan and with the paper's replanning period (1 / rate), each with the buffer
 world it measures ORRT*'s CPU time per cold plan and how many iterations OMPL's RRT* (with and without the
 buffer) runs in that CPU time and in the replanning period; the profiles give RRT* those counts as a hard
 budget (``iterations = max_iterations = N``), which a fixed seed reproduces exactly, unlike a time budget.
+``replay-eta``: eta over every situation of a study's baseline runs. Each recorded run of the first profile
+of a ``swarmbus compare`` folder (ORRT*) is replayed under the sim clock into the planner of each
+``--replace`` profile, so both planners answer the very same swarm and target positions at every cycle
+(a closed-loop comparison pairs only the plans made before the two runs part ways, mostly the first).
 ``moving``: ORRT* replanning against moving targets through the planner node, with and without warm start
 (``reuse_previous``): length ratio to the optimum, plan times, and the replanning rate the CPU time allows.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import statistics
 from pathlib import Path
@@ -115,6 +121,84 @@ def calibrate(world_name: str = typer.Option("maze-default", "--world", help="Th
     for r in rows:
         typer.echo(f"| {r['budget']} | {r['cpu_budget_s']:.3f} | {r['c_h']:g} | {r['iterations_median']} "
                    f"({r['iterations_min']}-{r['iterations_max']}) | {100 * r['success']:.0f} % |")
+
+
+@app.command("replay-eta")
+def replay_eta(study: Path = typer.Argument(..., help="A `swarmbus compare` folder; its first profile is the "
+                                                        "baseline."),
+               replace: list[Path] = typer.Option(..., "--replace", help="A planner profile to replay into; "
+                                                                         "repeatable."),
+               baseline: str = typer.Option(None, "--baseline", help="The baseline profile's name (default: "
+                                                                       "the study's first)."),
+               out: Path = typer.Option(None, "--out", help="Folder of the replays (default STUDY/replays).")) -> None:
+    """eta = l_replaced / l_baseline over every plan of the baseline's runs, by replaying them."""
+    import numpy as np
+
+    from swarmbus.analysis.metrics import eta_pairs
+    from swarmbus.record.mcap_file import read_recording
+    from swarmbus.record.replay_profile import parse_replace, replay_profile
+    from swarmbus.runtime.bus import free_port
+    from swarmbus.runtime.host import Host
+    from swarmbus.study.runner import median_ci
+
+    # Every finished run leaves runs/KEY.json (runs.csv appears only once the whole study is done).
+    runs = [json.loads(p.read_text()) for p in sorted((study / "runs").glob("*.json"))
+            if not p.name.endswith(".result.json")]
+    if baseline is None and (study / "runs.csv").exists():
+        with open(study / "runs.csv", newline="") as f:
+            baseline = next(csv.DictReader(f), {}).get("variant")
+    if baseline is None:
+        raise typer.BadParameter(f"{study / 'runs.csv'} does not exist yet: name the baseline", param_hint="--baseline")
+    base = baseline
+    base_runs = sorted((r for r in runs if r["variant"] == base and r["exit_code"] == 0), key=lambda r: r["seed"])
+    if not base_runs:
+        raise typer.BadParameter(f"{study / 'runs'} holds no finished run of {base}", param_hint="STUDY")
+    out = out or study / "replays"
+    out.mkdir(parents=True, exist_ok=True)
+
+    def plans(rec: object) -> list[dict]:
+        return [p for m in rec.messages if m.topic == "candidates" for p in m.data["paths"]]  # type: ignore[attr-defined]
+
+    rows = []
+    for prof in replace:
+        per_seed, pooled, n_base, n_ok = {}, [], 0, 0
+        for r in base_runs:
+            src = study / "runs" / f"{r['key']}.mcap"
+            dst = out / f"{prof.stem}-seed{r['seed']}.mcap"
+            if not dst.exists():  # finished replays are reused, as compare reuses finished runs
+                profile, duration = replay_profile(src, [parse_replace(f"planner={prof}")], speed=0)
+                part = dst.with_suffix(".part.mcap")
+                res = Host(profile, duration_s=duration, record=part, port=free_port()).run()
+                if res.exit_code != 0:
+                    typer.echo(f"replay of {src} into {prof} failed: {res.reason}", err=True)
+                    raise typer.Exit(1)
+                part.rename(dst)
+            a, b = read_recording(src), read_recording(dst)
+            ratios = [p.ratio for p in eta_pairs(a, b)]
+            mine = plans(b)
+            n_base += sum(1 for p in plans(a) if p.get("success", True))
+            n_ok += sum(1 for p in mine if p.get("success", True))
+            if ratios:
+                per_seed[int(r["seed"])] = float(np.median(ratios))
+                pooled.extend(ratios)
+            typer.echo(f"{prof.stem} seed {r['seed']}: {len(ratios)} pairs, eta median "
+                       f"{np.median(ratios) if ratios else float('nan'):.3f}, RRT* solved "
+                       f"{sum(1 for p in mine if p.get('success', True))}/{len(mine)}")
+        med, lo, hi = median_ci(list(per_seed.values()))
+        q = np.percentile(pooled, [5, 50, 95]) if pooled else [float("nan")] * 3
+        rows.append({"profile": prof.stem, "seeds": len(per_seed), "eta_median_of_seeds": med, "ci": [lo, hi],
+                     "eta_pooled_p5_p50_p95": [float(x) for x in q], "eta_pooled_min_max":
+                     [min(pooled), max(pooled)] if pooled else [], "pairs": len(pooled),
+                     "baseline_plans": n_base, "replaced_solved": n_ok})
+    (out / "replay_eta.json").write_text(json.dumps({"study": str(study), "baseline": base, "rows": rows}, indent=1))
+    typer.echo(f"| vs {base} | eta, median of seeds [95 % CI] | eta pooled: 5th-50th-95th pct (min-max) | pairs |")
+    typer.echo("|---|---|---|---|")
+    for r in rows:
+        p5, p50, p95 = r["eta_pooled_p5_p50_p95"]
+        mm = r["eta_pooled_min_max"] or [float("nan")] * 2
+        typer.echo(f"| {r['profile']} | {r['eta_median_of_seeds']:.3f} [{r['ci'][0]:.3f}, {r['ci'][1]:.3f}] | "
+                   f"{p5:.3f}-{p50:.3f}-{p95:.3f} ({mm[0]:.3f}-{mm[1]:.3f}) | {r['pairs']} of "
+                   f"{r['baseline_plans']} |")
 
 
 @app.command("moving")
