@@ -44,9 +44,9 @@ def test_version_prints_the_installed_version() -> None:
 
 
 def test_shell_completion_script_and_completions() -> None:
-    # typer detects the shell from the parent process, so ask from a real bash
-    script = subprocess.run(["bash", "-c", f"{SWARMBUS} --show-completion"], capture_output=True, text=True,
-                            timeout=60, env=cli_env())
+    # the shell named: detecting it from the parent processes depends on how the test itself was started
+    script = subprocess.run([SWARMBUS, "--show-completion", "bash"], capture_output=True, text=True, timeout=60,
+                            env=cli_env())
     assert script.returncode == 0, script.stderr
     assert "complete -o default -F _swarmbus_completion swarmbus" in script.stdout
     env = {"_SWARMBUS_COMPLETE": "complete_bash", "COMP_WORDS": "swarmbus re", "COMP_CWORD": "1"}
