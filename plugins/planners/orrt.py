@@ -24,6 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .geometry import Workspace, blocked_by_points, path_length
+from .visgraph import tangent_at
 
 
 def collision_buffer_layer(c_h: float, l_s_um: float) -> float:
@@ -322,6 +323,20 @@ def corner_arc(corner: np.ndarray, sigma_um: float, gap_um: float) -> np.ndarray
     return np.column_stack([x + rho * np.cos(phi), y + rho * np.sin(phi)])
 
 
+def corner_arc_neighbours(corner: np.ndarray, sigma_um: float, gap_um: float) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbours of each point of :func:`corner_arc` along the buffer's edge, ``(previous, next)``: the
+    arc's points either side, and beyond its ends a point along the wall edge the arc joins. A shortest route
+    bends at an arc point only along a line that leaves both neighbours on one side (a tangent,
+    :func:`swarmbus_plugins.planners.visgraph.tangent_at`)."""
+    pts = corner_arc(corner, sigma_um, gap_um)
+    _, _, phi_in, turn = corner
+    phi_out = phi_in + turn
+    chord = max(float(np.linalg.norm(pts[1] - pts[0])), 1e-6)
+    before = pts[0] - chord * np.array([-math.sin(phi_in), math.cos(phi_in)])  # back along the incoming edge
+    after = pts[-1] + chord * np.array([-math.sin(phi_out), math.cos(phi_out)])  # on along the outgoing edge
+    return np.concatenate([before[None, :], pts[:-1]]), np.concatenate([pts[1:], after[None, :]])
+
+
 def biased_sampling(ws: Workspace, points: np.ndarray, sigma_um: float, radius_um: float, gap_um: float,
                     max_corners: int = 2) -> list[np.ndarray]:
     """BiasedSampling: nodes as close to the walls as the buffer allows, near each bend of the path.
@@ -510,20 +525,30 @@ def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.n
 
 
 def informed_corner_nodes(ws: Workspace, start: np.ndarray, goal: np.ndarray, c_best: float, sigma_um: float,
-                          gap_um: float) -> np.ndarray:
+                          gap_um: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Informed BiasedSampling (beyond the paper): nodes on the buffer's edge around every convex wall corner
     inside the informed ellipse of the current best length ``c_best`` (the points ``p`` with
-    ``|p - start| + |p - goal| <= c_best``: only there can a shorter route bend), that keep the buffer."""
+    ``|p - start| + |p - goal| <= c_best``: only there can a shorter route bend), that keep the buffer;
+    returned with their neighbours along the buffer's edge (:func:`corner_arc_neighbours`) as
+    ``(nodes, previous, next)``."""
     corners = ws.convex_corners
+    empty = np.zeros((0, 2))
     if len(corners) == 0:
-        return np.zeros((0, 2))
+        return empty, empty, empty
     xy = corners[:, :2]
     inside = np.linalg.norm(xy - start, axis=1) + np.linalg.norm(xy - goal, axis=1) <= c_best + 2 * sigma_um
     if not inside.any():
-        return np.zeros((0, 2))
+        return empty, empty, empty
     pts = np.concatenate([corner_arc(c, sigma_um, gap_um) for c in corners[inside]])
-    pts = pts[np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - goal, axis=1) <= c_best]
-    return pts[ws.points_valid(pts, sigma_um)] if len(pts) else pts
+    around = [corner_arc_neighbours(c, sigma_um, gap_um) for c in corners[inside]]
+    prev = np.concatenate([a[0] for a in around])
+    nxt = np.concatenate([a[1] for a in around])
+    keep = np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - goal, axis=1) <= c_best
+    pts, prev, nxt = pts[keep], prev[keep], nxt[keep]
+    if len(pts) == 0:
+        return pts, prev, nxt
+    keep = ws.points_valid(pts, sigma_um)
+    return pts[keep], prev[keep], nxt[keep]
 
 
 def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: float) -> np.ndarray:
@@ -539,18 +564,24 @@ def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: f
     so the result is never longer than the tree's path. One batched exact check, then Dijkstra."""
     route = tree.path_to(tree.goal_index)
     start, goal = tree.nodes[0], tree.nodes[tree.goal_index]
-    extra = informed_corner_nodes(ws, start, goal, path_length(route), sigma_um, gap_um)
+    extra, prev, nxt = informed_corner_nodes(ws, start, goal, path_length(route), sigma_um, gap_um)
     if len(extra) == 0:
         return route
     nodes = np.concatenate([tree.nodes[:tree.n], extra])
     # a corner node links to every other corner node, to the start and the goal, and to the tree's nodes
-    # within r; tree nodes link to each other by the tree's edges (each pair once)
+    # within r, along lines tangent to the buffer's edge at its corner ends (a shortest route bends at a
+    # corner node only so: the reduced visibility graph); tree nodes link to each other by the tree's edges
     n, m = tree.n, len(extra)
     d2 = ((extra[:, None, :] - nodes[None, :n, :]) ** 2).sum(axis=2)
     near = d2 <= r * r
     near[:, [0, tree.goal_index]] = True
     ci, nj = np.nonzero(near)
+    keep = tangent_at(extra[ci], prev[ci], nxt[ci], nodes[nj])
+    ci, nj = ci[keep], nj[keep]
     cc_i, cc_j = np.triu_indices(m, k=1)
+    keep = (tangent_at(extra[cc_i], prev[cc_i], nxt[cc_i], extra[cc_j])
+            & tangent_at(extra[cc_j], prev[cc_j], nxt[cc_j], extra[cc_i]))
+    cc_i, cc_j = cc_i[keep], cc_j[keep]
     edges = np.column_stack([np.arange(1, n), tree.parent[1:n]])
     pairs = np.concatenate([np.column_stack([ci + n, nj]), np.column_stack([cc_i + n, cc_j + n]), edges])
     out = shortest_over_nodes(ws, nodes, pairs, sigma_um, 0, tree.goal_index, ws.corners_near(nodes, 1.5 * sigma_um))
