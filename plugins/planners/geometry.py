@@ -2,7 +2,9 @@
 
 A point or segment is valid when its Euclidean distance to every wall and to the arena border is at least
 sigma_h (the collision buffer layer of the paper's eq. 1). Distances are computed exactly by GEOS (shapely)
-against the wall polygons, so a segment can never cut a wall's corner the way a sampled check can.
+against the wall polygons, so a segment can never cut a wall's corner the way a sampled check can. A raster
+of the distance to the walls (:class:`ClearanceMap`) first settles the points and segments that are clearly
+free or clearly blocked with proven bounds; GEOS decides the rest, so the answer stays exact.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import functools
 import math
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 import shapely
 import shapely.ops
@@ -43,6 +46,79 @@ def blocked_by_points(p: np.ndarray, q: np.ndarray, points: np.ndarray, sigma_um
     return (vx * vx + vy * vy < thr * thr).any(axis=1)
 
 
+#: Points along a segment at which :class:`ClearanceMap` looks for a proof that it is blocked.
+PROBES = 8
+#: Batches of at least this many segments are screened by the raster before the exact check.
+RASTER_MIN = 4
+
+
+class ClearanceMap:
+    """Proven bounds on the distance of any point to the walls, from a raster of the walls and OpenCV's exact
+    Euclidean distance transform, so that most validity queries need no GEOS call.
+
+    The walls are drawn (filled, and their outlines) into a grid of ``cell_um`` pixels over the arena; the
+    distance transform gives each pixel centre its distance ``D`` to the nearest wall pixel centre. Every
+    wall point lies within 1.5 cells of a drawn pixel centre and every drawn centre within 1.5 cells of a
+    wall (measured: at most 1.3 and 1.5 cells over the builtin mazes and generated worlds), and a point lies
+    within 0.71 cells of its pixel's centre, so the true distance to the walls lies in ``D -+ SLACK_CELLS``
+    cells. Wall parts outside the arena are left out: they are farther than the border, whose distance is
+    computed exactly. Points are settled by these bounds (GEOS decides those near the buffer's edge). A
+    segment is proven blocked when one of a few points along it lies within the buffer by the upper bound;
+    proving a segment free would take dense samples, and in mazes, whose corridors are barely wider than the
+    buffered swarm, little can be proven free, so GEOS checks every segment not proven blocked.
+    """
+
+    #: Half-width of the interval around the raster distance, in cells (0.71 + 1.5, rounded up).
+    SLACK_CELLS = 2.5
+
+    def __init__(self, walls: shapely.Geometry, width_um: float, height_um: float, cells: int = 256) -> None:
+        self.width_um, self.height_um = width_um, height_um
+        self.cell_um = max(width_um, height_um, 1e-9) / cells
+        self.shape = (max(1, math.ceil(height_um / self.cell_um)), max(1, math.ceil(width_um / self.cell_um)))
+        mask = np.full(self.shape, 255, np.uint8)
+        rings = []
+        for poly in getattr(walls, "geoms", [walls]):
+            if poly.is_empty or poly.geom_type != "Polygon":
+                continue
+            for ring in (poly.exterior, *poly.interiors):
+                # pixel centres at integer coordinates; 8 bits of sub-pixel precision
+                rings.append(np.round((np.asarray(ring.coords) / self.cell_um - 0.5) * 256).astype(np.int32))
+        self.empty = not rings
+        if rings:
+            exteriors = [np.round((np.asarray(p.exterior.coords) / self.cell_um - 0.5) * 256).astype(np.int32)
+                         for p in getattr(walls, "geoms", [walls]) if p.geom_type == "Polygon" and not p.is_empty]
+            cv2.fillPoly(mask, exteriors, 0, lineType=cv2.LINE_8, shift=8)
+            cv2.polylines(mask, rings, True, 0, thickness=1, lineType=cv2.LINE_8, shift=8)
+        self.distance_um = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self.distance_um *= np.float32(self.cell_um)
+
+    def bounds(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds on the clearance (walls and border) of points inside the arena."""
+        x, y = pts[..., 0], pts[..., 1]
+        border = np.minimum(np.minimum(x, self.width_um - x), np.minimum(y, self.height_um - y))
+        if self.empty:
+            return border, border
+        col = np.clip((x / self.cell_um).astype(int), 0, self.shape[1] - 1)
+        row = np.clip((y / self.cell_um).astype(int), 0, self.shape[0] - 1)
+        d = self.distance_um[row, col]
+        slack = self.SLACK_CELLS * self.cell_um
+        return np.minimum(d - slack, border), np.minimum(d + slack, border)
+
+    def points_verdict(self, pts: np.ndarray, thr: float) -> tuple[np.ndarray, np.ndarray]:
+        """For points inside the arena: which are proven valid (clearance >= thr) and proven invalid."""
+        lo, hi = self.bounds(pts)
+        return lo >= thr, hi < thr
+
+    def first_blocked(self, p: np.ndarray, q: np.ndarray, thr: float, samples: int = PROBES) -> np.ndarray:
+        """For segments with both ends inside the arena, the least fraction ``i / samples`` (i = 1 ..
+        samples) at which the point ``p + i / samples (q - p)`` is proven to lie within the buffer; inf where
+        none is: every part of a segment from p that reaches that point violates the buffer."""
+        t = np.arange(1, samples + 1) / samples
+        _, hi = self.bounds(p[:, None, :] + (q - p)[:, None, :] * t[None, :, None])
+        hit = hi < thr
+        return np.where(hit.any(axis=1), t[np.argmax(hit, axis=1)], np.inf)
+
+
 class Workspace:
     """The walls and border of one world with vectorised, exact validity and clearance queries."""
 
@@ -56,6 +132,11 @@ class Workspace:
         #: Walls plus a thick frame around the arena: the distance to it is the clearance.
         self.obstacle = shapely.union_all([self.walls, frame])
         shapely.prepare(self.obstacle)
+
+    @functools.cached_property
+    def clearance_map(self) -> ClearanceMap:
+        """The raster bounds that settle most validity queries without GEOS (built on first use)."""
+        return ClearanceMap(self.walls, self.width_um, self.height_um)
 
     @classmethod
     def from_world(cls, world: object) -> Workspace:
@@ -75,8 +156,14 @@ class Workspace:
     def points_valid(self, points: np.ndarray, sigma_um: float) -> np.ndarray:
         """True for each point whose clearance is at least ``sigma_um``."""
         pts = np.atleast_2d(np.asarray(points, float))
-        near = shapely.dwithin(shapely.points(pts), self.obstacle, buffer_threshold(sigma_um))
-        return self._inside(pts) & ~near
+        thr = buffer_threshold(sigma_um)
+        inside = self._inside(pts)
+        ok, bad = self.clearance_map.points_verdict(pts, thr)
+        ok &= inside
+        open_ = np.flatnonzero(inside & ~ok & ~bad)  # near the buffer's edge: exact
+        if len(open_):
+            ok[open_] = ~shapely.dwithin(shapely.points(pts[open_]), self.obstacle, thr)
+        return ok
 
     def segments_valid(self, p: np.ndarray, q: np.ndarray, sigma_um: float) -> np.ndarray:
         """True for each segment p[i]-q[i] that keeps at least ``sigma_um`` from every wall (exact); one GEOS
@@ -87,8 +174,30 @@ class Workspace:
             p, q = np.broadcast_arrays(p, q)
         if len(p) == 0:
             return np.zeros(0, bool)
+        thr = buffer_threshold(sigma_um)
+        if len(p) < RASTER_MIN:
+            return self.segments_exact(p, q, sigma_um)
+        ok = self._inside(p) & self._inside(q)  # the arena is convex
+        idx = np.flatnonzero(ok)
+        idx = idx[~np.isfinite(self.clearance_map.first_blocked(p[idx], q[idx], thr))]
+        ok[:] = False
+        ok[idx] = self.segments_exact(p[idx], q[idx], sigma_um)
+        return ok
+
+    def segments_exact(self, p: np.ndarray, q: np.ndarray, sigma_um: float) -> np.ndarray:
+        """:meth:`segments_valid` by GEOS alone (one call for the batch), without the raster's screening."""
+        if len(p) == 0:
+            return np.zeros(0, bool)
         lines = shapely.linestrings(np.stack([p, q], axis=1))
         return ~shapely.dwithin(lines, self.obstacle, buffer_threshold(sigma_um))
+
+    def blocked_beyond(self, p: np.ndarray, q: np.ndarray, sigma_um: float) -> np.ndarray:
+        """For each segment p[i]-q[i] (both ends inside the arena), a fraction t (a multiple of 1 /
+        :data:`PROBES`) such that every part p-(p + f (q - p)) with f >= t is proven to violate the buffer;
+        inf where the raster proves nothing. Cheap; no GEOS call."""
+        p = np.asarray(p, float).reshape(-1, 2)
+        q = np.asarray(q, float).reshape(-1, 2)
+        return self.clearance_map.first_blocked(p, q, buffer_threshold(sigma_um))
 
     def segment_valid(self, p: Sequence[float], q: Sequence[float], sigma_um: float) -> bool:
         """Whether one segment respects the buffer (the scalar fast path of :meth:`segments_valid`)."""

@@ -82,33 +82,57 @@ class Sampler:
 
     The first ``len(hint)`` samples are the points of a hint (such as an earlier path), so the tree regrows
     along it; otherwise the goal is returned with probability ``goal_bias`` and a uniform free point else.
-    Free points are drawn and validated in vectorised batches.
+    The coin flips and the free points come from two streams of their own, drawn and validated in
+    vectorised blocks, so sample k is the same however many samples are asked for at once (:meth:`many`).
     """
 
     def __init__(self, ws: Workspace, sigma_um: float, goal: np.ndarray, rng: np.random.Generator,
                  goal_bias: float, hint: np.ndarray | None = None, batch: int = 256) -> None:
-        self.ws, self.sigma, self.goal, self.rng = ws, sigma_um, np.asarray(goal, float), rng
+        self.ws, self.sigma, self.goal = ws, sigma_um, np.asarray(goal, float)
         self.goal_bias, self.batch = goal_bias, batch
         self.hint = np.zeros((0, 2)) if hint is None else np.asarray(hint, float).reshape(-1, 2)
+        self._coin_rng, self._point_rng = (np.random.default_rng(int(s)) for s in rng.integers(2**63, size=2))
+        self._coins = np.zeros(0)
         self._pool = np.zeros((0, 2))
+        self._exhausted = False  # no free point found in 64 blocks: the free space is (almost) empty
         lo = min(sigma_um, ws.width_um / 2, ws.height_um / 2)
         self._lo = np.array([lo, lo])
         self._hi = np.array([ws.width_um - lo, ws.height_um - lo])
+        self._next = 1  # the k of the next sample
 
     def __call__(self, k: int) -> np.ndarray:
-        if k <= len(self.hint):
-            return self.hint[k - 1]
-        if self.rng.random() < self.goal_bias:
-            return self.goal
+        return self.many(k, 1)[0]
+
+    def many(self, k: int, count: int) -> np.ndarray:
+        """Samples k .. k + count - 1 (asked for in order: each k once, from 1 on), shape (count, 2)."""
+        if k != self._next:
+            raise ValueError(f"Sampler: sample {k} asked for, {self._next} expected next")
+        self._next = k + count
+        out = np.empty((count, 2))
+        from_hint = max(0, min(count, len(self.hint) - k + 1))
+        out[:from_hint] = self.hint[k - 1:k - 1 + from_hint]
+        rest = count - from_hint
+        if rest == 0:
+            return out
+        while len(self._coins) < rest:
+            self._coins = np.concatenate([self._coins, self._coin_rng.random(self.batch)])
+        goal = self._coins[:rest] < self.goal_bias
+        self._coins = self._coins[rest:]
+        free = int((~goal).sum())
         for _ in range(64):
-            if len(self._pool):
+            if len(self._pool) >= free or self._exhausted:
                 break
-            pts = self.rng.uniform(self._lo, self._hi, size=(self.batch, 2))
-            self._pool = pts[self.ws.points_valid(pts, self.sigma)]
-        else:
-            return self.goal
-        point, self._pool = self._pool[0], self._pool[1:]
-        return point
+            pts = self._point_rng.uniform(self._lo, self._hi, size=(self.batch, 2))
+            pts = pts[self.ws.points_valid(pts, self.sigma)]
+            self._exhausted = len(pts) == 0 and len(self._pool) == 0
+            self._pool = np.concatenate([self._pool, pts])
+        take = min(free, len(self._pool))
+        drawn = np.broadcast_to(self.goal, (rest, 2)).copy()
+        idx = np.flatnonzero(~goal)[:take]  # without free points the goal is returned instead
+        drawn[idx] = self._pool[:take]
+        self._pool = self._pool[take:]
+        out[from_hint:] = drawn
+        return out
 
 
 def nearest(tree: Tree, x_rand: np.ndarray) -> int:
@@ -164,13 +188,26 @@ def steer_many(x_rand: np.ndarray, x_near: np.ndarray, step_um: float) -> np.nda
 
 def collision_check_partial_many(ws: Workspace, x_near: np.ndarray, x_new: np.ndarray,
                                  sigma_um: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`collision_check_partial` for a batch of Steer steps in one exact check: the kept end of each
-    step and whether any part of it was collision-free."""
+    """:func:`collision_check_partial` for a batch of Steer steps: the kept end of each step and whether any
+    part of it was collision-free.
+
+    The parts are prefixes of one another, so a part is free only if every shorter one is, and blocked if a
+    shorter one is: parts the raster proves blocked (:meth:`Workspace.blocked_beyond`) are never checked, and
+    each round checks exactly (one batched GEOS call) only the longest part still open of each step whose
+    longer parts failed."""
+    n = len(x_near)
     ends = x_near[:, None, :] + (x_new - x_near)[:, None, :] * STEER_FRACTIONS[None, :, None]
-    starts = np.broadcast_to(x_near[:, None, :], ends.shape)
-    ok = ws.segments_valid(starts.reshape(-1, 2), ends.reshape(-1, 2), sigma_um).reshape(len(x_near), -1)
-    first = np.argmax(ok, axis=1)
-    return ends[np.arange(len(x_near)), first], ok.any(axis=1)
+    beyond = ws.blocked_beyond(x_near, x_new, sigma_um) if n else np.zeros(0)
+    kept = np.full(n, -1)
+    todo = np.arange(n)
+    for f, frac in enumerate(STEER_FRACTIONS):
+        check = todo[beyond[todo] > frac]  # a part reaching the proven-blocked point fails unchecked
+        if len(check):
+            ok = ws.segments_exact(x_near[check], ends[check, f], sigma_um)
+            kept[check[ok]] = f
+            todo = todo[kept[todo] < 0]
+    free = kept >= 0
+    return ends[np.arange(n), np.maximum(kept, 0)], free
 
 
 def near_area(tree: Tree, x_new: np.ndarray, r_um: float) -> np.ndarray:
@@ -478,31 +515,42 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     while k < K or (tree.goal_index < 0 and k < K_max):
         limit = K if tree.goal_index >= 0 or k < K else K_max
         count = min(lookahead, max(limit - k, 1))
-        samples = np.array([sampler(k + 1 + j) for j in range(count)])
-        n0 = tree.n
+        samples = sampler.many(k + 1, count)
         i_near, d2_near = nearest_many(tree, samples)
         steps = steer_many(samples, tree.nodes[i_near], step_um)
         ends, free = collision_check_partial_many(ws, tree.nodes[i_near], steps, sigma_um)
+        # per sample: whether it is the goal (never dropped), and whether its Steer step went nowhere
+        is_goal = (samples == goal).all(axis=1).tolist()
+        still = (steps == tree.nodes[i_near]).all(axis=1).tolist()
+        free_l, d2_l, near_l = free.tolist(), d2_near.tolist(), i_near.tolist()
+        changed = [False] * count
         for j in range(count):
             if k >= K and tree.goal_index >= 0:
                 break
             k += 1
-            x_rand, i_j, d2 = samples[j], int(i_near[j]), float(d2_near[j])
-            step, x_new, ok = steps[j], ends[j], bool(free[j])
-            changed = False
-            if tree.n > n0:  # nodes inserted since the batch: Nearest may have changed
-                d_new = ((tree.nodes[n0:tree.n] - x_rand) ** 2).sum(axis=1)
-                if d_new.min() < d2:
-                    i_j, d2, changed = n0 + int(np.argmin(d_new)), float(d_new.min()), True
-            if d2 < spacing2 and not np.array_equal(x_rand, goal):
+            i_j = near_l[j]
+            if d2_l[j] < spacing2 and not is_goal[j]:
                 continue
-            if changed:
+            if changed[j]:  # a node inserted since the batch is nearer: Steer and CollisionCheck again
+                x_rand = samples[j]
                 step = steer(x_rand, tree.nodes[i_j], step_um)
                 part = collision_check_partial(ws, tree.nodes[i_j], step, sigma_um)
-                ok, x_new = part is not None, part
-            if not ok or np.array_equal(step, tree.nodes[i_j]):
+                if part is None or np.array_equal(step, tree.nodes[i_j]):
+                    continue
+                x_new = part
+            elif not free_l[j] or still[j]:
                 continue
+            else:
+                x_new = ends[j]
+            n_before = tree.n
             extend(tree, ws, goal, i_j, x_new, sigma_um, r)
+            if j + 1 < count:  # Nearest of the later samples may now be one of the new nodes
+                later = samples[j + 1:]
+                for i_new in range(n_before, tree.n):
+                    d2 = ((later - tree.nodes[i_new]) ** 2).sum(axis=1)
+                    for m in np.flatnonzero(d2 < d2_near[j + 1:]).tolist():
+                        jj = j + 1 + m
+                        d2_near[jj], near_l[jj], d2_l[jj], changed[jj] = d2[m], i_new, float(d2[m]), True
     return tree, k
 
 
