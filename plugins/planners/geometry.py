@@ -94,28 +94,50 @@ class ClearanceMap:
 
     def bounds(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds on the clearance (walls and border) of points inside the arena."""
-        x, y = pts[..., 0], pts[..., 1]
-        border = np.minimum(np.minimum(x, self.width_um - x), np.minimum(y, self.height_um - y))
+        border = self._border(pts)
         if self.empty:
             return border, border
-        col = np.clip((x / self.cell_um).astype(int), 0, self.shape[1] - 1)
-        row = np.clip((y / self.cell_um).astype(int), 0, self.shape[0] - 1)
+        row, col = self._cells(pts)
         d = self.distance_um[row, col]
         slack = self.SLACK_CELLS * self.cell_um
         return np.minimum(d - slack, border), np.minimum(d + slack, border)
 
+    def _border(self, pts: np.ndarray) -> np.ndarray:
+        x, y = pts[..., 0], pts[..., 1]
+        return np.minimum(np.minimum(x, self.width_um - x), np.minimum(y, self.height_um - y))
+
+    def _cells(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ij = (pts * (1.0 / self.cell_um)).astype(np.intp)
+        np.maximum(ij, 0, out=ij)
+        np.minimum(ij, (self.shape[1] - 1, self.shape[0] - 1), out=ij)
+        return ij[..., 1], ij[..., 0]
+
+    @functools.lru_cache(maxsize=8)  # noqa: B019 - one map per workspace, a few buffer sizes
+    def verdicts(self, thr: float) -> np.ndarray:
+        """Per pixel, for a buffer ``thr``: 1 where every point is proven to keep it from the walls, -1 where
+        every point is proven to violate it, 0 where the raster cannot tell."""
+        slack = self.SLACK_CELLS * self.cell_um
+        out = np.zeros(self.shape, np.int8)
+        if self.empty:
+            out[:] = 1
+            return out
+        out[self.distance_um - slack >= thr] = 1
+        out[self.distance_um + slack < thr] = -1
+        return out
+
     def points_verdict(self, pts: np.ndarray, thr: float) -> tuple[np.ndarray, np.ndarray]:
         """For points inside the arena: which are proven valid (clearance >= thr) and proven invalid."""
-        lo, hi = self.bounds(pts)
-        return lo >= thr, hi < thr
+        v = self.verdicts(thr)[self._cells(pts)]
+        near_border = self._border(pts) < thr
+        return (v > 0) & ~near_border, (v < 0) | near_border
 
     def first_blocked(self, p: np.ndarray, q: np.ndarray, thr: float, samples: int = PROBES) -> np.ndarray:
         """For segments with both ends inside the arena, the least fraction ``i / samples`` (i = 1 ..
         samples) at which the point ``p + i / samples (q - p)`` is proven to lie within the buffer; inf where
         none is: every part of a segment from p that reaches that point violates the buffer."""
         t = np.arange(1, samples + 1) / samples
-        _, hi = self.bounds(p[:, None, :] + (q - p)[:, None, :] * t[None, :, None])
-        hit = hi < thr
+        pts = p[:, None, :] + (q - p)[:, None, :] * t[None, :, None]
+        hit = (self.verdicts(thr)[self._cells(pts)] < 0) | (self._border(pts) < thr)
         return np.where(hit.any(axis=1), t[np.argmax(hit, axis=1)], np.inf)
 
 
