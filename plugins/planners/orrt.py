@@ -495,13 +495,17 @@ class ORRTResult:
 
 def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, rng: np.random.Generator, *,
               K: int, K_max: int, r: float, step_um: float, goal_bias: float, hint: np.ndarray | None = None,
-              lookahead: int = 16, min_spacing_um: float = 0.0) -> tuple[Tree, int]:
+              lookahead: int = 16, min_spacing_um: float = 0.0,
+              explore_spacing_um: float | None = None) -> tuple[Tree, int]:
     """Algorithm 1's loop: Sample, Nearest, Steer, CollisionCheck, NearArea, ChooseParent, InsertNode and
     Rewire for ``K`` iterations (and on up to ``K_max`` while the goal is not in the tree); returns the tree
     and the number of iterations.
 
     A sample closer than ``min_spacing_um`` to its nearest node (other than the goal) is dropped: it would
-    only thicken the tree where it already is. Samples do not depend on the tree, so ``lookahead`` of them
+    only thicken the tree where it already is. Past the ``K`` iterations, while the goal is not yet in the
+    tree, the tree grows only to reach it (exploration): the spacing is then ``explore_spacing_um``
+    (default :func:`explore_spacing`, a third of a Steer step), so that samples in explored corridors no
+    longer cost a node each (in the hand-made mazes 60 % of the nodes). Samples do not depend on the tree, so ``lookahead`` of them
     are drawn at once and their Nearest, Steer and CollisionCheck run as one batch against the tree as it
     was; a sample whose nearest node changed because of a node inserted since is redone alone. The tree is
     therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
@@ -512,6 +516,8 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     k = 0
     lookahead = max(1, int(lookahead))
     spacing2 = float(min_spacing_um) ** 2
+    explore2 = float(explore_spacing(step_um, min_spacing_um) if explore_spacing_um is None
+                     else max(explore_spacing_um, min_spacing_um)) ** 2
     while k < K or (tree.goal_index < 0 and k < K_max):
         limit = K if tree.goal_index >= 0 or k < K else K_max
         count = min(lookahead, max(limit - k, 1))
@@ -529,7 +535,7 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                 break
             k += 1
             i_j = near_l[j]
-            if d2_l[j] < spacing2 and not is_goal[j]:
+            if d2_l[j] < (spacing2 if k <= K or tree.goal_index >= 0 else explore2) and not is_goal[j]:
                 continue
             if changed[j]:  # a node inserted since the batch is nearer: Steer and CollisionCheck again
                 x_rand = samples[j]
@@ -552,6 +558,12 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                         jj = j + 1 + m
                         d2_near[jj], near_l[jj], d2_l[jj], changed[jj] = d2[m], i_new, float(d2[m]), True
     return tree, k
+
+
+def explore_spacing(step_um: float, min_spacing_um: float = 0.0) -> float:
+    """The sample spacing of :func:`grow_tree`'s exploration (past K iterations without a path, beyond the
+    paper): a third of a Steer step, and never less than ``min_spacing_um``."""
+    return max(step_um / 3.0, min_spacing_um)
 
 
 def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.ndarray, sigma_um: float,
@@ -641,7 +653,8 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
               triangle: bool = True, biased: bool = True, smooth: bool = True, bias_radius_um: float = 0.0,
               bias_gap_um: float = 0.0, bias_window: int = 2, smooth_iterations: int = 2,
               smooth_max_cut_um: float = 20.0, hint: np.ndarray | None = None, lookahead: int = 16,
-              min_spacing_um: float = 0.0, homotopy: bool = True) -> ORRTResult:
+              min_spacing_um: float = 0.0, homotopy: bool = True,
+              explore_spacing_um: float | None = None) -> ORRTResult:
     """Algorithm 1 from ``start`` to ``goal`` (both valid points) in the buffered space of ``sigma_um``.
 
     The tree grows for ``K`` iterations (and on up to ``K_max`` while no path is found); the post-processing
@@ -655,7 +668,8 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         length = path_length(pts)
         return ORRTResult(pts, True, 2, 0, {"rrt": length})
     tree, k = grow_tree(ws, start, goal, sigma_um, rng, K=K, K_max=K_max, r=r, step_um=step_um,
-                        goal_bias=goal_bias, hint=hint, lookahead=lookahead, min_spacing_um=min_spacing_um)
+                        goal_bias=goal_bias, hint=hint, lookahead=lookahead, min_spacing_um=min_spacing_um,
+                        explore_spacing_um=explore_spacing_um)
     if tree.goal_index < 0:
         return ORRTResult(np.stack([start]), False, tree.n, k, {})
     t0 = time.perf_counter()
