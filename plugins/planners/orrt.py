@@ -524,9 +524,16 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         samples = sampler.many(k + 1, count)
         i_near, d2_near = nearest_many(tree, samples)
         steps = steer_many(samples, tree.nodes[i_near], step_um)
-        ends, free = collision_check_partial_many(ws, tree.nodes[i_near], steps, sigma_um)
+        goal_mask = (samples == goal).all(axis=1)
+        # a sample within the spacing of its nearest node is dropped whatever nodes join later (they can only
+        # be nearer), so its step is not checked; a batch begun exploring explores to its end
+        drop2 = explore2 if k >= K and tree.goal_index < 0 else spacing2
+        need = np.flatnonzero((d2_near >= drop2) | goal_mask)
+        ends, free = steps.copy(), np.zeros(count, bool)
+        if len(need):
+            ends[need], free[need] = collision_check_partial_many(ws, tree.nodes[i_near[need]], steps[need], sigma_um)
         # per sample: whether it is the goal (never dropped), and whether its Steer step went nowhere
-        is_goal = (samples == goal).all(axis=1).tolist()
+        is_goal = goal_mask.tolist()
         still = (steps == tree.nodes[i_near]).all(axis=1).tolist()
         free_l, d2_l, near_l = free.tolist(), d2_near.tolist(), i_near.tolist()
         changed = [False] * count
