@@ -269,3 +269,27 @@ def test_a_walled_off_goal_fails_with_the_reason() -> None:
     res = cls.plan_once(build_params(cls, {"K_max": 300}, where="orrt_star"), world, (250.0, 600.0),
                         (1750.0, 600.0), 200.0, 0)
     assert not res.success and "K_max = 300" in res.reason and "walled off" in res.reason
+
+
+@pytest.mark.parametrize("kind", ["maze", "polygons", "spiral"])
+def test_raster_screen_leaves_every_validity_answer_exact(kind: str) -> None:
+    # the clearance raster settles most point and segment checks; each answer must equal GEOS's alone, on
+    # axis-aligned walls, diagonal polygon walls and thin arms, for several buffers
+    import shapely
+    from swarmbus_plugins.planners.geometry import buffer_threshold
+    from swarmbus_plugins.worlds.generate import generate
+
+    ws = Workspace.from_world(generate(kind, 5, (2500.0, 2500.0)))
+    rng = np.random.default_rng(1)
+    for sigma in (0.0, 60.0, 175.0):
+        thr = buffer_threshold(sigma)
+        pts = rng.uniform(-50, 2550, size=(4000, 2))
+        exact = ws._inside(pts) & ~shapely.dwithin(shapely.points(pts), ws.obstacle, thr)
+        assert np.array_equal(ws.points_valid(pts, sigma), exact)
+        p = rng.uniform(0, 2500, size=(4000, 2))
+        q = np.clip(p + rng.normal(0, 400, size=p.shape), 0, 2500)
+        exact = ~shapely.dwithin(shapely.linestrings(np.stack([p, q], axis=1)), ws.obstacle, thr)
+        assert np.array_equal(ws.segments_valid(p, q, sigma), exact)
+        t = ws.blocked_beyond(p, q, sigma)  # where the raster proves a step blocked, GEOS agrees
+        hit = np.isfinite(t)
+        assert hit.any() and not ws.segments_exact(p[hit], p[hit] + (q[hit] - p[hit]) * t[hit, None], sigma).any()
