@@ -292,4 +292,5 @@ def test_raster_screen_leaves_every_validity_answer_exact(kind: str) -> None:
         assert np.array_equal(ws.segments_valid(p, q, sigma), exact)
         t = ws.blocked_beyond(p, q, sigma)  # where the raster proves a step blocked, GEOS agrees
         hit = np.isfinite(t)
-        assert hit.any() and not ws.segments_exact(p[hit], p[hit] + (q[hit] - p[hit]) * t[hit, None], sigma).any()
+        assert hit.any() or sigma == 0.0  # a buffer of 0 leaves the raster nothing to prove
+        assert not ws.segments_exact(p[hit], p[hit] + (q[hit] - p[hit]) * t[hit, None], sigma).any()
