@@ -71,9 +71,15 @@ class ClearanceMap:
     #: Half-width of the interval around the raster distance, in cells (0.71 + 1.5, rounded up).
     SLACK_CELLS = 2.5
 
-    def __init__(self, walls: shapely.Geometry, width_um: float, height_um: float, cells: int = 256) -> None:
+    #: Target cell size in micrometres, and the bounds on the cells along the longer side.
+    CELL_UM, MIN_CELLS, MAX_CELLS = 8.0, 128, 512
+
+    def __init__(self, walls: shapely.Geometry, width_um: float, height_um: float, cells: int | None = None) -> None:
         self.width_um, self.height_um = width_um, height_um
-        self.cell_um = max(width_um, height_um, 1e-9) / cells
+        longest = max(width_um, height_um, 1e-9)
+        if cells is None:
+            cells = min(max(math.ceil(longest / self.CELL_UM), self.MIN_CELLS), self.MAX_CELLS)
+        self.cell_um = longest / cells
         self.shape = (max(1, math.ceil(height_um / self.cell_um)), max(1, math.ceil(width_um / self.cell_um)))
         mask = np.full(self.shape, 255, np.uint8)
         rings = []
