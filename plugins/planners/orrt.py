@@ -6,7 +6,8 @@ Every step of Algorithm 1 is a function of its own: :func:`collision_buffer_laye
 beyond the paper, over the :func:`informed_corner_nodes`), :func:`triangle_inequality`
 (eqs. 2-3), :func:`biased_sampling`, :func:`triangle_inequality_layers` (TriangleInequality over the biased
 nodes) and :func:`smoothing`, followed by a final exact collision check of the smoothed path.
-:func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree),
+:func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree, and
+past K iterations without a path exploring with a coarser sample spacing, :func:`explore_spacing`),
 :func:`postprocess` the steps after it, and :func:`orrt_star` both in the paper's order; each
 post-processing step can be switched off. :func:`orrt_star_warm` replans from the previous cycle's path
 (its :func:`corner_vertices`) instead of a new tree, for live replanning against moving targets.
