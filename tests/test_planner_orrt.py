@@ -177,8 +177,9 @@ def test_choose_parent_checks_only_what_can_matter(ws: Workspace) -> None:
         assert (visible[improvable] == 1).all()  # every node Rewire could improve was checked
 
 
-def test_lookahead_batches_grow_the_same_tree(ws: Workspace) -> None:
-    kw = dict(K=120, K_max=2000, r=500.0, step_um=300.0, goal_bias=0.1, min_spacing_um=30.0)
+@pytest.mark.parametrize("K", [5, 120])  # K = 5: most of the tree grows in the exploration past K
+def test_lookahead_batches_grow_the_same_tree(ws: Workspace, K: int) -> None:
+    kw = dict(K=K, K_max=2000, r=500.0, step_um=300.0, goal_bias=0.1, min_spacing_um=30.0)
     start, goal = np.array([250.0, 250.0]), np.array([1750.0, 250.0])
     one, k1 = grow_tree(ws, start, goal, 120.0, np.random.default_rng(4), lookahead=1, **kw)
     many, k16 = grow_tree(ws, start, goal, 120.0, np.random.default_rng(4), lookahead=16, **kw)
