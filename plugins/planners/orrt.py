@@ -519,6 +519,7 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     spacing2 = float(min_spacing_um) ** 2
     explore2 = float(explore_spacing(step_um, min_spacing_um) if explore_spacing_um is None
                      else max(explore_spacing_um, min_spacing_um)) ** 2
+    stall, dense = 0, 0  # iterations since the tree last grew; nodes still to grow densely after a stall
     while k < K or (tree.goal_index < 0 and k < K_max):
         limit = K if tree.goal_index >= 0 or k < K else K_max
         count = min(lookahead, max(limit - k, 1))
@@ -528,7 +529,8 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         goal_mask = (samples == goal).all(axis=1)
         # a sample within the spacing of its nearest node is dropped whatever nodes join later (they can only
         # be nearer), so its step is not checked; a batch begun exploring explores to its end
-        drop2 = explore2 if k >= K and tree.goal_index < 0 else spacing2
+        drop2 = (explore2 if k >= K and tree.goal_index < 0 and not dense and stall + count < EXPLORE_STALL
+                 else spacing2)
         need = np.flatnonzero((d2_near >= drop2) | goal_mask)
         ends, free = steps.copy(), np.zeros(count, bool)
         if len(need):
@@ -543,7 +545,11 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                 break
             k += 1
             i_j = near_l[j]
-            if d2_l[j] < (spacing2 if k <= K or tree.goal_index >= 0 else explore2) and not is_goal[j]:
+            stall += 1
+            if stall > EXPLORE_STALL:
+                dense = EXPLORE_DENSE_NODES
+            exploring = k > K and tree.goal_index < 0 and not dense
+            if d2_l[j] < (explore2 if exploring else spacing2) and not is_goal[j]:
                 continue
             if changed[j]:  # a node inserted since the batch is nearer: Steer and CollisionCheck again
                 x_rand = samples[j]
@@ -558,6 +564,7 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                 x_new = ends[j]
             n_before = tree.n
             extend(tree, ws, goal, i_j, x_new, sigma_um, r)
+            stall, dense = 0, max(dense - 1, 0)
             if j + 1 < count:  # Nearest of the later samples may now be one of the new nodes
                 later = samples[j + 1:]
                 for i_new in range(n_before, tree.n):
@@ -566,6 +573,13 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
                         jj = j + 1 + m
                         d2_near[jj], near_l[jj], d2_l[jj], changed[jj] = d2[m], i_new, float(d2[m]), True
     return tree, k
+
+
+#: Iterations without a new node after which the exploration falls back to ``min_spacing_um`` for the next
+#: :data:`EXPLORE_DENSE_NODES` nodes: where the only samples that extend the tree lie close to it, such as
+#: around a corner of a corridor barely wider than the buffered swarm, the coarse spacing would stall it.
+EXPLORE_STALL = 200
+EXPLORE_DENSE_NODES = 4
 
 
 def explore_spacing(step_um: float, min_spacing_um: float = 0.0) -> float:
