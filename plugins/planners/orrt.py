@@ -506,10 +506,13 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     only thicken the tree where it already is. Past the ``K`` iterations, while the goal is not yet in the
     tree, the tree grows only to reach it (exploration): the spacing is then ``explore_spacing_um``
     (default :func:`explore_spacing`, a third of a Steer step), so that samples in explored corridors no
-    longer cost a node each (in the hand-made mazes 60 % of the nodes). Samples do not depend on the tree, so ``lookahead`` of them
-    are drawn at once and their Nearest, Steer and CollisionCheck run as one batch against the tree as it
-    was; a sample whose nearest node changed because of a node inserted since is redone alone. The tree is
-    therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
+    longer cost a node each (in the hand-made mazes 60 % of the nodes); when :data:`EXPLORE_STALL`
+    iterations pass without a new node, ``min_spacing_um`` holds again for the next few nodes.
+
+    Samples do not depend on the tree, so ``lookahead`` of them are drawn at once and their Nearest, Steer
+    and CollisionCheck run as one batch against the tree as it was (skipping those the spacing drops in any
+    case); a sample whose nearest node changed because of a node inserted since is redone alone. The tree
+    is therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
     the geometry.
     """
     tree = init_tree(start, K + 2)
