@@ -523,6 +523,7 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     explore2 = float(explore_spacing(step_um, min_spacing_um) if explore_spacing_um is None
                      else max(explore_spacing_um, min_spacing_um)) ** 2
     stall, dense = 0, 0  # iterations since the tree last grew; nodes still to grow densely after a stall
+    goal_blocked = -1  # the node whose Steer step towards the goal was last found blocked
     while k < K or (tree.goal_index < 0 and k < K_max):
         limit = K if tree.goal_index >= 0 or k < K else K_max
         count = min(lookahead, max(limit - k, 1))
@@ -534,7 +535,8 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         # be nearer), so its step is not checked; a batch begun exploring explores to its end
         drop2 = (explore2 if k >= K and tree.goal_index < 0 and not dense and stall + count < EXPLORE_STALL
                  else spacing2)
-        need = np.flatnonzero((d2_near >= drop2) | goal_mask)
+        # a goal sample whose nearest node is the one last blocked towards the goal is blocked again
+        need = np.flatnonzero(((d2_near >= drop2) | goal_mask) & ~(goal_mask & (i_near == goal_blocked)))
         ends, free = steps.copy(), np.zeros(count, bool)
         if len(need):
             ends[need], free[need] = collision_check_partial_many(ws, tree.nodes[i_near[need]], steps[need], sigma_um)
@@ -554,14 +556,18 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
             exploring = k > K and tree.goal_index < 0 and not dense
             if d2_l[j] < (explore2 if exploring else spacing2) and not is_goal[j]:
                 continue
+            if is_goal[j] and i_j == goal_blocked:
+                continue  # the same Steer step as last time, blocked
             if changed[j]:  # a node inserted since the batch is nearer: Steer and CollisionCheck again
                 x_rand = samples[j]
                 step = steer(x_rand, tree.nodes[i_j], step_um)
                 part = collision_check_partial(ws, tree.nodes[i_j], step, sigma_um)
                 if part is None or np.array_equal(step, tree.nodes[i_j]):
+                    goal_blocked = i_j if is_goal[j] and part is None else goal_blocked
                     continue
                 x_new = part
             elif not free_l[j] or still[j]:
+                goal_blocked = i_j if is_goal[j] and not free_l[j] else goal_blocked
                 continue
             else:
                 x_new = ends[j]
