@@ -6,7 +6,8 @@ Every step of Algorithm 1 is a function of its own: :func:`collision_buffer_laye
 beyond the paper, over the :func:`informed_corner_nodes`), :func:`triangle_inequality`
 (eqs. 2-3), :func:`biased_sampling`, :func:`triangle_inequality_layers` (TriangleInequality over the biased
 nodes) and :func:`smoothing`, followed by a final exact collision check of the smoothed path.
-:func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree),
+:func:`grow_tree` runs the loop (batching the geometry of several samples without changing the tree, and
+past K iterations without a path exploring with a coarser sample spacing, :func:`explore_spacing`),
 :func:`postprocess` the steps after it, and :func:`orrt_star` both in the paper's order; each
 post-processing step can be switched off. :func:`orrt_star_warm` replans from the previous cycle's path
 (its :func:`corner_vertices`) instead of a new tree, for live replanning against moving targets.
@@ -24,6 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .geometry import Workspace, blocked_by_points, path_length
+from .visgraph import tangent_at
 
 
 def collision_buffer_layer(c_h: float, l_s_um: float) -> float:
@@ -81,33 +83,57 @@ class Sampler:
 
     The first ``len(hint)`` samples are the points of a hint (such as an earlier path), so the tree regrows
     along it; otherwise the goal is returned with probability ``goal_bias`` and a uniform free point else.
-    Free points are drawn and validated in vectorised batches.
+    The coin flips and the free points come from two streams of their own, drawn and validated in
+    vectorised blocks, so sample k is the same however many samples are asked for at once (:meth:`many`).
     """
 
     def __init__(self, ws: Workspace, sigma_um: float, goal: np.ndarray, rng: np.random.Generator,
                  goal_bias: float, hint: np.ndarray | None = None, batch: int = 256) -> None:
-        self.ws, self.sigma, self.goal, self.rng = ws, sigma_um, np.asarray(goal, float), rng
+        self.ws, self.sigma, self.goal = ws, sigma_um, np.asarray(goal, float)
         self.goal_bias, self.batch = goal_bias, batch
         self.hint = np.zeros((0, 2)) if hint is None else np.asarray(hint, float).reshape(-1, 2)
+        self._coin_rng, self._point_rng = (np.random.default_rng(int(s)) for s in rng.integers(2**63, size=2))
+        self._coins = np.zeros(0)
         self._pool = np.zeros((0, 2))
+        self._exhausted = False  # no free point found in 64 blocks: the free space is (almost) empty
         lo = min(sigma_um, ws.width_um / 2, ws.height_um / 2)
         self._lo = np.array([lo, lo])
         self._hi = np.array([ws.width_um - lo, ws.height_um - lo])
+        self._next = 1  # the k of the next sample
 
     def __call__(self, k: int) -> np.ndarray:
-        if k <= len(self.hint):
-            return self.hint[k - 1]
-        if self.rng.random() < self.goal_bias:
-            return self.goal
+        return self.many(k, 1)[0]
+
+    def many(self, k: int, count: int) -> np.ndarray:
+        """Samples k .. k + count - 1 (asked for in order: each k once, from 1 on), shape (count, 2)."""
+        if k != self._next:
+            raise ValueError(f"Sampler: sample {k} asked for, {self._next} expected next")
+        self._next = k + count
+        out = np.empty((count, 2))
+        from_hint = max(0, min(count, len(self.hint) - k + 1))
+        out[:from_hint] = self.hint[k - 1:k - 1 + from_hint]
+        rest = count - from_hint
+        if rest == 0:
+            return out
+        while len(self._coins) < rest:
+            self._coins = np.concatenate([self._coins, self._coin_rng.random(self.batch)])
+        goal = self._coins[:rest] < self.goal_bias
+        self._coins = self._coins[rest:]
+        free = int((~goal).sum())
         for _ in range(64):
-            if len(self._pool):
+            if len(self._pool) >= free or self._exhausted:
                 break
-            pts = self.rng.uniform(self._lo, self._hi, size=(self.batch, 2))
-            self._pool = pts[self.ws.points_valid(pts, self.sigma)]
-        else:
-            return self.goal
-        point, self._pool = self._pool[0], self._pool[1:]
-        return point
+            pts = self._point_rng.uniform(self._lo, self._hi, size=(self.batch, 2))
+            pts = pts[self.ws.points_valid(pts, self.sigma)]
+            self._exhausted = len(pts) == 0 and len(self._pool) == 0
+            self._pool = np.concatenate([self._pool, pts])
+        take = min(free, len(self._pool))
+        drawn = np.broadcast_to(self.goal, (rest, 2)).copy()
+        idx = np.flatnonzero(~goal)[:take]  # without free points the goal is returned instead
+        drawn[idx] = self._pool[:take]
+        self._pool = self._pool[take:]
+        out[from_hint:] = drawn
+        return out
 
 
 def nearest(tree: Tree, x_rand: np.ndarray) -> int:
@@ -163,13 +189,26 @@ def steer_many(x_rand: np.ndarray, x_near: np.ndarray, step_um: float) -> np.nda
 
 def collision_check_partial_many(ws: Workspace, x_near: np.ndarray, x_new: np.ndarray,
                                  sigma_um: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`collision_check_partial` for a batch of Steer steps in one exact check: the kept end of each
-    step and whether any part of it was collision-free."""
+    """:func:`collision_check_partial` for a batch of Steer steps: the kept end of each step and whether any
+    part of it was collision-free.
+
+    The parts are prefixes of one another, so a part is free only if every shorter one is, and blocked if a
+    shorter one is: parts the raster proves blocked (:meth:`Workspace.blocked_beyond`) are never checked, and
+    each round checks exactly (one batched GEOS call) only the longest part still open of each step whose
+    longer parts failed."""
+    n = len(x_near)
     ends = x_near[:, None, :] + (x_new - x_near)[:, None, :] * STEER_FRACTIONS[None, :, None]
-    starts = np.broadcast_to(x_near[:, None, :], ends.shape)
-    ok = ws.segments_valid(starts.reshape(-1, 2), ends.reshape(-1, 2), sigma_um).reshape(len(x_near), -1)
-    first = np.argmax(ok, axis=1)
-    return ends[np.arange(len(x_near)), first], ok.any(axis=1)
+    beyond = ws.blocked_beyond(x_near, x_new, sigma_um) if n else np.zeros(0)
+    kept = np.full(n, -1)
+    todo = np.arange(n)
+    for f, frac in enumerate(STEER_FRACTIONS):
+        check = todo[beyond[todo] > frac]  # a part reaching the proven-blocked point fails unchecked
+        if len(check):
+            ok = ws.segments_exact(x_near[check], ends[check, f], sigma_um)
+            kept[check[ok]] = f
+            todo = todo[kept[todo] < 0]
+    free = kept >= 0
+    return ends[np.arange(n), np.maximum(kept, 0)], free
 
 
 def near_area(tree: Tree, x_new: np.ndarray, r_um: float) -> np.ndarray:
@@ -322,6 +361,20 @@ def corner_arc(corner: np.ndarray, sigma_um: float, gap_um: float) -> np.ndarray
     return np.column_stack([x + rho * np.cos(phi), y + rho * np.sin(phi)])
 
 
+def corner_arc_neighbours(corner: np.ndarray, sigma_um: float, gap_um: float) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbours of each point of :func:`corner_arc` along the buffer's edge, ``(previous, next)``: the
+    arc's points either side, and beyond its ends a point along the wall edge the arc joins. A shortest route
+    bends at an arc point only along a line that leaves both neighbours on one side (a tangent,
+    :func:`swarmbus_plugins.planners.visgraph.tangent_at`)."""
+    pts = corner_arc(corner, sigma_um, gap_um)
+    _, _, phi_in, turn = corner
+    phi_out = phi_in + turn
+    chord = max(float(np.linalg.norm(pts[1] - pts[0])), 1e-6)
+    before = pts[0] - chord * np.array([-math.sin(phi_in), math.cos(phi_in)])  # back along the incoming edge
+    after = pts[-1] + chord * np.array([-math.sin(phi_out), math.cos(phi_out)])  # on along the outgoing edge
+    return np.concatenate([before[None, :], pts[:-1]]), np.concatenate([pts[1:], after[None, :]])
+
+
 def biased_sampling(ws: Workspace, points: np.ndarray, sigma_um: float, radius_um: float, gap_um: float,
                     max_corners: int = 2) -> list[np.ndarray]:
     """BiasedSampling: nodes as close to the walls as the buffer allows, near each bend of the path.
@@ -443,16 +496,23 @@ class ORRTResult:
 
 def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: float, rng: np.random.Generator, *,
               K: int, K_max: int, r: float, step_um: float, goal_bias: float, hint: np.ndarray | None = None,
-              lookahead: int = 16, min_spacing_um: float = 0.0) -> tuple[Tree, int]:
+              lookahead: int = 16, min_spacing_um: float = 0.0,
+              explore_spacing_um: float | None = None) -> tuple[Tree, int]:
     """Algorithm 1's loop: Sample, Nearest, Steer, CollisionCheck, NearArea, ChooseParent, InsertNode and
     Rewire for ``K`` iterations (and on up to ``K_max`` while the goal is not in the tree); returns the tree
     and the number of iterations.
 
     A sample closer than ``min_spacing_um`` to its nearest node (other than the goal) is dropped: it would
-    only thicken the tree where it already is. Samples do not depend on the tree, so ``lookahead`` of them
-    are drawn at once and their Nearest, Steer and CollisionCheck run as one batch against the tree as it
-    was; a sample whose nearest node changed because of a node inserted since is redone alone. The tree is
-    therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
+    only thicken the tree where it already is. Past the ``K`` iterations, while the goal is not yet in the
+    tree, the tree grows only to reach it (exploration): the spacing is then ``explore_spacing_um``
+    (default :func:`explore_spacing`, a third of a Steer step), so that samples in explored corridors no
+    longer cost a node each (in the hand-made mazes 60 % of the nodes); when :data:`EXPLORE_STALL`
+    iterations pass without a new node, ``min_spacing_um`` holds again for the next few nodes.
+
+    Samples do not depend on the tree, so ``lookahead`` of them are drawn at once and their Nearest, Steer
+    and CollisionCheck run as one batch against the tree as it was (skipping those the spacing drops in any
+    case); a sample whose nearest node changed because of a node inserted since is redone alone. The tree
+    is therefore exactly the one the one-at-a-time loop grows (``lookahead = 1``), with far fewer calls into
     the geometry.
     """
     tree = init_tree(start, K + 2)
@@ -460,35 +520,81 @@ def grow_tree(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
     k = 0
     lookahead = max(1, int(lookahead))
     spacing2 = float(min_spacing_um) ** 2
+    explore2 = float(explore_spacing(step_um, min_spacing_um) if explore_spacing_um is None
+                     else max(explore_spacing_um, min_spacing_um)) ** 2
+    stall, dense = 0, 0  # iterations since the tree last grew; nodes still to grow densely after a stall
+    goal_blocked = -1  # the node whose Steer step towards the goal was last found blocked
     while k < K or (tree.goal_index < 0 and k < K_max):
         limit = K if tree.goal_index >= 0 or k < K else K_max
         count = min(lookahead, max(limit - k, 1))
-        samples = np.array([sampler(k + 1 + j) for j in range(count)])
-        n0 = tree.n
+        samples = sampler.many(k + 1, count)
         i_near, d2_near = nearest_many(tree, samples)
         steps = steer_many(samples, tree.nodes[i_near], step_um)
-        ends, free = collision_check_partial_many(ws, tree.nodes[i_near], steps, sigma_um)
+        goal_mask = (samples == goal).all(axis=1)
+        # a sample within the spacing of its nearest node is dropped whatever nodes join later (they can only
+        # be nearer), so its step is not checked; a batch begun exploring explores to its end
+        drop2 = (explore2 if k >= K and tree.goal_index < 0 and not dense and stall + count < EXPLORE_STALL
+                 else spacing2)
+        # a goal sample whose nearest node is the one last blocked towards the goal is blocked again
+        need = np.flatnonzero(((d2_near >= drop2) | goal_mask) & ~(goal_mask & (i_near == goal_blocked)))
+        ends, free = steps.copy(), np.zeros(count, bool)
+        if len(need):
+            ends[need], free[need] = collision_check_partial_many(ws, tree.nodes[i_near[need]], steps[need], sigma_um)
+        # per sample: whether it is the goal (never dropped), and whether its Steer step went nowhere
+        is_goal = goal_mask.tolist()
+        still = (steps == tree.nodes[i_near]).all(axis=1).tolist()
+        free_l, d2_l, near_l = free.tolist(), d2_near.tolist(), i_near.tolist()
+        changed = [False] * count
         for j in range(count):
             if k >= K and tree.goal_index >= 0:
                 break
             k += 1
-            x_rand, i_j, d2 = samples[j], int(i_near[j]), float(d2_near[j])
-            step, x_new, ok = steps[j], ends[j], bool(free[j])
-            changed = False
-            if tree.n > n0:  # nodes inserted since the batch: Nearest may have changed
-                d_new = ((tree.nodes[n0:tree.n] - x_rand) ** 2).sum(axis=1)
-                if d_new.min() < d2:
-                    i_j, d2, changed = n0 + int(np.argmin(d_new)), float(d_new.min()), True
-            if d2 < spacing2 and not np.array_equal(x_rand, goal):
+            i_j = near_l[j]
+            stall += 1
+            if stall > EXPLORE_STALL:
+                dense = EXPLORE_DENSE_NODES
+            exploring = k > K and tree.goal_index < 0 and not dense
+            if d2_l[j] < (explore2 if exploring else spacing2) and not is_goal[j]:
                 continue
-            if changed:
+            if is_goal[j] and i_j == goal_blocked:
+                continue  # the same Steer step as last time, blocked
+            if changed[j]:  # a node inserted since the batch is nearer: Steer and CollisionCheck again
+                x_rand = samples[j]
                 step = steer(x_rand, tree.nodes[i_j], step_um)
                 part = collision_check_partial(ws, tree.nodes[i_j], step, sigma_um)
-                ok, x_new = part is not None, part
-            if not ok or np.array_equal(step, tree.nodes[i_j]):
+                if part is None or np.array_equal(step, tree.nodes[i_j]):
+                    goal_blocked = i_j if is_goal[j] and part is None else goal_blocked
+                    continue
+                x_new = part
+            elif not free_l[j] or still[j]:
+                goal_blocked = i_j if is_goal[j] and not free_l[j] else goal_blocked
                 continue
+            else:
+                x_new = ends[j]
+            n_before = tree.n
             extend(tree, ws, goal, i_j, x_new, sigma_um, r)
+            stall, dense = 0, max(dense - 1, 0)
+            if j + 1 < count:  # Nearest of the later samples may now be one of the new nodes
+                later = samples[j + 1:]
+                for i_new in range(n_before, tree.n):
+                    d2 = ((later - tree.nodes[i_new]) ** 2).sum(axis=1)
+                    for m in np.flatnonzero(d2 < d2_near[j + 1:]).tolist():
+                        jj = j + 1 + m
+                        d2_near[jj], near_l[jj], d2_l[jj], changed[jj] = d2[m], i_new, float(d2[m]), True
     return tree, k
+
+
+#: Iterations without a new node after which the exploration falls back to ``min_spacing_um`` for the next
+#: :data:`EXPLORE_DENSE_NODES` nodes: where the only samples that extend the tree lie close to it, such as
+#: around a corner of a corridor barely wider than the buffered swarm, the coarse spacing would stall it.
+EXPLORE_STALL = 200
+EXPLORE_DENSE_NODES = 4
+
+
+def explore_spacing(step_um: float, min_spacing_um: float = 0.0) -> float:
+    """The sample spacing of :func:`grow_tree`'s exploration (past K iterations without a path, beyond the
+    paper): a third of a Steer step, and never less than ``min_spacing_um``."""
+    return max(step_um / 3.0, min_spacing_um)
 
 
 def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.ndarray, sigma_um: float,
@@ -510,20 +616,30 @@ def extend(tree: Tree, ws: Workspace, goal: np.ndarray, i_near: int, x_new: np.n
 
 
 def informed_corner_nodes(ws: Workspace, start: np.ndarray, goal: np.ndarray, c_best: float, sigma_um: float,
-                          gap_um: float) -> np.ndarray:
+                          gap_um: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Informed BiasedSampling (beyond the paper): nodes on the buffer's edge around every convex wall corner
     inside the informed ellipse of the current best length ``c_best`` (the points ``p`` with
-    ``|p - start| + |p - goal| <= c_best``: only there can a shorter route bend), that keep the buffer."""
+    ``|p - start| + |p - goal| <= c_best``: only there can a shorter route bend), that keep the buffer;
+    returned with their neighbours along the buffer's edge (:func:`corner_arc_neighbours`) as
+    ``(nodes, previous, next)``."""
     corners = ws.convex_corners
+    empty = np.zeros((0, 2))
     if len(corners) == 0:
-        return np.zeros((0, 2))
+        return empty, empty, empty
     xy = corners[:, :2]
     inside = np.linalg.norm(xy - start, axis=1) + np.linalg.norm(xy - goal, axis=1) <= c_best + 2 * sigma_um
     if not inside.any():
-        return np.zeros((0, 2))
+        return empty, empty, empty
     pts = np.concatenate([corner_arc(c, sigma_um, gap_um) for c in corners[inside]])
-    pts = pts[np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - goal, axis=1) <= c_best]
-    return pts[ws.points_valid(pts, sigma_um)] if len(pts) else pts
+    around = [corner_arc_neighbours(c, sigma_um, gap_um) for c in corners[inside]]
+    prev = np.concatenate([a[0] for a in around])
+    nxt = np.concatenate([a[1] for a in around])
+    keep = np.linalg.norm(pts - start, axis=1) + np.linalg.norm(pts - goal, axis=1) <= c_best
+    pts, prev, nxt = pts[keep], prev[keep], nxt[keep]
+    if len(pts) == 0:
+        return pts, prev, nxt
+    keep = ws.points_valid(pts, sigma_um)
+    return pts[keep], prev[keep], nxt[keep]
 
 
 def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: float) -> np.ndarray:
@@ -539,18 +655,24 @@ def tree_roadmap(ws: Workspace, tree: Tree, sigma_um: float, r: float, gap_um: f
     so the result is never longer than the tree's path. One batched exact check, then Dijkstra."""
     route = tree.path_to(tree.goal_index)
     start, goal = tree.nodes[0], tree.nodes[tree.goal_index]
-    extra = informed_corner_nodes(ws, start, goal, path_length(route), sigma_um, gap_um)
+    extra, prev, nxt = informed_corner_nodes(ws, start, goal, path_length(route), sigma_um, gap_um)
     if len(extra) == 0:
         return route
     nodes = np.concatenate([tree.nodes[:tree.n], extra])
     # a corner node links to every other corner node, to the start and the goal, and to the tree's nodes
-    # within r; tree nodes link to each other by the tree's edges (each pair once)
+    # within r, along lines tangent to the buffer's edge at its corner ends (a shortest route bends at a
+    # corner node only so: the reduced visibility graph); tree nodes link to each other by the tree's edges
     n, m = tree.n, len(extra)
     d2 = ((extra[:, None, :] - nodes[None, :n, :]) ** 2).sum(axis=2)
     near = d2 <= r * r
     near[:, [0, tree.goal_index]] = True
     ci, nj = np.nonzero(near)
+    keep = tangent_at(extra[ci], prev[ci], nxt[ci], nodes[nj])
+    ci, nj = ci[keep], nj[keep]
     cc_i, cc_j = np.triu_indices(m, k=1)
+    keep = (tangent_at(extra[cc_i], prev[cc_i], nxt[cc_i], extra[cc_j])
+            & tangent_at(extra[cc_j], prev[cc_j], nxt[cc_j], extra[cc_i]))
+    cc_i, cc_j = cc_i[keep], cc_j[keep]
     edges = np.column_stack([np.arange(1, n), tree.parent[1:n]])
     pairs = np.concatenate([np.column_stack([ci + n, nj]), np.column_stack([cc_i + n, cc_j + n]), edges])
     out = shortest_over_nodes(ws, nodes, pairs, sigma_um, 0, tree.goal_index, ws.corners_near(nodes, 1.5 * sigma_um))
@@ -562,7 +684,8 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
               triangle: bool = True, biased: bool = True, smooth: bool = True, bias_radius_um: float = 0.0,
               bias_gap_um: float = 0.0, bias_window: int = 2, smooth_iterations: int = 2,
               smooth_max_cut_um: float = 20.0, hint: np.ndarray | None = None, lookahead: int = 16,
-              min_spacing_um: float = 0.0, homotopy: bool = True) -> ORRTResult:
+              min_spacing_um: float = 0.0, homotopy: bool = True,
+              explore_spacing_um: float | None = None) -> ORRTResult:
     """Algorithm 1 from ``start`` to ``goal`` (both valid points) in the buffered space of ``sigma_um``.
 
     The tree grows for ``K`` iterations (and on up to ``K_max`` while no path is found); the post-processing
@@ -576,7 +699,8 @@ def orrt_star(ws: Workspace, start: np.ndarray, goal: np.ndarray, sigma_um: floa
         length = path_length(pts)
         return ORRTResult(pts, True, 2, 0, {"rrt": length})
     tree, k = grow_tree(ws, start, goal, sigma_um, rng, K=K, K_max=K_max, r=r, step_um=step_um,
-                        goal_bias=goal_bias, hint=hint, lookahead=lookahead, min_spacing_um=min_spacing_um)
+                        goal_bias=goal_bias, hint=hint, lookahead=lookahead, min_spacing_um=min_spacing_um,
+                        explore_spacing_um=explore_spacing_um)
     if tree.goal_index < 0:
         return ORRTResult(np.stack([start]), False, tree.n, k, {})
     t0 = time.perf_counter()
