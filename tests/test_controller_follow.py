@@ -177,3 +177,88 @@ def test_fixed_path_circle_square_points_and_laps() -> None:
     assert node.last("path").length_um == pytest.approx(10.0)
     with pytest.raises(SwarmbusError, match="points_um"):
         make_plugin(FixedPath, {"shape": "points", "points_um": [[0.0, 0.0]]})
+
+
+# --- the reference-point reading (docs/twin.md section 7) ------------------------------------------------
+def _reference_follower(law: object = None, **shaping: object) -> PathFollower:
+    sh = Shaping(error_reading="reference_point", **shaping)  # type: ignore[arg-type]
+    f = PathFollower(law or SlidingMode(), sh)  # type: ignore[arg-type]
+    f.set_path(LINE, 0.0, 0.0)
+    return f
+
+
+def test_the_default_reading_is_cross_track_and_its_commands_carry_no_reference_fields() -> None:
+    from swarmbus_plugins.controllers.nodes import command_of
+
+    from swarmbus.contract.messages import encode
+
+    f = _follower()
+    out = f.step(10.0, 4.0, 0)
+    assert out.e_um == pytest.approx(4.0) and out.e_along_um is None
+    wire = encode(command_of(5, out)).decode()
+    for key in ("e_along_um", "e_cross_um", "ref_x_um", "ref_y_um"):
+        assert key not in wire
+    # the same keys, in the same order, as a command had before the option existed
+    assert wire.startswith('{"stamp_ns":5,"source":"","seq":0,"parents":[],"wall_ns":0,"alpha_d_rad":')
+    assert wire.endswith(f'"case":{out.case},"segment":0,"enabled":true}}')
+
+
+@pytest.mark.parametrize("law", [SlidingMode(), Pid()])
+def test_reference_point_error_is_the_distance_to_a_point_moving_ahead(law: object) -> None:
+    f = _reference_follower(law, reference_speed_um_s=20.0)
+    f.step(0.0, 0.0, 0)
+    out = f.step(0.0, 0.0, 1_000_000_000 // 2)  # the swarm has not moved; M_d is 10 um ahead
+    assert out.ref_x_um == pytest.approx(10.0) and out.ref_y_um == pytest.approx(0.0)
+    assert out.e_um == pytest.approx(10.0) and out.e_along_um == pytest.approx(10.0)
+    assert out.e_cross_um == pytest.approx(0.0)
+    assert out.alpha_d_rad == pytest.approx(0.0)  # straight on toward M_d
+    assert out.u < 0  # u acts to reduce e
+
+
+def test_the_derivative_of_m_d_enters_the_law_as_eq_8_says() -> None:
+    """On M_d with no error the desired velocity is M_d' alone: the pitch gives the reference speed."""
+    f = _reference_follower(reference_speed_um_s=30.0, speed_per_rad_um_s=50.0, gamma_min_rad=0.0)
+    out = f.step(0.0, 0.0, 0)
+    assert out.e_um == pytest.approx(0.0)
+    assert out.gamma_v_rad == pytest.approx(30.0 / 50.0)
+    slow = _reference_follower(reference_speed_um_s=10.0, speed_per_rad_um_s=50.0, gamma_min_rad=0.0)
+    assert slow.step(0.0, 0.0, 0).gamma_v_rad == pytest.approx(0.2)
+    # a lag adds c_m u along e: faster than the reference
+    f.step(0.0, 0.0, 500_000_000)
+    assert f.step(0.0, 0.0, 1_000_000_000).gamma_v_rad > 0.6
+
+
+def test_reference_point_steers_from_the_swarm_toward_m_d() -> None:
+    left = PathFollower(SlidingMode(), Shaping(error_reading="reference_point", reference_speed_um_s=0.0))
+    left.set_path([(0.0, 0.0), (200.0, 0.0)], 50.0, 0.0)
+    left.step(50.0, 0.0, 0)  # M_d stays where the swarm joined: (50, 0)
+    out = left.step(40.0, 20.0, 100_000_000)  # behind and left of M_d: steer right and forward
+    assert out.ref_x_um == pytest.approx(50.0)
+    assert -math.pi / 2 < out.alpha_d_rad < 0
+    assert out.alpha_d_rad == pytest.approx(math.atan2(-20.0, 10.0), abs=1e-9)  # pure P part: toward M_d
+    assert out.e_cross_um == pytest.approx(20.0) and out.e_along_um == pytest.approx(10.0)
+
+
+def test_a_swarm_ahead_of_m_d_slows_down_and_never_turns_back() -> None:
+    f = _reference_follower(reference_speed_um_s=5.0)
+    f.step(0.0, 0.0, 0)
+    out = f.step(60.0, 0.0, 100_000_000)  # far ahead of M_d
+    assert out.e_along_um < -50
+    assert out.alpha_d_rad == pytest.approx(0.0)
+    assert out.gamma_v_rad == pytest.approx(Shaping().gamma_min_rad)
+
+
+def test_reference_point_on_the_closed_loop_tracks_the_path_and_finishes() -> None:
+    from swarmbus_plugins.controllers import loop
+    from swarmbus_plugins.paths.fixed import circle
+
+    pts = circle((1500.0, 1500.0), 500.0, 72, start_rad=-math.pi / 2)
+    sh = Shaping(error_reading="reference_point", reference_speed_um_s=30.0)
+    res = loop.run(SlidingMode(c_i=0.2, k=1.0, eps=5.0, phi=20.0), sh, pts, seed=3, duration_s=200.0,
+                   rig=loop.Rig(detect_noise_um=3.0, latency_s=0.15), keep_commands=True)
+    assert res.finished
+    lap_s = 2 * math.pi * 500.0 / 30.0  # M_d sets the pace: the lap takes about length / reference speed
+    assert lap_s * 0.95 < res.finish_s < lap_s * 1.1  # 104.5 s against 104.7 s at seed 3
+    assert res.mean_error_um < 6.0  # 1.9 um (the cross-track reading: 1.7 um)
+    lags = np.array([c.e_along_um for c in res.commands if c.enabled])
+    assert np.median(np.abs(lags)) < 10.0  # 2.7 um

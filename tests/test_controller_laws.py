@@ -163,3 +163,24 @@ def test_wrap_angle() -> None:
     assert laws.wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert laws.wrap_angle(-math.pi) == pytest.approx(math.pi)
     assert laws.wrap_angle(0.25) == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("e", [-40.0, -3.0, 0.0, 2.0, 25.0])
+def test_the_vector_law_on_a_one_axis_error_is_the_scalar_law(e: float) -> None:
+    """The reference-point reading's vector sliding mode reduces to eq. 13 when e lies along one axis."""
+    import numpy as np
+
+    u_vec, s_vec = laws.sm_control_vector(np.array([e, 0.0]), np.array([2.0 * e, 0.0]), 1.5, 0.2, 5.0, 1.0, 10.0)
+    u, s = laws.sm_control(e, 2.0 * e, 1.5, 0.2, 5.0, 1.0, 10.0)
+    assert u_vec == pytest.approx([u, 0.0]) and s_vec == pytest.approx([s, 0.0])
+
+
+def test_the_vector_law_is_the_same_in_any_frame() -> None:
+    import numpy as np
+
+    rot = np.array([[math.cos(0.7), -math.sin(0.7)], [math.sin(0.7), math.cos(0.7)]])
+    e, integral = np.array([30.0, -12.0]), np.array([40.0, 5.0])
+    for phi in (0.0, 8.0, 100.0):
+        u, _ = laws.sm_control_vector(e, integral, 1.0, 0.2, 5.0, 1.0, phi)
+        u_rot, _ = laws.sm_control_vector(rot @ e, rot @ integral, 1.0, 0.2, 5.0, 1.0, phi)
+        assert u_rot == pytest.approx(rot @ u)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 #: Case numbers of Fig. 3, as carried in ``Command.case``.
 CASE_FAR, CASE_DEVIATED, CASE_ON = 1, 2, 3
 
@@ -23,6 +25,25 @@ def switching(s: float, phi: float) -> float:
     if phi <= 0:
         return sgn(s)
     return max(-1.0, min(1.0, s / phi))
+
+
+def switching_vector(s: np.ndarray, phi: float) -> np.ndarray:
+    """The vector sgn (s / |s|, 0 at 0) for ``phi`` = 0, else the boundary layer s / max(|s|, phi).
+
+    The rotation-invariant form of :func:`switching` for a vector error: the same law in any frame.
+    """
+    n = float(np.hypot(*s))
+    if phi <= 0:
+        return s / n if n > 0 else np.zeros(2)
+    return s / max(n, phi)
+
+
+def sm_control_vector(e: np.ndarray, integral: np.ndarray, c_m: float, c_i: float, eps: float, k: float,
+                      phi: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 13 on a vector error e = M - M_d (reference-point reading): the vector u and the surface s."""
+    s = e + c_i * integral
+    u = (-eps * switching_vector(s, phi) - k * c_i * integral - (k + c_i) * e) / c_m
+    return u, s
 
 
 def sliding_surface(e: float, integral: float, c_i: float) -> float:
@@ -68,7 +89,10 @@ def chatter_band(dt: float, eps: float, k: float) -> float:
 
 
 def pid_control(e: float, integral: float, derivative: float, kp: float, ki: float, kd: float) -> float:
-    """The PID baseline on the same error: u = -(kp * e + ki * integral(e) + kd * e')."""
+    """The PID baseline on the same error: u = -(kp * e + ki * integral(e) + kd * e').
+
+    Linear, so it applies unchanged to vector errors (numpy arrays) in the reference-point reading.
+    """
     return -(kp * e + ki * integral + kd * derivative)
 
 

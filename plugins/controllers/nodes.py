@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from swarmbus_plugins.controllers import geometry
-from swarmbus_plugins.controllers.follower import Law, PathFollower, Pid, Shaping, SlidingMode
+from swarmbus_plugins.controllers.follower import Law, Output, PathFollower, Pid, Shaping, SlidingMode
 
 from swarmbus.contract.messages import Command, SelectedPath, Swarm
 from swarmbus.contract.plugin import Plugin, param
@@ -40,6 +40,18 @@ _READING = """
 
     Every command carries e_um, s, u, case (1, 2, 3 of Fig. 3) and segment; enabled is False when there is no
     path, the path is empty (target_id -1), the swarm is lost, or the path is finished.
+
+    The other reading, ``error_reading = "reference_point"`` (docs/twin.md section 7): eq. 8 contains M_d',
+    so M_d is read as a point moving along the path at reference_speed_um_s, anchored where the swarm joins
+    the first path, kept the same arc length ahead of the swarm when a new path arrives (no jump when
+    replanning gives nearly the same path), never beyond the path's end, waiting while it leads the swarm by
+    reference_max_lag_um (0: never). The law acts on the vector e = M - M_d (the boundary layer as
+    s / max(|s|, boundary), the integral clamped in norm), and eq. 8 gives the desired velocity
+    v = M_d' + c_m u (PID: c_m = 1); alpha_d is v's direction, limited to +-alpha_c_max_rad about the
+    segment and never backward along it, and gamma_v = |v| / speed_per_rad_um_s within [gamma_min,
+    gamma_m] (c_d, c_v and pitch_law are not used). Commands then carry e_um = |M - M_d|, s = |s|, u = the
+    part of u along e, and e_along_um (the arc length by which the swarm lags M_d), e_cross_um (the signed
+    cross-track distance) and ref_x_um, ref_y_um (M_d); in the cross-track reading these four are absent.
 """
 
 
@@ -115,7 +127,14 @@ class _Controller(Plugin):
             if self.follower.finished and self.params.stop_at_end and not self._stopped:
                 self._stopped = True
                 self.node.request_stop("path finished")
-        self.node.publish("command", Command(stamp_ns=swarm.stamp_ns, **asdict(out)), parents=parents)
+        self.node.publish("command", command_of(swarm.stamp_ns, out), parents=parents)
+
+
+def command_of(stamp_ns: int, out: Output) -> Command:
+    """The command message of a follower output; the reference-point fields only where the reading set them,
+    so a cross-track controller's commands are byte for byte what they were before the option existed."""
+    fields = {k: v for k, v in asdict(out).items() if v is not None}
+    return Command(stamp_ns=stamp_ns, **fields)
 
 
 class SMController(_Controller):

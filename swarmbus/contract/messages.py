@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import msgspec
+from msgspec import UNSET, UnsetType
 
 
 class Header(msgspec.Struct, kw_only=True):
@@ -174,6 +175,13 @@ class Command(Header, kw_only=True):
     segment: int = 0
     #: False asks the actuator to switch the field off (no path, swarm lost, finished).
     enabled: bool = True
+    #: Only from a controller in the reference-point reading (absent otherwise, so their presence says which
+    #: reading made the command): the arc length by which the swarm lags the reference point M_d (um, negative
+    #: when ahead), the signed cross-track distance to the current segment (um), and M_d itself (um).
+    e_along_um: float | UnsetType = UNSET
+    e_cross_um: float | UnsetType = UNSET
+    ref_x_um: float | UnsetType = UNSET
+    ref_y_um: float | UnsetType = UNSET
 
 
 class Truth(Header, kw_only=True):
