@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from swarmbus.contract.reference import ReferenceTrack, reference_errors
+from swarmbus.contract.reference import ReferenceTrack, reference_points
 
 LINE = [(0.0, 0.0), (100.0, 0.0), (200.0, 0.0)]
 
@@ -89,12 +89,13 @@ def test_a_closed_path_is_entered_at_its_start_and_followed_to_its_end() -> None
     assert track.segment == len(circle) - 2
 
 
-def test_reference_errors_caps_gaps_and_restarts_without_a_path() -> None:
+def test_reference_points_caps_gaps_and_restarts_without_a_path() -> None:
     t = np.array([0.0, 0.1, 5.1, 5.2, 5.3])
     xy = np.zeros((5, 2))
     paths = [np.array(LINE), None]
-    md = reference_errors(t, xy, np.array([0, 0, 0, 1, 0]), paths, speed_um_s=10.0, max_lag_um=0.0)
+    md, lead = reference_points(t, xy, np.array([0, 0, 0, 1, 0]), paths, speed_um_s=10.0, max_lag_um=0.0)
     assert md[1, 0] == pytest.approx(1.0)
     assert md[2, 0] == pytest.approx(6.0)  # a 5 s gap counts as max_dt_s = 0.5 s
     assert np.isnan(md[3]).all()  # no path selected
     assert md[4, 0] == pytest.approx(0.0)  # anchored again at the swarm
+    assert lead[2] == pytest.approx(6.0) and np.isnan(lead[3])

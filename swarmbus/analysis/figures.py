@@ -125,6 +125,40 @@ def series_figure(metrics: Sequence[RunMetrics], key: str, path: str | Path, yla
     return _save(fig, path)
 
 
+#: The error series a run's error figure draws, with their legends (Figs. 7b, 8c and the second reading).
+ERROR_SERIES = (("error_um", "cross-track distance ({source})", "tab:blue", "-"),
+                ("error_detected_um", "cross-track distance (detections)", "tab:cyan", "-"),
+                ("ref_error_um", "reference-point error ({source})", "tab:red", "-"),
+                ("ref_error_detected_um", "reference-point error (detections)", "tab:orange", "-"))
+
+
+def error_figure(metrics: RunMetrics, path: str | Path, title: str = "") -> Path | None:
+    """A run's distance errors over time: cross-track and reference-point, from truth and from detections.
+
+    Where truth is not recorded the main series are from detections, and the detection-only series (the same
+    samples) are left out.
+    """
+    source = "truth" if metrics.position_source == "truth" else "detections"
+    keys = [row for row in ERROR_SERIES if row[0] in metrics.series
+            and not (source == "detections" and "detected" in row[0])]
+    if not keys:
+        return None
+    panels = [[row for row in keys if not row[0].startswith("ref_")], [row for row in keys if row[0].startswith("ref_")]]
+    panels = [p for p in panels if p]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 2.6 * len(panels) + 0.6), sharex=True, squeeze=False)
+    for ax, rows in zip(axes[:, 0], panels, strict=True):
+        for key, legend, colour, style in rows:
+            t, v = metrics.series[key]
+            ax.plot(t, v, style, color=colour, lw=0.8, alpha=0.85, label=legend.format(source=source))
+        ax.set_ylabel("error (um)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def study_box_figure(values: dict[str, dict[str, list[float]]], labels: Sequence[str], path: str | Path,
                      units: dict[str, str] | None = None) -> Path | None:
     """One panel per metric: each profile's values over seeds as a box with the points on top."""

@@ -6,7 +6,13 @@ the missing topic, and every other group is still computed. Definitions:
 - **distance error**: at every position sample of the swarm (``truth`` where recorded, the detected ``swarm``
   otherwise, lost detections skipped), the distance to the polyline of the latest ``path`` stamped at or
   before it; samples before the first path or while no path is selected (``target_id`` -1 or no points) are
-  left out. Mean, RMS, median, 95th percentile and maximum.
+  left out. Mean, RMS, median, 95th percentile and maximum. The same from the detections alone
+  (``error_detected_*``, as the paper measures) wherever ``swarm`` is recorded.
+- **reference-point error** (``ref_error_*``, docs/twin.md section 7): the distance from the swarm to a
+  desired point M_d moving along the selected path, from truth and from detections. M_d is the one the
+  controller recorded on ``command`` when it used the reference-point reading; otherwise (or when a reference
+  speed is asked for) one computed here by :class:`swarmbus.contract.reference.ReferenceTrack`, driven by the
+  detections, at the stated speed (default: the run's mean swarm speed), labelled so.
 - **trajectory length**: the summed segment lengths of the same position samples.
 - **planned paths**: every successful path of ``candidates`` (count, mean, first) and of ``path``.
 - **eta**: l_B / l_A over plans made for the same situation (:func:`eta_pairs`): the same stamp and target,
@@ -37,6 +43,7 @@ import numpy as np
 from swarmbus.analysis.lineage import Lineage, Traced, receipt_clock
 from swarmbus.analysis.planning_cycles import full_tree_share
 from swarmbus.contract.geometry import point_polyline_distance, polyline_length
+from swarmbus.contract.reference import reference_points
 from swarmbus.record.mcap_file import Recording, read_recording
 
 #: Topics any metric reads; reading only these keeps reports of long runs fast.
@@ -63,6 +70,8 @@ class RunMetrics:
     series: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     plans: list[dict[str, Any]] = field(default_factory=list)
     truncated: bool = False
+    #: Where the distance error's positions came from: "truth", "swarm" (detections), or "" (not computed).
+    position_source: str = ""
 
     def add(self, key: str, label: str, value: float | None, unit: str = "", group: str = "") -> None:
         self.metrics[key] = Metric(key, label, None if value is None else float(value), unit, group)
@@ -125,6 +134,15 @@ class _View:
         arr = arr[np.argsort(arr[:, 0], kind="stable")]
         return arr[:, 0] / 1e9, arr[:, 1:], source
 
+    def detections(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Times (s) and positions (um) of the detected swarm (lost ones skipped), or None when not recorded."""
+        rows = [(m["stamp_ns"], m["x_um"], m["y_um"]) for m in self.by_topic.get("swarm", []) if not m.get("lost")]
+        if not rows:
+            return None
+        arr = np.array(rows, dtype=float).reshape(-1, 3)
+        arr = arr[np.argsort(arr[:, 0], kind="stable")]
+        return arr[:, 0] / 1e9, arr[:, 1:]
+
 
 def _view(rec: Recording) -> _View:
     by_topic: dict[str, list[dict[str, Any]]] = {}
@@ -136,30 +154,150 @@ def _view(rec: Recording) -> _View:
 
 
 # --- metric groups ---------------------------------------------------------------------------------------
-def _following(v: _View, out: RunMetrics) -> None:
-    why = "distance error"
-    paths = v.need("path", why)
-    t, xy, source = v.positions(why)
-    path_t = np.array([p["stamp_ns"] for p in paths], dtype=float) / 1e9
+#: Window of the run's mean speed that paces the report's M_d: long enough that a detector's jitter of the centre
+#: (tens of um on a deforming ribbon) does not inflate it, as it does over the 1 s window of the speed rows.
+REFERENCE_SPEED_WINDOW_S = 5.0
+
+
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """How the report places the reference point M_d (docs/twin.md section 7).
+
+    ``speed_um_s`` None: the controller's recorded M_d where it used the reference-point reading, else an
+    analysis M_d at the run's mean swarm speed (detections, 5 s window); a number: an analysis M_d at that speed, even where one was
+    recorded. ``max_lag_um``: the analysis M_d waits while it leads the swarm by this much (0: never), as the
+    controllers' ``reference_max_lag_um`` (default 100 um).
+    """
+
+    speed_um_s: float | None = None
+    max_lag_um: float = 100.0
+
+
+def _selected_paths(paths: list[dict[str, Any]]) -> tuple[np.ndarray, list[np.ndarray | None]]:
+    """Stamps (s) of the ``path`` messages and each one's points (None where no path is selected)."""
+    stamps = np.array([p["stamp_ns"] for p in paths], dtype=float) / 1e9
+    pts = [None if p.get("target_id", 0) == -1 or not p.get("points_um") else
+           np.asarray(p["points_um"], dtype=float).reshape(-1, 2) for p in paths]
+    return stamps, pts
+
+
+def _at(t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    """Index of the latest sample of ``t_from`` at or before each time of ``t_to`` (-1: none yet)."""
+    return np.searchsorted(t_from, t_to + 1e-9, side="right") - 1
+
+
+def cross_track_errors(t: np.ndarray, xy: np.ndarray, path_t: np.ndarray,
+                       paths: list[np.ndarray | None]) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of each sample to the latest selected path (NaN where none) and that path's index (-1: none)."""
     idx = np.searchsorted(path_t, t, side="right") - 1
     err = np.full(len(t), np.nan)
     for k in np.unique(idx[idx >= 0]):
-        p = paths[k]
-        if p.get("target_id", 0) == -1 or not p.get("points_um"):
+        if paths[k] is None:
             continue
         sel = idx == k
-        err[sel] = point_polyline_distance(xy[sel], np.asarray(p["points_um"], dtype=float))
+        err[sel] = point_polyline_distance(xy[sel], paths[k])
+    return err, idx
+
+
+def _add_stats(out: RunMetrics, prefix: str, what: str, note: str, values: np.ndarray, rows: tuple[str, ...]) -> None:
+    """Rows ``{prefix}_{stat}_um`` of a sample; the first row's label carries ``note`` (source, reference)."""
+    s = sample_stats(values)
+    names = {"mean": "mean", "rms": "RMS", "p50": "median", "p95": "95th percentile", "max": "maximum"}
+    for i, stat in enumerate(rows):
+        label = f"{what}, {names[stat]}" + (f" ({note})" if i == 0 and note else "")
+        out.add(f"{prefix}_{stat}_um", label, s[stat], "um", "path following")
+
+
+def _following(v: _View, out: RunMetrics, reference: ReferenceOptions = ReferenceOptions(),
+               speed_window_s: float = 1.0) -> None:
+    why = "distance error"
+    path_t, paths = _selected_paths(v.need("path", why))
+    t, xy, source = v.positions(why)
+    err, _ = cross_track_errors(t, xy, path_t, paths)
     ok = ~np.isnan(err)
-    g = "path following"
     if not ok.any():
         raise MissingTopic(f"{why}: no '{source}' sample falls while a 'path' was selected")
     s = sample_stats(err[ok])
+    g = "path following"
     out.add("error_mean_um", f"distance error, mean ({source})", s["mean"], "um", g)
     out.add("error_rms_um", "distance error, RMS", s["rms"], "um", g)
     out.add("error_p50_um", "distance error, median", s["p50"], "um", g)
     out.add("error_p95_um", "distance error, 95th percentile", s["p95"], "um", g)
     out.add("error_max_um", "distance error, maximum", s["max"], "um", g)
     out.series["error_um"] = (t[ok], err[ok])
+    out.position_source = source
+    samples = {source: (t, xy)}
+    det = v.detections()
+    if det is not None:
+        samples["swarm"] = det
+        d_err, _ = cross_track_errors(*det, path_t, paths)
+        d_ok = ~np.isnan(d_err)
+        if d_ok.any():
+            _add_stats(out, "error_detected", "distance error from detections", "", d_err[d_ok],
+                       ("mean", "p95", "max"))
+            out.series["error_detected_um"] = (det[0][d_ok], d_err[d_ok])
+    _reference_following(v, out, samples, source, path_t, paths, reference, speed_window_s)
+
+
+def _recorded_reference(v: _View) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Stamps (s), M_d (NaN where a command has none) and lag of the controller's commands, or None."""
+    commands = v.by_topic.get("command", [])
+    if not any("ref_x_um" in c for c in commands):
+        return None
+    t = np.array([c["stamp_ns"] for c in commands], dtype=float) / 1e9
+    md = np.array([(c.get("ref_x_um", np.nan), c.get("ref_y_um", np.nan)) for c in commands], dtype=float)
+    lag = np.array([c.get("e_along_um", np.nan) for c in commands], dtype=float)
+    return t, md.reshape(-1, 2), lag
+
+
+def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.ndarray, np.ndarray]],
+                         primary: str, path_t: np.ndarray, paths: list[np.ndarray | None],
+                         reference: ReferenceOptions, speed_window_s: float) -> None:
+    """The reference-point error rows: M_d recorded by the controller, or placed here at a stated speed."""
+    recorded = _recorded_reference(v) if reference.speed_um_s is None else None
+    g = "path following"
+    if recorded is not None:
+        md_t, md, lag = recorded
+        how = "recorded M_d"
+        out.add("ref_recorded", "reference point M_d recorded by the controller (1) or placed by the report (0)",
+                1, "", g)
+    else:
+        drive_t, drive_xy = samples.get("swarm", samples[primary])  # the controller's view where recorded
+        speed = reference.speed_um_s
+        if speed is None:
+            _, sp = windowed_speed(drive_t, drive_xy, max(speed_window_s, REFERENCE_SPEED_WINDOW_S))
+            speed = float(sp.mean()) if len(sp) else 0.0
+        idx = np.searchsorted(path_t, drive_t, side="right") - 1
+        md, lag = reference_points(drive_t, drive_xy, idx, paths, speed, reference.max_lag_um)
+        md_t = drive_t
+        how = f"report's M_d at {speed:.3g} um/s"
+        out.add("ref_recorded", "reference point M_d recorded by the controller (1) or placed by the report (0)",
+                0, "", g)
+        out.add("ref_speed_um_s", "speed of the report's M_d along the path"
+                + (f" (the run's mean swarm speed, {REFERENCE_SPEED_WINDOW_S:g} s window)"
+                   if reference.speed_um_s is None else ""), speed, "um/s", g)
+    for name in ([primary] + (["swarm"] if primary != "swarm" and "swarm" in samples else [])):
+        t, xy = samples[name]
+        cross, _ = cross_track_errors(t, xy, path_t, paths)
+        j = _at(md_t, t)
+        at = np.where(j[:, None] >= 0, md[np.maximum(j, 0)], np.nan)
+        err = np.hypot(*(xy - at).T)
+        ok = ~np.isnan(err) & ~np.isnan(cross)  # only while a path is selected, as the distance error
+        if not ok.any():
+            continue
+        if name == primary:
+            _add_stats(out, "ref_error", "reference-point error", f"{name}; {how}", err[ok],
+                       ("mean", "rms", "p95", "max"))
+            out.series["ref_error_um"] = (t[ok], err[ok])
+        else:
+            _add_stats(out, "ref_error_detected", "reference-point error from detections", how, err[ok],
+                       ("mean", "p95", "max"))
+            out.series["ref_error_detected_um"] = (t[ok], err[ok])
+    lag_ok = ~np.isnan(lag)
+    if lag_ok.any():
+        out.add("ref_lag_mean_um", "along-track lag behind M_d, mean (negative: ahead)", float(lag[lag_ok].mean()),
+                "um", g)
+        out.add("ref_lag_max_um", "along-track lag behind M_d, maximum", float(lag[lag_ok].max()), "um", g)
 
 
 def _trajectory(v: _View, out: RunMetrics, speed_window_s: float) -> None:
@@ -381,11 +519,13 @@ def _eta_within(rec: Recording, out: RunMetrics, baseline: str | None) -> None:
 
 
 # --- entry points ----------------------------------------------------------------------------------------
-def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: str | None = None) -> RunMetrics:
+def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: str | None = None,
+                    reference: ReferenceOptions = ReferenceOptions()) -> RunMetrics:
     """Every metric that the recording's topics allow; the others are listed in ``problems``.
 
     ``eta_baseline`` names the planner (as recorded) that the recording's other planners are measured
-    against; without it a recording with several planners reports no eta.
+    against; without it a recording with several planners reports no eta. ``reference`` places the reference
+    point of the reference-point error.
     """
     v = _view(rec)
     out = RunMetrics(truncated=rec.truncated)
@@ -393,7 +533,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: s
         out.problems.append(f"{rec.path}: the recording is truncated; metrics cover the {len(rec.messages)} "
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
-        lambda: _following(v, out), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
+        lambda: _following(v, out, reference, speed_window_s), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
         lambda: full_tree_share(v.need("candidates", "the share of full plans"), out.add),
         lambda: _eta_within(rec, out, eta_baseline), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))
@@ -418,8 +558,8 @@ def _plugin_metrics(rec: Recording, out: RunMetrics) -> None:
             out.problems.append(f"{group}: {exc}")
 
 
-def metrics_of(path: str, speed_window_s: float = 1.0,
-               eta_baseline: str | None = None) -> tuple[Recording, RunMetrics]:
+def metrics_of(path: str, speed_window_s: float = 1.0, eta_baseline: str | None = None,
+               reference: ReferenceOptions = ReferenceOptions()) -> tuple[Recording, RunMetrics]:
     """Read a recording (only the topics metrics use) and compute its metrics."""
     rec = read_recording(path, topics=METRIC_TOPICS)
-    return rec, compute_metrics(rec, speed_window_s, eta_baseline)
+    return rec, compute_metrics(rec, speed_window_s, eta_baseline, reference)

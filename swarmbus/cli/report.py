@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from swarmbus.analysis.metrics import METRIC_TOPICS, RunMetrics, metrics_of
+from swarmbus.analysis.metrics import METRIC_TOPICS, ReferenceOptions, RunMetrics, metrics_of
 from swarmbus.cli.options import finite
 from swarmbus.contract.errors import SwarmbusError
 
@@ -43,8 +43,7 @@ def write_figures(rec, metrics: RunMetrics, out: Path, stem: str) -> list[Path]:
     from swarmbus.analysis import figures
 
     made = [figures.trajectory_figure(rec, metrics, out / f"{stem}-trajectory.png", title=stem)]
-    made.append(figures.series_figure([metrics], "error_um", out / f"{stem}-error.png", "distance error (um)",
-                                      title=f"{stem}: distance error"))
+    made.append(figures.error_figure(metrics, out / f"{stem}-error.png", title=f"{stem}: distance errors"))
     made.append(figures.series_figure([metrics], "speed_um_s", out / f"{stem}-speed.png", "speed (um/s)",
                                       title=f"{stem}: swarm speed"))
     return [p for p in made if p is not None]
@@ -58,11 +57,20 @@ def report(run: Path = typer.Argument(..., help="A recording (MCAP) of a run; a 
            eta_baseline: str = typer.Option(None, "--eta-baseline",
                                             help="For a run with several planners: the planner (as recorded in "
                                                  "its paths) the others' path lengths are divided by (eta)."),
+           reference_speed: float = typer.Option(
+               None, "--reference-speed", callback=finite("--reference-speed (um/s)", ge=0.0),
+               help="Speed (um/s) of the report's reference point M_d along the selected paths for the "
+                    "reference-point error; default: the M_d the controller recorded (reference-point reading), "
+                    "else the run's mean swarm speed."),
+           reference_max_lag: float = typer.Option(
+               100.0, "--reference-max-lag", callback=finite("--reference-max-lag (um)", ge=0.0),
+               help="The report's M_d waits while it leads the swarm by this much along the path (um; 0: never)."),
            as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON (figures are still written).")
            ) -> None:
     """Metrics of a run from its recorded messages: path following, planning, targets, collisions, latency."""
     console = Console(quiet=as_json)  # with --json, stdout holds the JSON document alone
-    rec, metrics = metrics_of(str(run), speed_window, eta_baseline)
+    rec, metrics = metrics_of(str(run), speed_window, eta_baseline,
+                              ReferenceOptions(reference_speed, reference_max_lag))
     if not rec.messages:
         raise SwarmbusError(f"{run}: the recording holds no readable message of the topics a report reads "
                             f"({', '.join(sorted(METRIC_TOPICS))}), so there is nothing to report.")

@@ -24,7 +24,6 @@ The rules (docs/twin.md section 7):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -178,17 +177,18 @@ class ReferenceTrack:
         return ReferenceState(px, py, s_new, self.lead_um, rate * tx, rate * ty)
 
 
-def reference_errors(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray, paths: list[np.ndarray | None],
+def reference_points(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray, paths: list[np.ndarray | None],
                      speed_um_s: float, max_lag_um: float, max_dt_s: float = 0.5,
-                     locate_tol_um: float = 20.0) -> np.ndarray:
-    """M_d (N, 2) at every sample of a swarm run along the paths selected at its times (NaN where none).
+                     locate_tol_um: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """M_d (N, 2) and its lead over the swarm (N,) at every sample of a swarm run along the selected paths.
 
-    ``path_index[i]`` names the path of ``paths`` selected at sample i (-1 or a None path: none; M_d is
-    anchored again at the next path). Intervals between samples are capped at ``max_dt_s`` as a controller
+    ``path_index[i]`` names the path of ``paths`` selected at sample i (-1 or a None path: none, NaN out; M_d
+    is anchored again on the next path). Intervals between samples are capped at ``max_dt_s`` as a controller
     caps them, so a gap in the samples does not run M_d away.
     """
     track = ReferenceTrack(speed_um_s, max_lag_um, locate_tol_um)
     out = np.full((len(t_s), 2), np.nan)
+    lead = np.full(len(t_s), np.nan)
     last_t: float | None = None
     for i, (t, (x, y), k) in enumerate(zip(t_s, xy_um, path_index, strict=True)):
         path = paths[k] if k >= 0 else None
@@ -201,10 +201,5 @@ def reference_errors(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray,
         last_t = float(t)
         st = track.step(float(x), float(y), dt)
         out[i] = (st.x_um, st.y_um)
-    return out
-
-
-def unit(vx: float, vy: float) -> tuple[float, float]:
-    """The unit vector of (vx, vy), or (0, 0) for the zero vector."""
-    n = math.hypot(vx, vy)
-    return (vx / n, vy / n) if n > 0 else (0.0, 0.0)
+        lead[i] = st.lead_um
+    return out, lead
