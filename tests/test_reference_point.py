@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from swarmbus.contract.reference import ReferenceTrack, reference_points
+from swarmbus.contract.reference import ReferenceTrack, progress_speed, reference_points
 
 LINE = [(0.0, 0.0), (100.0, 0.0), (200.0, 0.0)]
 
@@ -93,9 +93,20 @@ def test_reference_points_caps_gaps_and_restarts_without_a_path() -> None:
     t = np.array([0.0, 0.1, 5.1, 5.2, 5.3])
     xy = np.zeros((5, 2))
     paths = [np.array(LINE), None]
-    md, lead = reference_points(t, xy, np.array([0, 0, 0, 1, 0]), paths, speed_um_s=10.0, max_lag_um=0.0)
+    md, lead, _ = reference_points(t, xy, np.array([0, 0, 0, 1, 0]), paths, speed_um_s=10.0, max_lag_um=0.0)
     assert md[1, 0] == pytest.approx(1.0)
     assert md[2, 0] == pytest.approx(6.0)  # a 5 s gap counts as max_dt_s = 0.5 s
     assert np.isnan(md[3]).all()  # no path selected
     assert md[4, 0] == pytest.approx(0.0)  # anchored again at the swarm
     assert lead[2] == pytest.approx(6.0) and np.isnan(lead[3])
+
+
+def test_progress_speed_counts_the_arc_gained_within_each_path() -> None:
+    t = np.arange(6) * 1.0
+    xy = np.array([(0.0, 5.0), (10.0, -5.0), (20.0, 5.0), (0.0, 0.0), (30.0, 0.0), (60.0, 0.0)])
+    line, replanned = np.array(LINE), np.array([(0.0, 0.0), (300.0, 0.0)])
+    idx = np.array([0, 0, 0, 1, 1, 1])
+    _, _, s_swarm = reference_points(t, xy, idx, [line, replanned], speed_um_s=0.0, max_lag_um=0.0)
+    # 10 um/s on the first path (the zig-zag beside it does not count), 30 um/s on the second; the interval
+    # across the change of path is left out
+    assert progress_speed(t, s_swarm, idx, [line, replanned]) == pytest.approx((20.0 + 60.0) / 4.0)

@@ -64,13 +64,13 @@ def test_the_recorded_reference_point_is_used_when_the_controller_recorded_it(tm
     assert {"ref_error_um", "ref_error_detected_um", "error_detected_um"} <= set(m.series)
 
 
-def test_without_a_recorded_m_d_the_report_places_one_at_the_runs_speed(tmp_path: Path) -> None:
+def test_without_a_recorded_m_d_the_report_places_one_at_the_runs_pace(tmp_path: Path) -> None:
     m = compute_metrics(read_recording(_write(tmp_path / "r.mcap", speed_um_s=10.0)))
     v = m.flat()
     assert v["ref_recorded"] == 0
     assert v["ref_speed_um_s"] == pytest.approx(10.0)
     assert v["ref_error_detected_max_um"] < 0.5  # a swarm keeping its own pace has no lag
-    assert "10 um/s" in m.metrics["ref_error_mean_um"].label
+    assert "the run's pace" in m.metrics["ref_error_mean_um"].label
 
 
 def test_a_stated_reference_speed_gives_the_lag_up_to_the_wait_bound(tmp_path: Path) -> None:

@@ -12,7 +12,7 @@ the missing topic, and every other group is still computed. Definitions:
   desired point M_d moving along the selected path, from truth and from detections. M_d is the one the
   controller recorded on ``command`` when it used the reference-point reading; otherwise (or when a reference
   speed is asked for) one computed here by :class:`swarmbus.contract.reference.ReferenceTrack`, driven by the
-  detections, at the stated speed (default: the run's mean swarm speed), labelled so.
+  detections, at the stated speed (default: the run's pace, the swarm's mean progress along the paths), labelled so.
 - **trajectory length**: the summed segment lengths of the same position samples.
 - **planned paths**: every successful path of ``candidates`` (count, mean, first) and of ``path``.
 - **eta**: l_B / l_A over plans made for the same situation (:func:`eta_pairs`): the same stamp and target,
@@ -43,7 +43,7 @@ import numpy as np
 from swarmbus.analysis.lineage import Lineage, Traced, receipt_clock
 from swarmbus.analysis.planning_cycles import full_tree_share
 from swarmbus.contract.geometry import point_polyline_distance, polyline_length
-from swarmbus.contract.reference import reference_points
+from swarmbus.contract.reference import progress_speed, reference_points
 from swarmbus.record.mcap_file import Recording, read_recording
 
 #: Topics any metric reads; reading only these keeps reports of long runs fast.
@@ -154,17 +154,13 @@ def _view(rec: Recording) -> _View:
 
 
 # --- metric groups ---------------------------------------------------------------------------------------
-#: Window of the run's mean speed that paces the report's M_d: long enough that a detector's jitter of the centre
-#: (tens of um on a deforming ribbon) does not inflate it, as it does over the 1 s window of the speed rows.
-REFERENCE_SPEED_WINDOW_S = 5.0
-
-
 @dataclass(frozen=True)
 class ReferenceOptions:
     """How the report places the reference point M_d (docs/twin.md section 7).
 
     ``speed_um_s`` None: the controller's recorded M_d where it used the reference-point reading, else an
-    analysis M_d at the run's mean swarm speed (detections, 5 s window); a number: an analysis M_d at that speed, even where one was
+    analysis M_d at the run's pace (the swarm's mean progress along the selected paths, from detections); a
+    number: an analysis M_d at that speed, even where one was
     recorded. ``max_lag_um``: the analysis M_d waits while it leads the swarm by this much (0: never), as the
     controllers' ``reference_max_lag_um`` (default 100 um).
     """
@@ -208,8 +204,7 @@ def _add_stats(out: RunMetrics, prefix: str, what: str, note: str, values: np.nd
         out.add(f"{prefix}_{stat}_um", label, s[stat], "um", "path following")
 
 
-def _following(v: _View, out: RunMetrics, reference: ReferenceOptions = ReferenceOptions(),
-               speed_window_s: float = 1.0) -> None:
+def _following(v: _View, out: RunMetrics, reference: ReferenceOptions = ReferenceOptions()) -> None:
     why = "distance error"
     path_t, paths = _selected_paths(v.need("path", why))
     t, xy, source = v.positions(why)
@@ -236,7 +231,7 @@ def _following(v: _View, out: RunMetrics, reference: ReferenceOptions = Referenc
             _add_stats(out, "error_detected", "distance error from detections", "", d_err[d_ok],
                        ("mean", "p95", "max"))
             out.series["error_detected_um"] = (det[0][d_ok], d_err[d_ok])
-    _reference_following(v, out, samples, source, path_t, paths, reference, speed_window_s)
+    _reference_following(v, out, samples, source, path_t, paths, reference)
 
 
 def _recorded_reference(v: _View) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -252,7 +247,7 @@ def _recorded_reference(v: _View) -> tuple[np.ndarray, np.ndarray, np.ndarray] |
 
 def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.ndarray, np.ndarray]],
                          primary: str, path_t: np.ndarray, paths: list[np.ndarray | None],
-                         reference: ReferenceOptions, speed_window_s: float) -> None:
+                         reference: ReferenceOptions) -> None:
     """The reference-point error rows: M_d recorded by the controller, or placed here at a stated speed."""
     recorded = _recorded_reference(v) if reference.speed_um_s is None else None
     g = "path following"
@@ -263,19 +258,19 @@ def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.
                 1, "", g)
     else:
         drive_t, drive_xy = samples.get("swarm", samples[primary])  # the controller's view where recorded
+        idx = np.searchsorted(path_t, drive_t, side="right") - 1
         speed = reference.speed_um_s
         if speed is None:
-            _, sp = windowed_speed(drive_t, drive_xy, max(speed_window_s, REFERENCE_SPEED_WINDOW_S))
-            speed = float(sp.mean()) if len(sp) else 0.0
-        idx = np.searchsorted(path_t, drive_t, side="right") - 1
-        md, lag = reference_points(drive_t, drive_xy, idx, paths, speed, reference.max_lag_um)
+            _, _, s_swarm = reference_points(drive_t, drive_xy, idx, paths, 0.0, 0.0)
+            speed = progress_speed(drive_t, s_swarm, idx, paths)
+        md, lag, _ = reference_points(drive_t, drive_xy, idx, paths, speed, reference.max_lag_um)
         md_t = drive_t
-        how = f"report's M_d at {speed:.3g} um/s"
+        how = "report's M_d at the run's pace" if reference.speed_um_s is None else f"report's M_d at {speed:g} um/s"
         out.add("ref_recorded", "reference point M_d recorded by the controller (1) or placed by the report (0)",
                 0, "", g)
         out.add("ref_speed_um_s", "speed of the report's M_d along the path"
-                + (f" (the run's mean swarm speed, {REFERENCE_SPEED_WINDOW_S:g} s window)"
-                   if reference.speed_um_s is None else ""), speed, "um/s", g)
+                + (" (the run's pace: mean progress along the paths)" if reference.speed_um_s is None else ""),
+                speed, "um/s", g)
     for name in ([primary] + (["swarm"] if primary != "swarm" and "swarm" in samples else [])):
         t, xy = samples[name]
         cross, _ = cross_track_errors(t, xy, path_t, paths)
@@ -533,7 +528,7 @@ def compute_metrics(rec: Recording, speed_window_s: float = 1.0, eta_baseline: s
         out.problems.append(f"{rec.path}: the recording is truncated; metrics cover the {len(rec.messages)} "
                             f"messages before the cut")
     groups: Iterable[Callable[[], None]] = (
-        lambda: _following(v, out, reference, speed_window_s), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
+        lambda: _following(v, out, reference), lambda: _trajectory(v, out, speed_window_s), lambda: _plans(v, out),
         lambda: full_tree_share(v.need("candidates", "the share of full plans"), out.add),
         lambda: _eta_within(rec, out, eta_baseline), lambda: _selected(v, out), lambda: _targets(v, out),
         lambda: _collisions(v, out), lambda: _latency(v, out))

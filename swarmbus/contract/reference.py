@@ -42,6 +42,8 @@ class ReferenceState:
     s_um: float
     #: Lead of M_d over the swarm's projection, in arc length (um): positive when the swarm lags behind M_d.
     lead_um: float
+    #: Arc length of the swarm's projection onto the path (um).
+    s_swarm_um: float
     #: M_d' (um/s): its rate along the path times the path's direction at M_d; zero while waiting or at the end.
     vx_um_s: float
     vy_um_s: float
@@ -174,13 +176,14 @@ class ReferenceTrack:
         self.s_um = s_new
         self.lead_um = s_new - s_swarm
         px, py, tx, ty = point_at(self.points, self.cum, s_new)
-        return ReferenceState(px, py, s_new, self.lead_um, rate * tx, rate * ty)
+        return ReferenceState(px, py, s_new, self.lead_um, s_swarm, rate * tx, rate * ty)
 
 
 def reference_points(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray, paths: list[np.ndarray | None],
                      speed_um_s: float, max_lag_um: float, max_dt_s: float = 0.5,
-                     locate_tol_um: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
-    """M_d (N, 2) and its lead over the swarm (N,) at every sample of a swarm run along the selected paths.
+                     locate_tol_um: float = 20.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M_d (N, 2), its lead over the swarm (N,) and the swarm's arc length (N,) at every sample of a swarm run
+    along the selected paths.
 
     ``path_index[i]`` names the path of ``paths`` selected at sample i (-1 or a None path: none, NaN out; M_d
     is anchored again on the next path). Intervals between samples are capped at ``max_dt_s`` as a controller
@@ -189,6 +192,7 @@ def reference_points(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray,
     track = ReferenceTrack(speed_um_s, max_lag_um, locate_tol_um)
     out = np.full((len(t_s), 2), np.nan)
     lead = np.full(len(t_s), np.nan)
+    s_swarm = np.full(len(t_s), np.nan)
     last_t: float | None = None
     for i, (t, (x, y), k) in enumerate(zip(t_s, xy_um, path_index, strict=True)):
         path = paths[k] if k >= 0 else None
@@ -202,4 +206,19 @@ def reference_points(t_s: np.ndarray, xy_um: np.ndarray, path_index: np.ndarray,
         st = track.step(float(x), float(y), dt)
         out[i] = (st.x_um, st.y_um)
         lead[i] = st.lead_um
-    return out, lead
+        s_swarm[i] = st.s_swarm_um
+    return out, lead, s_swarm
+
+
+def progress_speed(t_s: np.ndarray, s_swarm_um: np.ndarray, path_index: np.ndarray,
+                   paths: list[np.ndarray | None]) -> float:
+    """The swarm's mean speed of progress along the selected paths (um/s): the arc length its projection gained
+    over the intervals within one path (the same points count as one path), over those intervals' time."""
+    same = np.zeros(max(len(t_s) - 1, 0), dtype=bool)
+    for i in range(len(same)):
+        a, b = path_index[i], path_index[i + 1]
+        pa, pb = (paths[a] if a >= 0 else None), (paths[b] if b >= 0 else None)
+        same[i] = pa is not None and pb is not None and (a == b or (len(pa) == len(pb) and np.array_equal(pa, pb)))
+    ds, dt = np.diff(s_swarm_um), np.diff(t_s)
+    ok = same & ~np.isnan(ds)
+    return float(ds[ok].sum() / dt[ok].sum()) if ok.any() and dt[ok].sum() > 0 else 0.0
