@@ -248,17 +248,19 @@ def test_a_swarm_ahead_of_m_d_slows_down_and_never_turns_back() -> None:
     assert out.gamma_v_rad == pytest.approx(Shaping().gamma_min_rad)
 
 
-def test_reference_point_on_the_closed_loop_tracks_the_path_and_finishes() -> None:
+@pytest.mark.parametrize(("law", "tau_s"), [(SlidingMode(c_i=0.2, k=1.0, eps=5.0, phi=20.0), 0.0),
+                                             (Pid(1.0, 0.1, 0.5), 0.2)])
+def test_reference_point_on_the_closed_loop_tracks_the_path_and_finishes(law: object, tau_s: float) -> None:
     from swarmbus_plugins.controllers import loop
     from swarmbus_plugins.paths.fixed import circle
 
     pts = circle((1500.0, 1500.0), 500.0, 72, start_rad=-math.pi / 2)
     sh = Shaping(error_reading="reference_point", reference_speed_um_s=30.0)
-    res = loop.run(SlidingMode(c_i=0.2, k=1.0, eps=5.0, phi=20.0), sh, pts, seed=3, duration_s=200.0,
-                   rig=loop.Rig(detect_noise_um=3.0, latency_s=0.15), keep_commands=True)
+    res = loop.run(law, sh, pts, seed=3, duration_s=200.0, rig=loop.Rig(detect_noise_um=3.0, latency_s=0.15),
+                   derivative_tau_s=tau_s, keep_commands=True)  # type: ignore[arg-type]
     assert res.finished
     lap_s = 2 * math.pi * 500.0 / 30.0  # M_d sets the pace: the lap takes about length / reference speed
     assert lap_s * 0.95 < res.finish_s < lap_s * 1.1  # 104.5 s against 104.7 s at seed 3
-    assert res.mean_error_um < 6.0  # 1.9 um (the cross-track reading: 1.7 um)
+    assert res.mean_error_um < 6.0  # SM 1.9 um, PID 2.1 um (the cross-track reading, SM: 1.7 um)
     lags = np.array([c.e_along_um for c in res.commands if c.enabled])
-    assert np.median(np.abs(lags)) < 10.0  # 2.7 um
+    assert np.median(np.abs(lags)) < 10.0  # 2.7 um, 2.5 um
