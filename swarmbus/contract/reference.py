@@ -15,7 +15,7 @@ The rules (docs/twin.md section 7):
 - **A new path** keeps the lead: M_d is put the same arc length ahead of the swarm's projection onto the new
   path as it was on the old one (clamped to the new path), so replanning that gives nearly the same path
   moves M_d by about the difference of the two paths and the error does not jump; the same points change
-  nothing.
+  nothing. A negative lead (the swarm ahead) on a path planned from the swarm clamps to the path's start.
 - **The swarm's progress** is its projection onto one segment: the caller's (the controller passes the
   segment of eq. 7) or one tracked here, entered at the earliest segment at most ``locate_tol_um`` farther
   than the nearest (so a closed path is entered at its start) and moved on once the projection has passed
