@@ -110,3 +110,17 @@ def test_progress_speed_counts_the_arc_gained_within_each_path() -> None:
     # 10 um/s on the first path (the zig-zag beside it does not count), 30 um/s on the second; the interval
     # across the change of path is left out
     assert progress_speed(t, s_swarm, idx, [line, replanned]) == pytest.approx((20.0 + 60.0) / 4.0)
+
+
+def test_a_swarm_ahead_of_m_d_stays_ahead_across_a_replan_without_a_jump() -> None:
+    track = ReferenceTrack(10.0)
+    track.set_path(LINE, 0.0, 0.0)
+    for k in range(1, 11):
+        st = track.step(4.0 * k, 0.0, 0.1)  # the swarm runs at 40 um/s, M_d at 10: the swarm gets ahead
+    assert st.lead_um == pytest.approx(-30.0)
+    before = (st.x_um, st.y_um)
+    track.set_path([(40.0, 0.0), (200.0, 0.0)], 40.0, 0.0)  # replanned from the swarm
+    after = track.step(40.0, 0.0, 0.0)
+    assert (after.x_um, after.y_um) == pytest.approx(before)  # behind the new path's start, where it was
+    assert after.lead_um == pytest.approx(-30.0)
+    assert (after.vx_um_s, after.vy_um_s) == pytest.approx((10.0, 0.0))

@@ -15,7 +15,9 @@ The rules (docs/twin.md section 7):
 - **A new path** keeps the lead: M_d is put the same arc length ahead of the swarm's projection onto the new
   path as it was on the old one (clamped to the new path), so replanning that gives nearly the same path
   moves M_d by about the difference of the two paths and the error does not jump; the same points change
-  nothing. A negative lead (the swarm ahead) on a path planned from the swarm clamps to the path's start.
+  nothing. A negative lead (the swarm ahead of M_d) is kept too: on a path planned from the swarm, which
+  starts at the swarm, M_d then lies behind the path's start on the line of its first segment, so a swarm
+  ahead of its schedule is not forgiven at every replan (nor M_d made to jump forward to it).
 - **The swarm's progress** is its projection onto one segment: the caller's (the controller passes the
   segment of eq. 7) or one tracked here, entered at the earliest segment at most ``locate_tol_um`` farther
   than the nearest (so a closed path is entered at its start) and moved on once the projection has passed
@@ -65,12 +67,18 @@ def arc_lengths(points: np.ndarray) -> np.ndarray:
 
 
 def point_at(points: np.ndarray, cum: np.ndarray, s_um: float) -> tuple[float, float, float, float]:
-    """The point at arc length ``s_um`` (clamped to the path) and the path's unit direction there."""
+    """The point at arc length ``s_um`` and the path's unit direction there.
+
+    Beyond the end the point is the end; before the start (s < 0) it lies on the first segment's line, behind
+    the start: where M_d is while it is behind a swarm that is ahead of it on a path planned from the swarm.
+    """
     last = len(points) - 2
     j = min(max(int(np.searchsorted(cum, s_um, side="right")) - 1, 0), last)
     p0, p1 = points[j], points[j + 1]
     length = cum[j + 1] - cum[j]
-    f = min(max((s_um - cum[j]) / length, 0.0), 1.0) if length > 0 else 0.0
+    f = min((s_um - cum[j]) / length, 1.0) if length > 0 else 0.0
+    if j > 0:
+        f = max(f, 0.0)
     tx, ty = (p1 - p0) / length if length > 0 else (1.0, 0.0)
     return float(p0[0] + f * (p1[0] - p0[0])), float(p0[1] + f * (p1[1] - p0[1])), float(tx), float(ty)
 
@@ -140,7 +148,8 @@ class ReferenceTrack:
         return float(self.cum[-1]) if self.has_path else 0.0
 
     def set_path(self, points_um: object, x: float, y: float, segment: int | None = None) -> None:
-        """Take up a path with the swarm at (x, y): anchor M_d on the first, keep the lead on a new one."""
+        """Take up a path with the swarm at (x, y): anchor M_d on the first, keep the lead (either sign, at most
+    to the path's end) on a new one."""
         pts = _points(points_um)
         if len(pts) == len(self.points) and np.array_equal(pts, self.points):
             return
@@ -151,7 +160,7 @@ class ReferenceTrack:
         self.points, self.cum = pts, arc_lengths(pts)
         self.segment = self._segment(x, y, segment, entering=True)
         s_swarm = projection(self.points, self.cum, self.segment, x, y)
-        self.s_um = min(max(s_swarm + lead, 0.0), self.length_um)
+        self.s_um = min(s_swarm + lead, self.length_um)
         self.lead_um = self.s_um - s_swarm
 
     def _segment(self, x: float, y: float, segment: int | None, entering: bool) -> int:
