@@ -124,3 +124,13 @@ def test_a_swarm_ahead_of_m_d_stays_ahead_across_a_replan_without_a_jump() -> No
     assert (after.x_um, after.y_um) == pytest.approx(before)  # behind the new path's start, where it was
     assert after.lead_um == pytest.approx(-30.0)
     assert (after.vx_um_s, after.vy_um_s) == pytest.approx((10.0, 0.0))
+
+
+def test_m_d_is_pulled_along_behind_a_swarm_that_runs_ahead_by_more_than_the_bound() -> None:
+    track = ReferenceTrack(10.0, max_lag_um=30.0)
+    track.set_path(LINE, 0.0, 0.0)
+    for k in range(1, 21):
+        st = track.step(5.0 * k, 0.0, 0.1)  # 50 um/s against M_d's 10 um/s
+    assert st.lead_um == pytest.approx(-30.0)
+    assert st.x_um == pytest.approx(70.0)
+    assert st.vx_um_s == pytest.approx(50.0)  # M_d' is the pace it is pulled at

@@ -11,7 +11,8 @@ The rules (docs/twin.md section 7):
 - **Anchor**: on its first path M_d starts at the swarm's projection onto the path, where the swarm joins it.
 - **Motion**: M_d moves along the path's arc length at ``speed_um_s`` and never beyond the path's end.
 - **Waiting**: with ``max_lag_um`` > 0, M_d waits (stands still, never moves back) while it leads the swarm's
-  projection by ``max_lag_um`` or more, so a stalled swarm is not left behind by an ever growing error.
+  projection by ``max_lag_um`` or more, so a stalled swarm is not left behind by an ever growing error; and it
+  is pulled along ``max_lag_um`` behind a swarm that runs ahead of it (one slowed no further by a pitch floor).
 - **A new path** keeps the lead: M_d is put the same arc length ahead of the swarm's projection onto the new
   path as it was on the old one (clamped to the new path), so replanning that gives nearly the same path
   moves M_d by about the difference of the two paths and the error does not jump; the same points change
@@ -114,11 +115,11 @@ def pass_segments(points: np.ndarray, segment: int, x: float, y: float) -> int:
 
 def advance(s_ref: float, s_swarm: float, dt_s: float, speed_um_s: float, length_um: float,
             max_lag_um: float) -> float:
-    """M_d's arc length after ``dt_s``: ahead by speed * dt, waiting at a lead of ``max_lag_um`` (> 0), never
-    beyond the path's end and never back."""
+    """M_d's arc length after ``dt_s``: ahead by speed * dt, waiting at a lead of ``max_lag_um`` (> 0) and
+    pulled along at that distance behind a swarm that is ahead, never beyond the path's end and never back."""
     target = s_ref + max(speed_um_s, 0.0) * max(dt_s, 0.0)
     if max_lag_um > 0:
-        target = min(target, s_swarm + max_lag_um)
+        target = min(max(target, s_swarm - max_lag_um), s_swarm + max_lag_um)
     return min(max(s_ref, target), length_um)
 
 
@@ -160,6 +161,8 @@ class ReferenceTrack:
         self.points, self.cum = pts, arc_lengths(pts)
         self.segment = self._segment(x, y, segment, entering=True)
         s_swarm = projection(self.points, self.cum, self.segment, x, y)
+        if self.max_lag_um > 0:
+            lead = max(lead, -self.max_lag_um)
         self.s_um = min(s_swarm + lead, self.length_um)
         self.lead_um = self.s_um - s_swarm
 
