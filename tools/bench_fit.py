@@ -1,17 +1,28 @@
-"""Benchmark of `swarmbus fit`: time to identify the plant from a 5-minute recording (target < 60 s).
+"""Benchmarks of `swarmbus fit`: fit time, parameter recovery on random plants, and the predictive check.
 
-    .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5] [--predictive 4]
+    .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
+    .venv/bin/python tools/bench_fit.py --recovery 20 [--dev]            # parameter recovery
+    .venv/bin/python tools/bench_fit.py --predictive 6 [--dev]           # the twin's closed-loop error
 
-Cases: one hand-made plant (the paper rig's heading, speed and latency: profiles/rig/paper.toml) and
-``--fresh`` plants drawn fresh from tests/support/plants.RANGES with fixed seeds 3000.., reported apart. Each
-recording is written to a real MCAP file (command and swarm topics only, as a coil rig records) and timed
-through the command's own path: reading the MCAP into arrays (swarmbus.cli.fit.recorded_arrays) and the
-simulator's fitter. Prints wall and CPU time per case and the held-out prediction error.
+Plants are drawn uniformly within tests/support/plants.RANGES with fixed seeds, each mode's fresh seeds
+(never used to develop the fit) reported apart from its development seeds (``--dev`` runs those too).
 
-``--predictive N``: the predictive check on N fresh plants (seeds 2000..): a 4-minute identification
-recording is fitted, then the SM controller (gains/sm.toml) follows the Fig. 7 circle for 80 s on 12 seeds
-on the plant and on its twin (the in-process loop); the distance errors' mean and 95th percentile are
-compared (target: within 20 %).
+Fit time: one hand-made plant (the paper rig's heading, speed and latency) and ``--fresh`` plants (seeds
+3000..). Each recording is written to a real MCAP file (command and swarm topics only, as a coil rig records)
+and timed through the command's own path: reading the MCAP into arrays (swarmbus.cli.fit.recorded_arrays)
+and the simulator's fitter. Prints wall and CPU time per case and the held-out prediction error.
+
+``--recovery N``: N fresh plants (seeds 6000..; development seeds 1000-1019), each recorded for 150 s under
+the excite law and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst case,
+plants within) and exits 1 if any quantity misses its tolerance on any plant.
+
+``--predictive N``: N fresh plants (seeds 5000..; development seeds 2000-2003). Each plant's 5-minute
+identification recording (the excite law, as profiles/rig/identify.toml runs it) is fitted; then the SM
+controller (gains/sm.toml) follows the Fig. 7 circle on ``--seeds`` seeds x 80 s on the plant and on its twin
+(the in-process loop, seed k of the plant and seed k of the twin drawing the same unit random numbers: common
+random numbers, the twin seeing none of the plant's parameters), and the distance errors' mean and 95th
+percentile are compared (target: within 20 %). The plant is also run on a second, disjoint set of seeds: how
+far it lands from itself is the statistic's own noise.
 """
 
 from __future__ import annotations
@@ -27,7 +38,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from support.plants import Plant, draw_plant, excite, follow_errors, twin_plant, write_mcap  # noqa: E402
+from support.plants import (  # noqa: E402
+    TOLERANCES,
+    Plant,
+    draw_plant,
+    excite,
+    follow_errors,
+    recovery,
+    twin_plant,
+    write_mcap,
+)
 from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
 from swarmbus_plugins.simulator.identify import fit, simulator_params  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
@@ -35,6 +55,8 @@ from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
 
 BASE_NODES = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}}}
+RECOVERY_FRESH, RECOVERY_DEV = 6000, range(1000, 1020)
+PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
 
 
 def paper_plant() -> Plant:
@@ -59,41 +81,99 @@ def one(name: str, plant: Plant, seed: int, minutes: float, folder: Path) -> tup
     return wall, cpu
 
 
-def predictive(seeds: range) -> None:
-    """The twin's distance error against the plant's under the same controller."""
-    print("predictive check (SM on the Fig. 7 circle, 12 seeds x 80 s; target: twin within 20 %):")
+def fit_time(minutes: float, n_fresh: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        print("hand-made:")
+        hand = [one("paper-rig", paper_plant(), 1, minutes, folder)]
+        print(f"fresh (seeds 3000..{3000 + n_fresh - 1}):")
+        fresh = [one(f"plant-{s}", draw_plant(s), s, minutes, folder) for s in range(3000, 3000 + n_fresh)]
+    for label, rows in (("hand-made", hand), ("fresh", fresh)):
+        walls, cpus = np.array([w for w, _ in rows]), np.array([c for _, c in rows])
+        print(f"{label}: fit time of a {minutes:g}-minute recording: median {np.median(walls):.1f} s, max "
+              f"{walls.max():.1f} s wall; median {np.median(cpus):.1f} s, max {cpus.max():.1f} s CPU (target < 60 s; "
+              f"the wall time counts only on an otherwise idle machine)")
+
+
+def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
+    """Fit every plant, print the per-quantity table; True when every quantity is within on every plant."""
+    print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}, {recording_s:g} s recordings", flush=True)
+    rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in TOLERANCES}
     for seed in seeds:
         plant = draw_plant(seed)
-        rec = excite(plant, seed, 240.0)
+        rec = excite(plant, seed, recording_s)
+        c0 = time.process_time()
+        result = fit(rec.commands, rec.detections)
+        misses = []
+        for name, (err, limit) in recovery(plant, rec, result).items():
+            rows[name].append((err, limit, seed))
+            if not err <= limit:
+                misses.append(name)
+        print(f"  plant {seed}: fit {time.process_time() - c0:.1f} s CPU; "
+              + ("all within" if not misses else "MISSED " + ", ".join(misses)), flush=True)
+    print(f"  {'quantity (tolerance)':<36} {'within':>8} {'worst error / limit (plant)':>30}")
+    ok = True
+    for name, vals in rows.items():
+        within = sum(err <= limit for err, limit, _ in vals)
+        err, limit, seed = max(vals, key=lambda v: v[0] / v[1])
+        ok &= within == len(vals)
+        print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
+    print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on "
+          f"{min(sum(e <= lim for e, lim, _ in v) for v in rows.values())} of {len(seeds)} plants at worst", flush=True)
+    return ok
+
+
+def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float) -> int:
+    """The twin's distance error against the plant's under the same controller; returns how many are within."""
+    runs, other = range(1, 1 + n_seeds), range(101, 101 + n_seeds)
+    print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}; {minutes:g}-minute identification recordings; SM on the "
+          f"Fig. 7 circle, {n_seeds} seeds x 80 s (target: twin within 20 % on mean and p95)", flush=True)
+    print(f"  {'plant':>5} {'mean: plant -> twin':>26} {'p95: plant -> twin':>28}  both  "
+          f"{'plant itself, other seeds':>26}  latency fit/true, mobility std fit/true")
+    within = 0
+    for seed in seeds:
+        plant = draw_plant(seed)
+        rec = excite(plant, seed, minutes * 60.0)
         r = fit(rec.commands, rec.detections)
         twin = twin_plant(r.values, simulator_params(r, 1.0), plant)
-        real, sim = follow_errors(plant, range(1, 13)), follow_errors(twin, range(1, 13))
-        rm, tm = real.mean(), sim.mean()
-        rp, tp = np.percentile(real, 95), np.percentile(sim, 95)
-        print(f"  plant {seed}: mean {rm:.2f} -> twin {tm:.2f} um ({tm / rm - 1:+.0%}), p95 {rp:.2f} -> {tp:.2f} um "
-              f"({tp / rp - 1:+.0%})", flush=True)
+        real, sim, again = follow_errors(plant, runs), follow_errors(twin, runs), follow_errors(plant, other)
+        rm, tm, am = real.mean(), sim.mean(), again.mean()
+        rp, tp, ap = (float(np.percentile(e, 95)) for e in (real, sim, again))
+        ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
+        within += ok
+        t = plant.truth()
+        print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} um ({tm / rm - 1:+4.0%}) {rp:8.2f} -> {tp:5.2f} um "
+              f"({tp / rp - 1:+4.0%})  {'yes' if ok else 'no ':>4}  mean {am / rm - 1:+4.0%}, p95 {ap / rp - 1:+4.0%}"
+              f"       {r.values['command_latency_s']:.2f}/{t['command_latency_s']:.2f} s, "
+              f"{r.values['mobility_std']:.3f}/{t['mobility_std']:.3f}", flush=True)
+    print(f"{label}: {within} of {len(seeds)} plants within 20 % on both", flush=True)
+    return within
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=5.0, help="recording length (min)")
-    ap.add_argument("--fresh", type=int, default=5, help="plants drawn fresh (seeds 3000..)")
-    ap.add_argument("--predictive", type=int, default=0, help="also run the predictive check on N plants")
+    ap.add_argument("--minutes", type=float, default=5.0, help="recording length (min) for the fit time")
+    ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
+    ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
+    ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
+    ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
+    ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     args = ap.parse_args(argv)
+    status = 0
+    if args.recovery:
+        if args.dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
+            status = 1
+        fresh = range(RECOVERY_FRESH, RECOVERY_FRESH + args.recovery)
+        if not recovery_table("recovery, fresh plants", fresh, 150.0):
+            status = 1
     if args.predictive:
-        predictive(range(2000, 2000 + args.predictive))
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
-        print("hand-made:")
-        hand = [one("paper-rig", paper_plant(), 1, args.minutes, folder)]
-        print(f"fresh (seeds 3000..{3000 + args.fresh - 1}):")
-        fresh = [one(f"plant-{s}", draw_plant(s), s, args.minutes, folder) for s in range(3000, 3000 + args.fresh)]
-    for label, rows in (("hand-made", hand), ("fresh", fresh)):
-        walls, cpus = np.array([w for w, _ in rows]), np.array([c for _, c in rows])
-        print(f"{label}: fit time of a {args.minutes:g}-minute recording: median {np.median(walls):.1f} s, max "
-              f"{walls.max():.1f} s wall; median {np.median(cpus):.1f} s, max {cpus.max():.1f} s CPU (target < 60 s; "
-              f"the wall time counts only on an otherwise idle machine)")
-    return 0
+        if args.dev:
+            predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0)
+        fresh = range(PREDICTIVE_FRESH, PREDICTIVE_FRESH + args.predictive)
+        predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0)
+    if not (args.recovery or args.predictive):
+        fit_time(args.minutes, args.fresh)
+    return status
 
 
 if __name__ == "__main__":

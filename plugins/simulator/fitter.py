@@ -1,7 +1,7 @@
 """The simulator's fitter for `swarmbus fit`: from recorded arrays and the base profile to a FittedPlant.
 
 The node glue of :mod:`.identify`: it reads the known structure from the base profile's simulator node
-(gamma_m, head-tail symmetry), runs the fit and names what the twin sets: the simulator node's plant
+(gamma_m, head-tail symmetry, the mobility's correlation time), runs the fit and names what the twin sets: the simulator node's plant
 parameters and, when the base detects with the ``truth`` detector, its noise as the identified jitter (with
 the ``blob`` detector the jitter comes from the rendered picture and is only reported).
 """
@@ -12,9 +12,11 @@ from typing import Any
 
 import numpy as np
 from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, fit, simulator_params
+from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.hookspecs import FittedPlant
+from swarmbus.contract.params import build_params
 
 
 def _node_of(nodes: dict[str, Any], plugins: tuple[str, ...]) -> str | None:
@@ -28,15 +30,13 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     if sim is None:
         raise SwarmbusError("the base profile has no simulator node; the twin is a simulator, so --base must be a "
                             "profile with one (e.g. profiles/rig/paper.toml or profiles/ab/fig8-base.toml).")
-    params = base_nodes[sim].get("params", {})
-    opt = FitOptions(gamma_m_rad=float(params.get("gamma_m_rad", 1.0)),
-                     head_tail_symmetric=bool(params.get("head_tail_symmetric", True)),
-                     flip_margin_rad=float(params.get("flip_margin_rad", 0.3)),
-                     mobility_tau_s=float(params.get("mobility_tau_s", 20.0)),
-                     holdout=float(options.get("holdout", 0.25)), horizon_s=float(options.get("horizon_s", 2.0)))
+    # the base simulator's model, its defaults included, gives the structure the fit takes as known
+    base = swarm_model(build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params"))
+    opt = FitOptions(base=base, holdout=float(options.get("holdout", 0.25)),
+                     horizon_s=float(options.get("horizon_s", 2.0)))
     result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
                  Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]), opt)
-    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, opt.gamma_m_rad)}
+    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, base.gamma_m_rad)}
     notes = list(result.notes)
     det = _node_of(base_nodes, ("truth",))
     if det is not None:

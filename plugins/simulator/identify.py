@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
+from swarmbus_plugins.simulator.physics import SwarmModel
 
 from swarmbus.contract.errors import SwarmbusError
 
@@ -70,13 +71,11 @@ class Detections:
 class FitOptions:
     """How the fit is done; the defaults suit a 10 Hz camera and a few minutes of excitation."""
 
-    #: Known structure from the base profile: the stability limit of the pitch and the head-tail symmetry.
-    gamma_m_rad: float = 1.0
-    head_tail_symmetric: bool = True
-    flip_margin_rad: float = 0.3
-    #: Correlation time of the mobility factor (the base's mobility_tau_s): how many independent values of it
-    #: a recording holds, for the mobility std's error.
-    mobility_tau_s: float = 20.0
+    #: Known structure, from the base profile's simulator: the pitch's stability limit (gamma_m_rad, and
+    #: gamma_decay_rad above it), the head-tail symmetry (head_tail_symmetric, flip_margin_rad) and the mobility
+    #: factor's correlation time (mobility_tau_s: how many independent values of it a recording holds, for the
+    #: mobility std's error). The fitted parameters' values in it are not used.
+    base: SwarmModel = field(default_factory=SwarmModel)
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
     stride_s: float = 0.5
@@ -235,12 +234,12 @@ def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, o
     alpha, gamma, on = drives
     h = opt.substep_s
     kh, kv = 1.0 - math.exp(-h / tau_h), 1.0 - math.exp(-h / tau_v)
-    gm = opt.gamma_m_rad
+    gm, decay = opt.base.gamma_m_rad, opt.base.gamma_decay_rad
 
     def speed(g: np.ndarray) -> np.ndarray:
         a = np.abs(g)
         below = v_max * np.minimum(a / gm, 1.0) ** expo
-        return np.sign(g) * np.where(a <= gm, below, v_max * np.exp(-(a - gm) / 0.2))
+        return np.sign(g) * np.where(a <= gm, below, v_max * np.exp(-(a - gm) / decay))
 
     x, y, hd = win.x0.copy(), win.y0.copy(), win.hb.copy()
     scale = 1.0 if speed_scale is None else speed_scale
@@ -254,8 +253,8 @@ def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, o
             x, y, hd = win.x0.copy(), win.y0.copy(), win.h0.copy()
         a, e = alpha[:, i], on[:, i]
         off = _wrap(a - hd)
-        if opt.head_tail_symmetric:
-            flip = e & (np.abs(off) > 0.5 * np.pi + opt.flip_margin_rad)
+        if opt.base.head_tail_symmetric:
+            flip = e & (np.abs(off) > 0.5 * np.pi + opt.base.flip_margin_rad)
             hd = np.where(flip, hd + np.pi, hd)
             v = np.where(flip, -v, v)
             off = np.where(flip, _wrap(off - np.pi), off)
@@ -386,7 +385,7 @@ def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, 
     spread = min(float(np.var(f)), ((q75 - q25) / 1.349) ** 2) - noise_var
     std = math.sqrt(max(0.0, spread))
     span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
-    n_eff = max(span / (2.0 * opt.mobility_tau_s), 1.0)
+    n_eff = max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
     return std, max(std, math.sqrt(noise_var)) / math.sqrt(2.0 * n_eff)
 
 

@@ -9,11 +9,12 @@ Only what a coil rig records is returned for the fit (commands and detections); 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 from swarmbus_plugins.excitation.law import Excitation, box_clearance, planned, safe_direction, schedule
-from swarmbus_plugins.simulator.identify import Commands, Detections
+from swarmbus_plugins.simulator.identify import UNLIMITED_TURN_RATE, Commands, Detections, FitResult
 from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel
 
 from swarmbus.config.world import World
@@ -175,3 +176,55 @@ def follow_errors(plant: Plant, seeds: range, duration_s: float = 80.0) -> np.nd
     errs = [loop.run(law, shaping, pts, seed=s, duration_s=duration_s, rig=rig, world=world, derivative_tau_s=tau,
                      start_um=(1500.0, 1000.0), start_heading_rad=0.0).error_um for s in seeds]
     return np.concatenate(errs)
+
+
+def turn_time_s(tau_s: float, rate_rad_s: float, latency_s: float, turn_rad: float = math.pi / 2) -> float:
+    """Time from a command to 90 % of a turn of ``turn_rad`` (latency, lag and rate cap in series)."""
+    rate = math.inf if rate_rad_s <= 0 else rate_rad_s
+    h, t, dt = 0.0, latency_s, 0.002
+    while h < 0.9 * turn_rad and t < 60.0:
+        h += max(-rate * dt, min(rate * dt, (turn_rad - h) * (1.0 - math.exp(-dt / tau_s))))
+        t += dt
+    return t
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a / b - 1.0)
+
+
+def _turn(t: dict[str, float], f: dict[str, float]) -> float:
+    cap = f["max_turn_rate_rad_s"] if f["max_turn_rate_rad_s"] < UNLIMITED_TURN_RATE else 0.0
+    return _rel(turn_time_s(f["tau_heading_s"], cap, f["command_latency_s"]),
+                turn_time_s(t["tau_heading_s"], t["max_turn_rate_rad_s"], t["command_latency_s"]))
+
+
+#: The recovery tolerances (docs/twin.md, "Proof that fitting works"), one per identifiable quantity: its name,
+#: and (error, limit) from the truth t, the fit f, its standard errors se and the fitted part's mean mobility m;
+#: the quantity is recovered when error <= limit. Lags in series are checked as the responses they make, and the
+#: speed scale as v_max times the mean mobility (a recording cannot tell a slow swarm from a fast one on a slow
+#: day).
+Check = Callable[[dict[str, float], dict[str, float], dict[str, float], float], tuple[float, float]]
+TOLERANCES: dict[str, Check] = {
+    "v_max x mean mobility (rel 12 %)": lambda t, f, se, m: (_rel(f["v_max_um_s"], t["v_max_um_s"] * m), 0.12),
+    "speed_exponent (+-0.2)": lambda t, f, se, m: (abs(f["speed_exponent"] - t["speed_exponent"]), 0.2),
+    "latency + tau_speed (rel 20 %)": lambda t, f, se, m: (
+        _rel(f["command_latency_s"] + f["tau_speed_s"], t["command_latency_s"] + t["tau_speed_s"]), 0.2),
+    "right-angle turn time (rel 25 %)": lambda t, f, se, m: (_turn(t, f), 0.25),
+    "command_latency_s (+-0.15 s)": lambda t, f, se, m: (abs(f["command_latency_s"] - t["command_latency_s"]), 0.15),
+    "motion_bias_rad (+-0.08)": lambda t, f, se, m: (abs(f["motion_bias_rad"] - t["motion_bias_rad"]), 0.08),
+    "drift (+-2 um/s per axis)": lambda t, f, se, m: (max(abs(f["drift_x_um_s"] - t["drift_x_um_s"]),
+                                                          abs(f["drift_y_um_s"] - t["drift_y_um_s"])), 2.0),
+    "detection_jitter_um (rel 12 %)": lambda t, f, se, m: (_rel(f["detection_jitter_um"], t["detection_jitter_um"]),
+                                                           0.12),
+    "noise_um_sqrt_s (3 stderr + 0.5)": lambda t, f, se, m: (abs(f["noise_um_sqrt_s"] - t["noise_um_sqrt_s"]),
+                                                             3 * se["noise_um_sqrt_s"] + 0.5),
+    "mobility_std (3 stderr + 0.02)": lambda t, f, se, m: (abs(f["mobility_std"] - t["mobility_std"]),
+                                                           3 * se["mobility_std"] + 0.02),
+}
+
+
+def recovery(plant: Plant, rec: Record, result: FitResult, holdout: float = 0.25) -> dict[str, tuple[float, float]]:
+    """(error, limit) of every quantity in TOLERANCES for one fit of ``rec``."""
+    mean_mobility = float(rec.mobility[: int((1.0 - holdout) * len(rec.mobility))].mean())
+    return {name: check(plant.truth(), result.values, result.stderr, mean_mobility)
+            for name, check in TOLERANCES.items()}
