@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SWARMBUS = str(Path(sys.executable).parent / "swarmbus")
 #: Plants of the recovery benchmark's former fresh set (never used to develop the fit), one with a binding
 #: turn cap; the fit's development seeds are 1000-1019.
-PLANTS = (2000, 2005)
+PLANTS = (2005, 2000)
 RECORDING_S = 150.0
 
 

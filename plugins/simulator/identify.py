@@ -25,7 +25,7 @@ their variance. The mobility's std is the spread of a per-window speed factor be
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -90,6 +90,13 @@ class FitOptions:
     holdout: float = 0.25
     #: Soft-L1 loss scale (um): residuals beyond it count linearly.
     f_scale_um: float = 10.0
+    #: Weight of the detected axis (mod pi) beside the positions (um per rad; 0 = positions only). The axis
+    #: turns as soon as a command acts, before the position shows it, so it tells the latency from the heading
+    #: lag and pins the motion bias (the angle between axis and motion). None: estimated from the recording
+    #: as the ratio of the position and axis errors' robust scales after a first fit, so that each counts by
+    #: its own noise (a poorly detected axis weighs little); with the soft-L1 loss, axis errors far beyond
+    #: their scale (a bent or misdetected ribbon) count linearly.
+    axis_weight_um_per_rad: float | None = None
     #: Excitation the fit needs: seconds with the field on, distinct directions and pitch spread.
     min_driven_s: float = 30.0
     min_direction_spread_rad: float = 1.0
@@ -128,6 +135,7 @@ class _Windows:
     mask: np.ndarray  # (W, H) True where detected
     every: int  # substeps per detection period
     steps: int  # H
+    axis: np.ndarray | None = None  # (W, H) detected axis (rad, mod pi) at steps 1..H, NaN where not detected
 
 
 def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
@@ -213,7 +221,7 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
     cb = np.clip(np.searchsorted(cmd.t_s, t_first + b * period, side="right") - 1, 0, len(cmd.t_s) - 1)
     axis_b = np.where(np.isnan(gh[b]), h0, gh[b])
     hb = np.where(np.cos(cmd.alpha_rad[cb] - axis_b) >= 0, axis_b, axis_b + np.pi)
-    return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps)
+    return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx])
 
 
 def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) -> tuple[np.ndarray, ...]:
@@ -227,52 +235,89 @@ def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) ->
     return cmd.alpha_rad[i], cmd.gamma_rad[i], on
 
 
-def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-             speed_scale: np.ndarray | None = None) -> np.ndarray:
-    """Predicted positions (W, H, 2) of every window for parameters ``theta`` (in the order of NAMES)."""
-    tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (float(v) for v in theta)
-    alpha, gamma, on = drives
+def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    """Predicted positions (W, H, 2) of every window for parameters ``theta`` (in the order of NAMES), or
+    (K, W, H, 2) for K parameter sets ``theta`` (K, 8) at once (one pass: the finite-difference Jacobian)."""
+    return trajectory(theta, drives, win, opt)[..., :2]
+
+
+def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    """As :func:`simulate`, with the predicted axis (rad) as a third channel: (W, H, 3) or (K, W, H, 3)."""
+    th = np.atleast_2d(np.asarray(theta, float))
+    k_sets, w = th.shape[0], len(win.x0)
+    # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
+    tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (np.repeat(th[:, j], w) for j in range(th.shape[1]))
+    alpha, gamma, on = (np.tile(d, (k_sets, 1)) for d in drives) if k_sets > 1 else drives
+    x0, y0, h0, hb = (np.tile(a, k_sets) for a in (win.x0, win.y0, win.h0, win.hb))
     h = opt.substep_s
-    kh, kv = 1.0 - math.exp(-h / tau_h), 1.0 - math.exp(-h / tau_v)
+    kh, kv = 1.0 - np.exp(-h / tau_h), 1.0 - np.exp(-h / tau_v)
     gm, decay = opt.base.gamma_m_rad, opt.base.gamma_decay_rad
 
-    def speed(g: np.ndarray) -> np.ndarray:
-        a = np.abs(g)
-        below = v_max * np.minimum(a / gm, 1.0) ** expo
-        return np.sign(g) * np.where(a <= gm, below, v_max * np.exp(-(a - gm) / decay))
+    def speed(g: np.ndarray) -> np.ndarray:  # (R, N) pitches, one row a window
+        a, vm = np.abs(g), v_max[:, None]
+        below = vm * np.minimum(a / gm, 1.0) ** expo[:, None]
+        return np.sign(g) * np.where(a <= gm, below, vm * np.exp(-np.maximum(a - gm, 0.0) / decay))
 
-    x, y, hd = win.x0.copy(), win.y0.copy(), win.hb.copy()
-    scale = 1.0 if speed_scale is None else speed_scale
-    v = np.where(on[:, 0], speed(gamma[:, 0]) * scale, 0.0) if len(x) else x.copy()
-    out = np.empty((len(x), win.steps, 2))
+    # the commanded speed and the heading gain at every substep at once (zero with the field off)
+    v_cmd = np.where(on, speed(gamma), 0.0)
+    gain = np.where(on, kh[:, None], 0.0)
+    x, y, hd = x0.copy(), y0.copy(), hb.copy()
+    v = v_cmd[:, 0].copy() if len(x) else x.copy()
+    out = np.empty((len(x), win.steps, 3))
     cap = rate * h
+    flip_at = 0.5 * np.pi + opt.base.flip_margin_rad
     for i in range(alpha.shape[1]):
         if i == win.burn:
             # the window starts: position and axis as detected, the model's own speed in the detected sense
-            v = np.where(np.cos(hd - win.h0) >= 0, v, -v)
-            x, y, hd = win.x0.copy(), win.y0.copy(), win.h0.copy()
-        a, e = alpha[:, i], on[:, i]
-        off = _wrap(a - hd)
+            v = np.where(np.cos(hd - h0) >= 0, v, -v)
+            x, y, hd = x0.copy(), y0.copy(), h0.copy()
+        off = _wrap(alpha[:, i] - hd)
         if opt.base.head_tail_symmetric:
-            flip = e & (np.abs(off) > 0.5 * np.pi + opt.base.flip_margin_rad)
-            hd = np.where(flip, hd + np.pi, hd)
-            v = np.where(flip, -v, v)
-            off = np.where(flip, _wrap(off - np.pi), off)
-        hd = hd + np.where(e, np.clip(off * kh, -cap, cap), 0.0)
-        v = v + (np.where(e, speed(gamma[:, i]) * scale, 0.0) - v) * kv
+            flip = on[:, i] & (np.abs(off) > flip_at)
+            if flip.any():
+                hd = np.where(flip, hd + np.pi, hd)
+                v = np.where(flip, -v, v)
+                off = np.where(flip, _wrap(off - np.pi), off)
+        hd = hd + np.minimum(np.maximum(off * gain[:, i], -cap), cap)
+        v = v + (v_cmd[:, i] - v) * kv
         mv = hd + bias
         x = x + (v * np.cos(mv) + fx) * h
         y = y + (v * np.sin(mv) + fy) * h
         k = i + 1 - win.burn
         if k > 0 and k % win.every == 0:
             j = k // win.every - 1
-            out[:, j, 0], out[:, j, 1] = x, y
-    return out
+            out[:, j, 0], out[:, j, 1], out[:, j, 2] = x, y, hd
+    out = out.reshape(k_sets, w, win.steps, 3)
+    return out if np.ndim(theta) == 2 else out[0]
+
+
+def _stacked(traj: np.ndarray, win: _Windows, opt: FitOptions) -> np.ndarray:
+    """Residuals (..., W, H, 3) of trajectories: position errors (um) and the axis error (mod pi) in um."""
+    r = np.empty(traj.shape)
+    r[..., :2] = (traj[..., :2] - win.obs) * win.mask[..., None]
+    # before the weight is estimated (the first fit), 20 um/rad: a 0.1 rad axis error level with 2 um
+    weight = 20.0 if opt.axis_weight_um_per_rad is None else opt.axis_weight_um_per_rad
+    if win.axis is None or weight <= 0:
+        r[..., 2] = 0.0
+    else:
+        seen = ~np.isnan(win.axis)
+        d = np.remainder(traj[..., 2] - np.nan_to_num(win.axis) + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+        r[..., 2] = np.where(seen, d, 0.0) * weight
+    return r
 
 
 def _residuals(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
-    r = (simulate(theta, drives, win, opt) - win.obs) * win.mask[..., None]
-    return r.reshape(-1)
+    return _stacked(trajectory(theta, drives, win, opt), win, opt).reshape(-1)
+
+
+def _jacobian(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    """Forward differences (relative step 1e-3, as scipy's 2-point scheme, stepping back at an upper bound),
+    all parameters in one batched simulation: some five times faster than one simulation per parameter."""
+    step = 1e-3 * np.where(theta >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(theta))
+    step = np.where(theta + step > UPPER, -np.abs(step), step)
+    sets = np.vstack([theta, theta + np.diag(step)])
+    r = _stacked(trajectory(sets, drives, win, opt), win, opt).reshape(len(sets), -1)
+    return ((r[1:] - r[0]) / step[:, None]).T
 
 
 def _initial(opt: FitOptions) -> np.ndarray:
@@ -281,10 +326,24 @@ def _initial(opt: FitOptions) -> np.ndarray:
 
 def _solve(theta0: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
            max_nfev: int) -> tuple[np.ndarray, float, np.ndarray]:
-    res = least_squares(_residuals, np.clip(theta0, LOWER + 1e-9, UPPER - 1e-9), args=(drives, win, opt),
-                        bounds=(LOWER, UPPER), loss="soft_l1", f_scale=opt.f_scale_um, x_scale="jac",
-                        max_nfev=max_nfev, diff_step=1e-3)
+    res = least_squares(_residuals, np.clip(theta0, LOWER + 1e-9, UPPER - 1e-9), jac=_jacobian,
+                        args=(drives, win, opt), bounds=(LOWER, UPPER), loss="soft_l1", f_scale=opt.f_scale_um,
+                        x_scale="jac", max_nfev=max_nfev)
     return res.x, float(2.0 * res.cost), res.jac
+
+
+def _axis_weight(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> float:
+    """Um per rad that puts the axis errors level with the position errors: the ratio of their robust scales
+    (median absolute errors), within 5-500. A poorly detected axis so weighs little."""
+    traj = trajectory(theta, drives, win, opt)
+    pos = np.abs(traj[..., :2] - win.obs)[win.mask]
+    if win.axis is None or not pos.size:
+        return 0.0
+    seen = ~np.isnan(win.axis)
+    ax = np.abs(np.remainder(traj[..., 2] - np.nan_to_num(win.axis) + 0.5 * np.pi, np.pi) - 0.5 * np.pi)[seen]
+    if not ax.size:
+        return 0.0
+    return float(np.clip(np.median(pos) / max(float(np.median(ax)), 1e-6), 5.0, 500.0))
 
 
 def _cost_at(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float) -> float:
@@ -301,7 +360,7 @@ def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOp
 
 def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows) -> np.ndarray:
     """Cluster-robust standard errors, one cluster a window (its 2H residuals)."""
-    w, per = len(win.t0), 2 * win.steps
+    w, per = len(win.t0), 3 * win.steps
     bread = np.linalg.pinv(jac.T @ jac)
     g = (jac * resid[:, None]).reshape(w, per, -1).sum(axis=1)
     meat = g.T @ g
@@ -433,20 +492,36 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     coarse = np.arange(0.0, opt.latency_max_s + 1e-9, 2 * opt.substep_s)
     theta = _initial(opt)
     latency = 0.15
-    theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 40)
+    drives = _drives(cmd, win, latency, opt.substep_s)
+    theta, _, _ = _solve(theta, drives, win, opt, 40)
+    if opt.axis_weight_um_per_rad is None:
+        opt = replace(opt, axis_weight_um_per_rad=_axis_weight(theta, drives, win, opt))
     latency, _ = _profile_latency(theta, cmd, win, opt, coarse)
     theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 60)
-    fine = np.arange(max(0.0, latency - 4 * opt.substep_s), min(opt.latency_max_s, latency + 4 * opt.substep_s)
-                     + 1e-9, opt.substep_s)
-    # the latency trades against the lags: profile it jointly, the other parameters refitted at each point
-    thetas, costs_list = [], []
-    for lat in fine:
-        th, cost, _ = _solve(theta, _drives(cmd, win, float(lat), opt.substep_s), win, opt, 12)
-        thetas.append(th)
-        costs_list.append(cost)
-    costs = np.array(costs_list)
-    best = int(np.argmin(costs))
-    latency, theta = float(fine[best]), thetas[best]
+    # the latency trades against the lags: profile it jointly, the other parameters refitted at each point,
+    # on a fine grid around the coarse value, extended while the best point is at its edge
+    tried: dict[int, tuple[np.ndarray, float]] = {}
+
+    def refit(k: int) -> None:
+        if k not in tried:
+            near = min(tried, key=lambda j: abs(j - k)) if tried else None
+            start = theta if near is None else tried[near][0]
+            th, cost, _ = _solve(start, _drives(cmd, win, k * opt.substep_s, opt.substep_s), win, opt, 12)
+            tried[k] = (th, cost)
+
+    k0, k_max = int(round(latency / opt.substep_s)), int(round(opt.latency_max_s / opt.substep_s))
+    for k in range(max(0, k0 - 4), min(k_max, k0 + 4) + 1):
+        refit(k)
+    while True:
+        best_k = min(tried, key=lambda j: tried[j][1])
+        edge = best_k - 1 if best_k == min(tried) and best_k > 0 else (
+            best_k + 1 if best_k == max(tried) and best_k < k_max else None)
+        if edge is None:
+            break
+        refit(edge)
+    fine = np.array(sorted(tried), float) * opt.substep_s
+    costs = np.array([tried[k][1] for k in sorted(tried)])
+    latency, theta = best_k * opt.substep_s, tried[best_k][0]
     drives = _drives(cmd, win, latency, opt.substep_s)
     theta, _, jac = _solve(theta, drives, win, opt, 100)
     resid = _residuals(theta, drives, win, opt)
