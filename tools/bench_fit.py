@@ -21,8 +21,8 @@ identification recording (the excite law, as profiles/rig/identify.toml runs it)
 controller (gains/sm.toml) follows the Fig. 7 circle on ``--seeds`` seeds x 80 s on the plant and on its twin
 (the in-process loop, seed k of the plant and seed k of the twin drawing the same unit random numbers: common
 random numbers, the twin seeing none of the plant's parameters), and the distance errors' mean and 95th
-percentile are compared (target: within 20 %). The plant is also run on a second, disjoint set of seeds: how
-far it lands from itself is the statistic's own noise.
+percentile are compared (target: within 20 %). With ``--noise-floor`` the plant is also run on a second,
+disjoint set of seeds: how far it lands from itself is the statistic's own noise.
 """
 
 from __future__ import annotations
@@ -118,33 +118,41 @@ def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
         err, limit, seed = max(vals, key=lambda v: v[0] / v[1])
         ok &= within == len(vals)
         print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
-    print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on "
-          f"{min(sum(e <= lim for e, lim, _ in v) for v in rows.values())} of {len(seeds)} plants at worst", flush=True)
+    plants_ok = sum(all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds)))
+    print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on {plants_ok} of {len(seeds)} "
+          f"plants", flush=True)
     return ok
 
 
-def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float) -> int:
+def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noise_floor: bool = False) -> int:
     """The twin's distance error against the plant's under the same controller; returns how many are within."""
     runs, other = range(1, 1 + n_seeds), range(101, 101 + n_seeds)
     print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}; {minutes:g}-minute identification recordings; SM on the "
           f"Fig. 7 circle, {n_seeds} seeds x 80 s (target: twin within 20 % on mean and p95)", flush=True)
     print(f"  {'plant':>5} {'mean: plant -> twin':>26} {'p95: plant -> twin':>28}  both  "
-          f"{'plant itself, other seeds':>26}  latency fit/true, mobility std fit/true")
+          + (f"{'plant itself, other seeds':>26}  " if noise_floor else "")
+          + "latency, diffusion, mobility std: fit/true")
     within = 0
     for seed in seeds:
         plant = draw_plant(seed)
         rec = excite(plant, seed, minutes * 60.0)
         r = fit(rec.commands, rec.detections)
         twin = twin_plant(r.values, simulator_params(r, 1.0), plant)
-        real, sim, again = follow_errors(plant, runs), follow_errors(twin, runs), follow_errors(plant, other)
-        rm, tm, am = real.mean(), sim.mean(), again.mean()
-        rp, tp, ap = (float(np.percentile(e, 95)) for e in (real, sim, again))
+        real, sim = follow_errors(plant, runs), follow_errors(twin, runs)
+        rm, tm = real.mean(), sim.mean()
+        rp, tp = (float(np.percentile(e, 95)) for e in (real, sim))
+        floor = ""
+        if noise_floor:
+            again = follow_errors(plant, other)
+            am, ap = again.mean(), float(np.percentile(again, 95))
+            floor = f"mean {am / rm - 1:+4.0%}, p95 {ap / rp - 1:+4.0%}       "
         ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
         within += ok
         t = plant.truth()
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} um ({tm / rm - 1:+4.0%}) {rp:8.2f} -> {tp:5.2f} um "
-              f"({tp / rp - 1:+4.0%})  {'yes' if ok else 'no ':>4}  mean {am / rm - 1:+4.0%}, p95 {ap / rp - 1:+4.0%}"
-              f"       {r.values['command_latency_s']:.2f}/{t['command_latency_s']:.2f} s, "
+              f"({tp / rp - 1:+4.0%})  {'yes' if ok else 'no ':>4}  {floor}"
+              f"{r.values['command_latency_s']:.2f}/{t['command_latency_s']:.2f} s, "
+              f"{r.values['noise_um_sqrt_s']:.2f}/{t['noise_um_sqrt_s']:.2f} um/sqrt(s), "
               f"{r.values['mobility_std']:.3f}/{t['mobility_std']:.3f}", flush=True)
     print(f"{label}: {within} of {len(seeds)} plants within 20 % on both", flush=True)
     return within
@@ -158,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
+    ap.add_argument("--noise-floor", action="store_true",
+                    help="predictive: also run each plant on a second, disjoint set of seeds (the statistic's noise)")
     args = ap.parse_args(argv)
     status = 0
     if args.recovery:
@@ -168,9 +178,9 @@ def main(argv: list[str] | None = None) -> int:
             status = 1
     if args.predictive:
         if args.dev:
-            predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0)
+            predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
         fresh = range(PREDICTIVE_FRESH, PREDICTIVE_FRESH + args.predictive)
-        predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0)
+        predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0, args.noise_floor)
     if not (args.recovery or args.predictive):
         fit_time(args.minutes, args.fresh)
     return status
