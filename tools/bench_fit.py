@@ -164,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
+    ap.add_argument("--skip", type=int, default=0, help="predictive: start K seeds into the fresh set (5000 + K..)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--noise-floor", action="store_true",
@@ -179,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.predictive:
         if args.dev:
             predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
-        fresh = range(PREDICTIVE_FRESH, PREDICTIVE_FRESH + args.predictive)
+        fresh = range(PREDICTIVE_FRESH + args.skip, PREDICTIVE_FRESH + args.skip + args.predictive)
         predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0, args.noise_floor)
     if not (args.recovery or args.predictive):
         fit_time(args.minutes, args.fresh)
