@@ -33,7 +33,7 @@ def test_each_rrt_variant_has_a_hard_iteration_budget_and_differs_from_orrt_only
 
 def test_the_budgets_plan_the_same_path_twice_and_the_short_one_fails_a_long_query() -> None:
     """Corner to corner in the micromaze: the 0.5 s budget (3795 iterations) finds the same path twice;
-    ORRT*'s equal time (1122 iterations) is too short for this query and says which budget ran out."""
+    ORRT*'s equal time (978 iterations) is too short for this query and says which budget ran out."""
     world = registry().worlds["maze-default"]()
 
     def plan(name: str) -> list:
@@ -43,5 +43,5 @@ def test_the_budgets_plan_the_same_path_twice_and_the_short_one_fails_a_long_que
     rate = plan("planner-rrt-buffered-rate.toml")
     assert rate[0].success and len(rate[0].points_um) > 2 and rate[0].points_um == rate[1].points_um
     short = plan("planner-rrt-buffered-equal-time.toml")
-    assert not short[0].success and "max_iterations = 1122" in short[0].reason
+    assert not short[0].success and "max_iterations = 978" in short[0].reason
     assert short[0].points_um == short[1].points_um
