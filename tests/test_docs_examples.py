@@ -308,8 +308,9 @@ def run_python(blocks: list[Block], where: Path) -> None:
                 check_module(module, b.where)
     finally:
         sys.path.remove(str(where))
-        for name in set(sys.modules) - loaded:
-            del sys.modules[name]
+        for name in set(sys.modules) - loaded:  # forget the document's modules only, not what they imported
+            if str(getattr(sys.modules[name], "__file__", "") or "").startswith(str(where)):
+                del sys.modules[name]
 
 
 def profiles_copy(tmp: Path) -> Path:
