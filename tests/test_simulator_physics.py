@@ -297,3 +297,35 @@ def test_the_effects_repeat_per_seed(effects):
 
     assert run(11) == run(11)
     assert run(11) != run(12)
+
+
+def test_mobility_ceiling_caps_the_speed_at_v_max_but_not_a_slow_patch():
+    fast = replace(QUIET, mobility_std=0.5)  # the time process only: the same per seed wherever the swarm is
+    capped = replace(fast, mobility_ceiling=1.0)
+    peaks, lows = [], []
+    for seed in range(6):
+        free, cap = open_sim(fast, seed), open_sim(capped, seed)
+        for _ in range(40):
+            for sim in (free, cap):
+                drive_for(sim, 0.0, 1.0, 1.0)
+            peaks.append((free.swarm.speed_um_s, cap.swarm.speed_um_s))
+    free_max = max(p[0] for p in peaks)
+    assert free_max > 1.2 * QUIET.v_max_um_s  # uncapped, a good patch on a good day runs faster than v_max
+    assert max(p[1] for p in peaks) <= QUIET.v_max_um_s + 1e-9
+    lows = [p for p in peaks if p[0] < 0.7 * QUIET.v_max_um_s]
+    # below the ceiling: unchanged (up to the speed lag's memory of a factor above it a moment ago)
+    assert lows and all(c == pytest.approx(f, rel=0.01) for f, c in lows)
+
+
+def test_a_misaligned_ribbon_slows_by_the_projection_of_the_rolling():
+    model = replace(QUIET, alignment_speed_loss=1.0, tau_heading_s=1e6)  # the heading stays put
+    sim, ref = open_sim(model), open_sim(replace(model, alignment_speed_loss=0.0))
+    for s in (sim, ref):
+        drive_for(s, math.pi / 3, 1.0, 10.0)  # 60 degrees off the axis: half the speed
+    assert sim.swarm.speed_um_s == pytest.approx(0.5 * ref.swarm.speed_um_s, rel=1e-3)
+    half = open_sim(replace(model, alignment_speed_loss=0.5))
+    drive_for(half, math.pi / 2, 1.0, 10.0)  # a right angle: loses half its speed with a loss of 0.5
+    assert half.swarm.speed_um_s == pytest.approx(0.5 * ref.swarm.speed_um_s, rel=1e-3)
+    aligned = open_sim(replace(QUIET, alignment_speed_loss=1.0))
+    drive_for(aligned, 0.0, 1.0, 10.0)
+    assert aligned.swarm.speed_um_s == pytest.approx(ref.swarm.speed_um_s, rel=1e-6)

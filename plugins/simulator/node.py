@@ -73,6 +73,10 @@ class SimulatorParams:
     mobility_patch_std: float = param(0.0, "relative std of a smooth seeded spatial mobility map; 0 = uniform",
                                       ge=0.0, le=1.0)
     mobility_patch_um: float = param(600.0, "wavelength of the spatial mobility map (um)", ge=10.0)
+    mobility_ceiling: float = param(0.0, "ceiling of the combined mobility factor (v_max the no-slip rolling speed, "
+                                    "a kinematic bound); 0 = none", ge=0.0, le=10.0)
+    alignment_speed_loss: float = param(0.0, "a ribbon whose axis is off the field direction by a loses this * "
+                                        "(1 - max(cos a, 0)) of its speed; 0 = none", ge=0.0, le=1.0)
     gradient_pull_um_s: float = param(0.0, "pull of the field gradient toward gradient_toward_um (um/s)", ge=0.0)
     gradient_toward_um: list[float] = param([], "where the gradient pulls [x, y] (um); empty = no pull")
     gradient_reach_um: float = param(1000.0, "the pull grows linearly with the distance up to this (um)", ge=1.0)
@@ -148,7 +152,8 @@ class Simulator(Plugin):
     its turn (``bend_follow``, on) and breaks up past
     gamma_m (``break_up``, on) in the frames, the bend low-passed with ``bend_tau_s``; off by default: a speed
     curve exponent ``speed_exponent``, a step-out (``field_hz``, ``step_out_hz``), a ``motion_bias_rad``, a
-    spatial mobility map (``mobility_patch_std``, ``mobility_patch_um``), a gradient pull
+    spatial mobility map (``mobility_patch_std``, ``mobility_patch_um``), a ceiling of the mobility
+    (``mobility_ceiling``), a speed loss of a misaligned ribbon (``alignment_speed_loss``), a gradient pull
     (``gradient_pull_um_s`` toward ``gradient_toward_um`` within ``gradient_reach_um``), and fluctuations of
     the length (``length_std``, ``length_tau_s``, with the pitch ``length_pitch_gain``) and of the ends
     (``end_exchange_um``, ``end_tau_s``).
@@ -381,6 +386,7 @@ def swarm_model(p: SimulatorParams) -> SwarmModel:
         flip_margin_rad=p.flip_margin_rad, speed_exponent=p.speed_exponent,
         field_hz=p.field_hz, step_out_hz=p.step_out_hz, motion_bias_rad=p.motion_bias_rad,
         mobility_patch_std=p.mobility_patch_std, mobility_patch_um=p.mobility_patch_um,
+        mobility_ceiling=p.mobility_ceiling, alignment_speed_loss=p.alignment_speed_loss,
         gradient_pull_um_s=p.gradient_pull_um_s, gradient_toward_um=tuple(p.gradient_toward_um),
         gradient_reach_um=p.gradient_reach_um, bend_follow=p.bend_follow, bend_tau_s=p.bend_tau_s,
         length_std=p.length_std, length_tau_s=p.length_tau_s, length_pitch_gain=p.length_pitch_gain,

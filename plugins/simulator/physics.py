@@ -88,6 +88,17 @@ class SwarmModel:
     #: mobility_patch_um): the substrate's roughness and adhesion vary over the arena. 0 = uniform.
     mobility_patch_std: float = 0.0
     mobility_patch_um: float = 600.0
+    #: Ceiling of the combined mobility factor (time process x spatial map); 0 = none. v_max is then the
+    #: no-slip rolling speed (the field's rotation rate times the ribbon's rolling radius), a kinematic bound:
+    #: a sticky patch, a thinner ribbon or a worse contact can only make the ribbon slip and roll slower, never
+    #: faster. 1 = the swarm never exceeds v_max (plus what the flow, the slip and the noise add).
+    mobility_ceiling: float = 0.0
+    #: How much a misaligned ribbon loses of its speed; 0 = none. The field rolls the ribbon in the plane of
+    #: alpha_d; while its axis is off that plane by an angle a (during a turn), only the projection cos(a) of
+    #: the rolling drives it along its axis, so the speed falls by the factor 1 - this * (1 - max(cos a, 0)):
+    #: a ribbon commanded round a sharp corner slows nearly to a stop until it has turned (1 = the full
+    #: projection).
+    alignment_speed_loss: float = 0.0
     #: Pull (um/s) toward gradient_toward_um (empty: no pull) by the field gradient of an imperfect coil
     #: system, growing linearly with the distance up to gradient_reach_um and constant beyond. 0 = none.
     gradient_pull_um_s: float = 0.0
@@ -331,7 +342,8 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     field off the commanded speed is 0, there is no motion noise, and only the drift moves a stopped swarm.
     The model's optional effects enter here: the turn is cut by the stiction band and limited to the largest
     turn rate, the speed scaled by the mobility factor (and ``space_factor``, the mobility map's value here),
-    the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift.
+    the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift;
+    the mobility is capped by its ceiling and a ribbon off the field's plane loses speed (alignment loss).
     A head-tail symmetric ribbon commanded more than pi/2 (+ the flip margin) off its direction of motion
     reverses its rolling sense (heading + pi, speed negated, so its velocity is continuous) and turns the rest; the bend follows
     the commanded turn rate over the speed.
@@ -341,13 +353,18 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     turn = 0.0
     if drive.enabled:
         v_cmd, factor = model.commanded_speed(drive.gamma_v_rad)
-        v_cmd *= model.mobility(swarm.mobility_z) * space_factor
+        mobility = model.mobility(swarm.mobility_z) * space_factor
+        if model.mobility_ceiling > 0:
+            mobility = min(mobility, model.mobility_ceiling)
+        v_cmd *= mobility
         swarm.gamma_v_rad = drive.gamma_v_rad
         off = _wrap(drive.alpha_d_rad - swarm.heading_rad)
         if model.head_tail_symmetric and abs(off) > 0.5 * math.pi + model.flip_margin_rad:
             swarm.heading_rad = _wrap(swarm.heading_rad + math.pi)
             swarm.speed_um_s = -swarm.speed_um_s
             off = _wrap(off - math.pi)
+        if model.alignment_speed_loss > 0:
+            v_cmd *= 1.0 - model.alignment_speed_loss * (1.0 - max(math.cos(off), 0.0))
         if model.turn_deadband_rad > 0:
             off = math.copysign(max(abs(off) - model.turn_deadband_rad, 0.0), off)
         turn = off * (1.0 - math.exp(-dt / model.tau_heading_s))
