@@ -45,7 +45,9 @@ def figures(path: Path, windows: list[float]) -> dict[str, Any]:
     truth = compute_metrics(rec).flat()
     rec.messages = [m for m in rec.messages if m.topic != "truth"]
     det = compute_metrics(rec).flat()
-    full = read_recording(path, topics={"swarm", "truth"})
+    full = read_recording(path, topics={"swarm", "truth", "command"})
+    e_ctl = np.abs([m.data["e_um"] for m in full.topic("command")
+                    if m.data.get("enabled", True) and m.data.get("e_um") is not None])
     tr = [m.data for m in full.topic("truth")]
     sw = [m.data for m in full.topic("swarm") if not m.data.get("lost")]
     t_tr = np.array([m["stamp_ns"] for m in tr], float) / 1e9
@@ -69,6 +71,8 @@ def figures(path: Path, windows: list[float]) -> dict[str, Any]:
         "file": str(path),
         "error_detections_um": {k: det.get(f"error_{k}_um") for k in ("mean", "p95", "max")},
         "error_truth_um": {k: truth.get(f"error_{k}_um") for k in ("mean", "p95", "max")},
+        "error_controller_um": ({"mean": float(e_ctl.mean()), "p95": float(np.percentile(e_ctl, 95)),
+                                 "max": float(e_ctl.max())} if len(e_ctl) else None),
         "speed_truth_um_s": _speeds(t_tr, xy_tr, windows),
         "speed_detections_um_s": _speeds(t_sw, xy_sw, windows),
         "detection_error_std_um": {"along": float(np.std(along)) if along else None,
@@ -100,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['file']}")
         print(f"  error from detections mean/p95/max {ed['mean']:.1f} / {ed['p95']:.1f} / {ed['max']:.1f} um; "
               f"truth {et['mean']:.1f} / {et['p95']:.1f} / {et['max']:.1f} um")
+        if r["error_controller_um"]:
+            ec = r["error_controller_um"]
+            print(f"  controller's |e| (detections, its own segment) mean/p95/max {ec['mean']:.1f} / "
+                  f"{ec['p95']:.1f} / {ec['max']:.1f} um")
         for src in ("truth", "detections"):
             sp = r[f"speed_{src}_um_s"]
             print(f"  speed ({src}) " + "; ".join(f"{w} s: p5 {s['p5']:.1f} p50 {s['p50']:.1f} p95 {s['p95']:.1f}"
