@@ -1,11 +1,12 @@
 """The paper's Fig. 8 figures of recorded runs, measured as the paper measures them (from the detections).
 
-    .venv/bin/python tools/paper_rig_figures.py RUN.mcap [RUN.mcap ...] [--windows 0.1 0.5 1 2] [--json]
+    .venv/bin/python tools/paper_rig_figures.py RUN.mcap [RUN.mcap ...] [--windows 0.2 0.5 1 2] [--json]
 
 For each recording: the distance error to the selected path from the detected swarm (``swarm`` topic, as
 the paper's camera saw it) and from the simulator's ``truth``, both by swarmbus.analysis.metrics (the
-recording read twice, once without its truth); the swarm speed over sliding windows (a 0.1 s window is one
-frame to the next) from the truth and from the detections; the detection error (detected minus true centre,
+recording read twice, once without its truth); the swarm speed over sliding windows (0.2 s: two frames apart)
+from the truth and from the detections; the controller's own |e| (``command.e_um``: the detected centre's
+distance to the segment it follows, eq. 8's e); the detection error (detected minus true centre,
 along and across the ribbon's axis); targets tracked and when. Then the mean over the recordings.
 
 The paper gives its Fig. 8 speed as "ranging from 0 to 43.2 um/s" without saying how it was measured; the
@@ -91,7 +92,7 @@ def _mean(values: list[Any]) -> float | None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recordings", nargs="+", type=Path)
-    ap.add_argument("--windows", nargs="+", type=float, default=[0.1, 0.5, 1.0, 2.0],
+    ap.add_argument("--windows", nargs="+", type=float, default=[0.2, 0.5, 1.0, 2.0],
                     help="speed windows (s)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
