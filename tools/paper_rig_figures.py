@@ -4,7 +4,7 @@
 
 For each recording: the distance error to the selected path from the detected swarm (``swarm`` topic, as
 the paper's camera saw it) and from the simulator's ``truth``, both by swarmbus.analysis.metrics (the
-recording read twice, once without its truth); the swarm speed over sliding windows (0.2 s: two frames apart)
+recording read twice, once without its truth); the swarm speed over sliding windows (0.2 s: one or two frames apart)
 from the truth and from the detections; the controller's own |e| (``command.e_um``: the detected centre's
 distance to the segment it follows, eq. 8's e); the detection error (detected minus true centre,
 along and across the ribbon's axis); targets tracked and when. Then the mean over the recordings.
