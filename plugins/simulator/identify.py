@@ -40,6 +40,10 @@ LOWER = np.array([0.02, 0.05, 1.0, 0.3, 0.02, -0.5, -30.0, -30.0])
 UPPER = np.array([3.0, 8.0, 300.0, 3.0, 3.0, 0.5, 30.0, 30.0])
 #: A fitted turn rate at or above this is reported as unlimited (0): the lag alone explains the turns.
 UNLIMITED_TURN_RATE = 6.0
+#: Synthetic copies of the windows' noise behind the mobility std's null spread, and their fixed seed (the same
+#: recording gives the same fit).
+MOBILITY_NULL_COPIES = 8
+MOBILITY_NULL_SEED = 16
 
 #: What to record instead, named in every excitation error.
 RECORD_INSTEAD = ("record an identification run instead: `swarmbus up profiles/rig/identify.toml` drives steps "
@@ -418,34 +422,86 @@ def _noise(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, l
     return q, j, se_d2 / (2.0 * max(q, math.sqrt(se_d2))), se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
 
-def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float
-              ) -> tuple[float, float]:
+def _speed_factors(pred: np.ndarray, disp: np.ndarray, mask: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """Each used window's speed factor: the least-squares scale of its predicted displacements ``pred`` onto the
+    observed ones ``disp`` (both (W, H, 2), drift removed)."""
+    m = mask[..., None]
+    return np.sum(pred * disp * m, axis=(1, 2))[use] / np.sum(pred * pred * m, axis=(1, 2))[use]
+
+
+def _robust_spread(f: np.ndarray) -> float:
+    """The factors' variance, or the interquartile range's Gaussian equivalent where outliers make that less."""
+    q75, q25 = np.percentile(f, [75, 25])
+    return min(float(np.var(f)), ((q75 - q25) / 1.349) ** 2)
+
+
+def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, period: float, diffusion: float,
+                  jitter: float, heading_noise: float, tau_heading: float) -> np.ndarray:
+    """One synthetic draw (W, H, 2) of what the windows' observations hold beside the model's prediction, drawn
+    once along the recording's detection grid so that overlapping windows share it, as they do in a recording:
+    the diffusion as a random walk since the window's start, the detection jitter at each step minus that of
+    the start (each window starts from a detected position), and the heading noise (an Ornstein-Uhlenbeck
+    deviation relaxing with the heading lag, turning the window's predicted steps)."""
+    s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
+    n = int(s[-1]) + win.steps + 1
+    walk = np.cumsum(diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
+    jit = jitter * rng.standard_normal((n, 2))
+    idx = s[:, None] + np.arange(1, win.steps + 1)[None, :]
+    out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
+    if heading_noise > 0:
+        a = math.exp(-period / tau_heading)
+        kick = heading_noise * math.sqrt(period) * rng.standard_normal(n)
+        phi = np.empty(n)
+        phi[0] = kick[0] * math.sqrt(0.5 * tau_heading / period)
+        for i in range(1, n):
+            phi[i] = a * phi[i - 1] + kick[i]
+        # the deviation from the window's start heading (the model starts from the detected axis)
+        dev = phi[idx] - phi[s][:, None] * a ** np.arange(1, win.steps + 1)[None, :]
+        step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
+        turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
+        out = out + np.cumsum(turned, axis=1)
+    return out
+
+
+def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float, diffusion: float,
+              jitter: float) -> tuple[float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
-    standard error (the recording holds about T / (2 mobility_tau_s) independent values of the factor)."""
+    standard error.
+
+    The null spread (what the factors' spread would be with no mobility variation) is a parametric bootstrap:
+    ``MOBILITY_NULL_COPIES`` synthetic copies of the windows' observations, the fitted model's own predictions
+    plus the fitted diffusion, detection jitter and the base's heading noise, drawn with a fixed seed, their
+    factors estimated the very same way. Inside a window the diffusion accumulates, so its residuals are
+    correlated; an analytic variance that treats them as white takes the excess for mobility. The error
+    counts the recording's about T / (2 mobility_tau_s) independent values of the factor and the null's
+    spread across copies."""
     drives = _drives(cmd, win, latency, opt.substep_s)
     base = simulate(theta, drives, win, opt)
     zero = theta.copy()
     zero[2] = 1e-9
     still = simulate(zero, drives, win, opt)  # drift only
     pred = base - still
-    obs = win.obs - still
     m = win.mask[..., None]
-    num = np.sum(pred * obs * m, axis=(1, 2))
     den = np.sum(pred * pred * m, axis=(1, 2))
     use = den > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
     if use.sum() < 10:
         return 0.0, math.inf
-    f = num[use] / den[use]
-    # each factor's estimation variance: the residual variance about f * pred over <pred, pred>
-    resid = np.sum(((obs - pred * (num / np.where(den > 0, den, 1.0))[:, None, None]) * m) ** 2, axis=(1, 2))
-    dof = np.maximum(m.sum(axis=(1, 2)) * 2 - 1, 1)
-    noise_var = float(np.mean((resid / dof / np.where(den > 0, den, 1.0))[use]))
-    q75, q25 = np.percentile(f, [75, 25])
-    spread = min(float(np.var(f)), ((q75 - q25) / 1.349) ** 2) - noise_var
-    std = math.sqrt(max(0.0, spread))
+    observed = _robust_spread(_speed_factors(pred, win.obs - still, win.mask, use))
+    rng = np.random.default_rng(MOBILITY_NULL_SEED)
+    period = opt.substep_s * win.every
+    null = np.array([_robust_spread(_speed_factors(
+        pred, pred + _window_noise(rng, win, pred, period, diffusion, jitter, opt.base.heading_noise_rad_sqrt_s,
+                             float(theta[0])), win.mask, use)) for _ in range(MOBILITY_NULL_COPIES)])
+    null_mean = float(null.mean())
+    std = math.sqrt(max(0.0, observed - null_mean))
     span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
     n_eff = max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
-    return std, max(std, math.sqrt(noise_var)) / math.sqrt(2.0 * n_eff)
+    # the error: the mobility's few independent values (as a sample std), beside the noise's own share of the
+    # observed spread (one copy's worth of the null's spread across copies) and the null mean's (over the copies)
+    null_sd = float(null.std(ddof=1))
+    se_noise = null_sd * math.sqrt(1.0 + 1.0 / len(null))
+    se_values = max(std, math.sqrt(null_mean)) / math.sqrt(2.0 * n_eff)
+    return std, math.hypot(se_values, se_noise / (2.0 * max(std, math.sqrt(se_noise))))
 
 
 def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float,
@@ -530,7 +586,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     wts = (1.0 + z) ** -0.25
     se = _sandwich(jac, resid * wts, win)
     diff, jitter, se_diff, se_jitter = _noise(theta, cmd, det, opt, latency, t_start, t_split)
-    mob, se_mob = _mobility(theta, cmd, win, opt, latency)
+    mob, se_mob = _mobility(theta, cmd, win, opt, latency, diff, jitter)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se), strict=True))
     notes = []
