@@ -430,9 +430,12 @@ def _speed_factors(pred: np.ndarray, disp: np.ndarray, mask: np.ndarray, use: np
 
 
 def _robust_spread(f: np.ndarray) -> float:
-    """The factors' variance, or the interquartile range's Gaussian equivalent where outliers make that less."""
-    q75, q25 = np.percentile(f, [75, 25])
-    return min(float(np.var(f)), ((q75 - q25) / 1.349) ** 2)
+    """The factors' variance without those beyond 5 robust standard deviations (windows with a wall contact or
+    a glitch); not a quantile-based spread, which takes a lumpy spread of a few slow mobility values for less
+    than it is."""
+    med = float(np.median(f))
+    scale = 1.4826 * float(np.median(np.abs(f - med))) + 1e-12
+    return float(np.var(f[np.abs(f - med) <= 5.0 * scale]))
 
 
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, period: float, diffusion: float,
