@@ -19,7 +19,9 @@ with a hand-derived Jacobian of the turn-rate cap and the head-tail flip, for no
 Uncertainties are cluster-robust (sandwich) standard errors with each window a cluster, because residuals
 inside one window share its initial error. The noise is split in two: the detection jitter (white, per axis)
 is minus the lag-1 autocovariance of the one-step prediction errors, and the position diffusion the rest of
-their variance. The mobility's std is the spread of a per-window speed factor beyond its estimation noise.
+their variance. The mobility's std is the spread of a per-window speed factor beyond its estimation noise,
+the spread the same factors have on synthetic copies of the windows with the fitted noise and no mobility
+variation (a parametric bootstrap with a fixed seed).
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ class FitOptions:
     #: Known structure, from the base profile's simulator: the pitch's stability limit (gamma_m_rad, and
     #: gamma_decay_rad above it), the head-tail symmetry (head_tail_symmetric, flip_margin_rad) and the mobility
     #: factor's correlation time (mobility_tau_s: how many independent values of it a recording holds, for the
-    #: mobility std's error). The fitted parameters' values in it are not used.
+    #: mobility std's error) and the heading noise (heading_noise_rad_sqrt_s, in the mobility's null spread).
+    #: The fitted parameters' values in it are not used.
     base: SwarmModel = field(default_factory=SwarmModel)
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
