@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import PathFollower, Pid, Shaping, SlidingMode
 from swarmbus_plugins.controllers.nodes import PIDController, SMController
 from swarmbus_plugins.paths.fixed import FixedPath, circle
 
 from swarmbus.contract.errors import SwarmbusError
-from swarmbus.contract.geometry import point_polyline_distance
+from swarmbus.contract.geometry import locate_segment, point_polyline_distance
 from swarmbus.contract.messages import SelectedPath, Swarm
 from swarmbus.contract.testing import make_plugin
 
@@ -46,8 +45,8 @@ def test_the_end_of_the_path_switches_the_field_off() -> None:
 
 def test_locate_picks_the_nearest_segment_and_the_earlier_of_ties() -> None:
     pts = circle((0.0, 0.0), 100.0, 8)
-    assert geometry.locate(pts, 100.0, 0.0) == 0  # the closed circle's start: segments 0 and 7 tie
-    assert geometry.locate(pts, 0.0, -110.0) == 5
+    assert locate_segment(pts, 100.0, 0.0) == 0  # the closed circle's start: segments 0 and 7 tie
+    assert locate_segment(pts, 0.0, -110.0) == 5
     assert point_polyline_distance([(0.0, 0.0)], pts)[0] == pytest.approx(100.0 * math.cos(math.pi / 8))
 
 
@@ -58,7 +57,7 @@ def test_a_swarm_seen_just_off_the_start_of_a_closed_path_starts_at_its_beginnin
     f.set_path(pts, dx, -500.0 + 2.0)  # detection noise: a little behind the start, i.e. on the last segment
     assert f.segment == 0
     assert f.step(dx, -498.0, 0).enabled
-    assert geometry.locate(pts, -8.0, -498.0) == len(pts) - 2  # without the tolerance: the end of the path
+    assert locate_segment(pts, -8.0, -498.0) == len(pts) - 2  # without the tolerance: the end of the path
 
 
 def test_a_new_path_is_entered_where_the_swarm_is_without_a_jump() -> None:

@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 from swarmbus_plugins.controllers import geometry, laws
 
+from swarmbus.contract.geometry import distinct_points, locate_segment
 from swarmbus.contract.params import param
 from swarmbus.contract.reference import ReferenceTrack
 
@@ -188,7 +189,7 @@ class PathFollower:
         The integral is kept (the law continues without a jump); the derivative memory restarts on the new
         path's error so a changed geometry gives no derivative kick.
         """
-        pts = geometry.as_points(points_um)
+        pts = distinct_points(points_um)
         if len(pts) == len(self.points) and np.array_equal(pts, self.points):
             return
         self.points = pts
@@ -205,7 +206,7 @@ class PathFollower:
             return
         sh = self.shaping
         # The earliest nearly-nearest segment, then on past the segments eq. 7 says are done (as step would).
-        self.segment = geometry.advance(pts, geometry.locate(pts, x, y, sh.locate_tol_um), x, y, sh.lambda_um,
+        self.segment = geometry.advance(pts, locate_segment(pts, x, y, sh.locate_tol_um), x, y, sh.lambda_um,
                                         sh.switch_on_pass)
         if self.reference is not None:
             self._last_e_vec = None

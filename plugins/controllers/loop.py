@@ -16,14 +16,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import Law, PathFollower, Shaping
 from swarmbus_plugins.detectors.truth import DetectionNoise
 from swarmbus_plugins.simulator.node import command_effect_ns
 from swarmbus_plugins.simulator.physics import FIELD_OFF, Drive, Setup, Simulation, SwarmModel
 
 from swarmbus.config.world import World
-from swarmbus.contract.geometry import point_polyline_distance
+from swarmbus.contract.geometry import distinct_points, point_polyline_distance
 
 
 @dataclass(frozen=True)
@@ -77,7 +76,7 @@ def run(law: Law, shaping: Shaping, path_um: object, *, seed: int, duration_s: f
     The run ends early once the follower has finished the path. The error at each clock step is the true
     swarm centre's distance to the path polyline.
     """
-    pts = geometry.as_points(path_um)
+    pts = distinct_points(path_um)
     if world is None:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         world = _open_world(float(hi[0] + lo[0]), float(hi[1] + lo[1]))  # symmetric margin around the path

@@ -6,9 +6,9 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from swarmbus_plugins.controllers import geometry
 from swarmbus_plugins.controllers.follower import Law, Output, PathFollower, Pid, Shaping, SlidingMode
 
+from swarmbus.contract.geometry import distinct_points
 from swarmbus.contract.messages import Command, SelectedPath, Swarm
 from swarmbus.contract.plugin import Plugin, param
 
@@ -108,7 +108,7 @@ class _Controller(Plugin):
     def on_message(self, topic: str, msg: Any) -> None:
         if topic == "path":
             self._path = msg
-            self._points = geometry.as_points(msg.points_um)
+            self._points = distinct_points(msg.points_um)
         elif topic == "swarm":
             self._on_swarm(msg)
 

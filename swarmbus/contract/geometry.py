@@ -20,6 +20,15 @@ def as_polyline(points: object) -> np.ndarray:
     return np.asarray(points, dtype=float).reshape(-1, 2)
 
 
+def distinct_points(points: object) -> np.ndarray:
+    """The vertices as an (M, 2) float array with consecutive duplicates removed (a path's key points)."""
+    pts = as_polyline(points)
+    if len(pts) < 2:
+        return pts
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(pts, axis=0)) > 1e-9, axis=1)])
+    return pts[keep]
+
+
 def polyline_length(points: object) -> float:
     """Summed segment lengths of a polyline (the paper's eq. 5 for a path); 0 for fewer than two vertices."""
     pts = as_polyline(points)
@@ -49,3 +58,15 @@ def point_polyline_distance(points: object, polyline: object) -> np.ndarray:
     if len(poly) == 1:
         return np.hypot(*(p - poly[0]).T)
     return segment_distances(p, poly).min(axis=1)
+
+
+def locate_segment(polyline: np.ndarray, x: float, y: float, tol_um: float = 0.0) -> int:
+    """Index of the segment nearest to (x, y); the first of the segments at most ``tol_um`` farther.
+
+    Taking the earliest of nearly equal segments never skips progress: at the start of a closed path a
+    swarm seen slightly off the start point (detection noise) starts at the beginning, not at the end.
+    """
+    if len(polyline) < 2:
+        return 0
+    dist = segment_distances(((x, y),), polyline)[0]
+    return int(np.flatnonzero(dist <= dist.min() + max(tol_um, 0.0) + 1e-9)[0])

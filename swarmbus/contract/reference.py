@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmbus.contract.geometry import segment_distances
+from swarmbus.contract.geometry import distinct_points, locate_segment
 
 
 @dataclass(frozen=True)
@@ -50,14 +50,6 @@ class ReferenceState:
     #: M_d' (um/s): its rate along the path times the path's direction at M_d; zero while waiting or at the end.
     vx_um_s: float
     vy_um_s: float
-
-
-def _points(points_um: object) -> np.ndarray:
-    pts = np.asarray(points_um, dtype=float).reshape(-1, 2)
-    if len(pts) < 2:
-        return pts
-    keep = np.concatenate([[True], np.any(np.abs(np.diff(pts, axis=0)) > 1e-9, axis=1)])
-    return pts[keep]
 
 
 def arc_lengths(points: np.ndarray) -> np.ndarray:
@@ -93,12 +85,6 @@ def projection(points: np.ndarray, cum: np.ndarray, segment: int, x: float, y: f
         return float(cum[segment])
     along = ((x - p0[0]) * d[0] + (y - p0[1]) * d[1]) / length
     return float(cum[segment] + min(max(along, 0.0), length))
-
-
-def enter_segment(points: np.ndarray, x: float, y: float, tol_um: float) -> int:
-    """The earliest segment at most ``tol_um`` farther from (x, y) than the nearest one."""
-    dist = segment_distances(((x, y),), points)[0]
-    return int(np.flatnonzero(dist <= dist.min() + max(tol_um, 0.0) + 1e-9)[0])
 
 
 def pass_segments(points: np.ndarray, segment: int, x: float, y: float) -> int:
@@ -151,7 +137,7 @@ class ReferenceTrack:
     def set_path(self, points_um: object, x: float, y: float, segment: int | None = None) -> None:
         """Take up a path with the swarm at (x, y): anchor M_d on the first, keep the lead (either sign, at most
     to the path's end) on a new one."""
-        pts = _points(points_um)
+        pts = distinct_points(points_um)
         if len(pts) == len(self.points) and np.array_equal(pts, self.points):
             return
         lead = self.lead_um if self.has_path else 0.0
@@ -170,7 +156,7 @@ class ReferenceTrack:
         last = len(self.points) - 2
         if segment is not None:
             return min(max(int(segment), 0), last)
-        seg = enter_segment(self.points, x, y, self.locate_tol_um) if entering else self.segment
+        seg = locate_segment(self.points, x, y, self.locate_tol_um) if entering else self.segment
         return pass_segments(self.points, seg, x, y)
 
     def step(self, x: float, y: float, dt_s: float, segment: int | None = None) -> ReferenceState:
