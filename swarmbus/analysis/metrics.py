@@ -122,26 +122,25 @@ class _View:
         """Times (s) and positions (um) of the swarm: truth where recorded, else the detected swarm."""
         truth = self.by_topic.get("truth", [])
         if truth:
-            rows = [(m["stamp_ns"], m["swarm"]["x_um"], m["swarm"]["y_um"]) for m in truth]
-            source = "truth"
-        else:
-            swarm = self.by_topic.get("swarm", [])
-            if not swarm:
-                raise MissingTopic(f"{why}: needs topic 'truth' or 'swarm', which the recording does not contain")
-            rows = [(m["stamp_ns"], m["x_um"], m["y_um"]) for m in swarm if not m.get("lost")]
-            source = "swarm"
-        arr = np.array(rows, dtype=float).reshape(-1, 3)
-        arr = arr[np.argsort(arr[:, 0], kind="stable")]
-        return arr[:, 0] / 1e9, arr[:, 1:], source
+            return (*_by_time([(m["stamp_ns"], m["swarm"]["x_um"], m["swarm"]["y_um"]) for m in truth]), "truth")
+        if not self.by_topic.get("swarm"):
+            raise MissingTopic(f"{why}: needs topic 'truth' or 'swarm', which the recording does not contain")
+        return (*_by_time(self._detected()), "swarm")
 
     def detections(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Times (s) and positions (um) of the detected swarm (lost ones skipped), or None when not recorded."""
-        rows = [(m["stamp_ns"], m["x_um"], m["y_um"]) for m in self.by_topic.get("swarm", []) if not m.get("lost")]
-        if not rows:
-            return None
-        arr = np.array(rows, dtype=float).reshape(-1, 3)
-        arr = arr[np.argsort(arr[:, 0], kind="stable")]
-        return arr[:, 0] / 1e9, arr[:, 1:]
+        rows = self._detected()
+        return _by_time(rows) if rows else None
+
+    def _detected(self) -> list[tuple[int, float, float]]:
+        return [(m["stamp_ns"], m["x_um"], m["y_um"]) for m in self.by_topic.get("swarm", []) if not m.get("lost")]
+
+
+def _by_time(rows: list[tuple[int, float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(stamp_ns, x, y) rows as times (s) and positions (um), in time order."""
+    arr = np.array(rows, dtype=float).reshape(-1, 3)
+    arr = arr[np.argsort(arr[:, 0], kind="stable")]
+    return arr[:, 0] / 1e9, arr[:, 1:]
 
 
 def _view(rec: Recording) -> _View:
@@ -204,34 +203,39 @@ def _add_stats(out: RunMetrics, prefix: str, what: str, note: str, values: np.nd
         out.add(f"{prefix}_{stat}_um", label, s[stat], "um", "path following")
 
 
+@dataclass(frozen=True)
+class _Samples:
+    """Swarm positions of one source with their distance to the latest selected path and that path's index."""
+
+    t_s: np.ndarray
+    xy_um: np.ndarray
+    cross_um: np.ndarray
+    path_index: np.ndarray
+
+
 def _following(v: _View, out: RunMetrics, reference: ReferenceOptions = ReferenceOptions()) -> None:
     why = "distance error"
     path_t, paths = _selected_paths(v.need("path", why))
     t, xy, source = v.positions(why)
-    err, _ = cross_track_errors(t, xy, path_t, paths)
+    err, idx = cross_track_errors(t, xy, path_t, paths)
     ok = ~np.isnan(err)
     if not ok.any():
         raise MissingTopic(f"{why}: no '{source}' sample falls while a 'path' was selected")
-    s = sample_stats(err[ok])
-    g = "path following"
-    out.add("error_mean_um", f"distance error, mean ({source})", s["mean"], "um", g)
-    out.add("error_rms_um", "distance error, RMS", s["rms"], "um", g)
-    out.add("error_p50_um", "distance error, median", s["p50"], "um", g)
-    out.add("error_p95_um", "distance error, 95th percentile", s["p95"], "um", g)
-    out.add("error_max_um", "distance error, maximum", s["max"], "um", g)
+    _add_stats(out, "error", "distance error", source, err[ok], ("mean", "rms", "p50", "p95", "max"))
     out.series["error_um"] = (t[ok], err[ok])
     out.position_source = source
-    samples = {source: (t, xy)}
-    det = v.detections()
+    samples = {source: _Samples(t, xy, err, idx)}
+    det = v.detections() if source != "swarm" else (t, xy)
     if det is not None:
-        samples["swarm"] = det
-        d_err, _ = cross_track_errors(*det, path_t, paths)
-        d_ok = ~np.isnan(d_err)
+        if source != "swarm":
+            samples["swarm"] = _Samples(*det, *cross_track_errors(*det, path_t, paths))
+        d = samples["swarm"]
+        d_ok = ~np.isnan(d.cross_um)
         if d_ok.any():
-            _add_stats(out, "error_detected", "distance error from detections", "", d_err[d_ok],
+            _add_stats(out, "error_detected", "distance error from detections", "", d.cross_um[d_ok],
                        ("mean", "p95", "max"))
-            out.series["error_detected_um"] = (det[0][d_ok], d_err[d_ok])
-    _reference_following(v, out, samples, source, path_t, paths, reference)
+            out.series["error_detected_um"] = (d.t_s[d_ok], d.cross_um[d_ok])
+    _reference_following(v, out, samples, source, paths, reference)
 
 
 def _recorded_reference(v: _View) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -245,9 +249,8 @@ def _recorded_reference(v: _View) -> tuple[np.ndarray, np.ndarray, np.ndarray] |
     return t, md.reshape(-1, 2), lag
 
 
-def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.ndarray, np.ndarray]],
-                         primary: str, path_t: np.ndarray, paths: list[np.ndarray | None],
-                         reference: ReferenceOptions) -> None:
+def _reference_following(v: _View, out: RunMetrics, samples: dict[str, _Samples], primary: str,
+                         paths: list[np.ndarray | None], reference: ReferenceOptions) -> None:
     """The reference-point error rows: M_d recorded by the controller, or placed here at a stated speed."""
     recorded = _recorded_reference(v) if reference.speed_um_s is None else None
     g = "path following"
@@ -257,8 +260,8 @@ def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.
         out.add("ref_recorded", "reference point M_d recorded by the controller (1) or placed by the report (0)",
                 1, "", g)
     else:
-        drive_t, drive_xy = samples.get("swarm", samples[primary])  # the controller's view where recorded
-        idx = np.searchsorted(path_t, drive_t, side="right") - 1
+        drive = samples.get("swarm", samples[primary])  # the controller's view where recorded
+        drive_t, drive_xy, idx = drive.t_s, drive.xy_um, drive.path_index
         speed = reference.speed_um_s
         if speed is None:
             _, _, s_swarm = reference_points(drive_t, drive_xy, idx, paths, 0.0, 0.0)
@@ -272,8 +275,7 @@ def _reference_following(v: _View, out: RunMetrics, samples: dict[str, tuple[np.
                 + (" (the run's pace: mean progress along the paths)" if reference.speed_um_s is None else ""),
                 speed, "um/s", g)
     for name in ([primary] + (["swarm"] if primary != "swarm" and "swarm" in samples else [])):
-        t, xy = samples[name]
-        cross, _ = cross_track_errors(t, xy, path_t, paths)
+        t, xy, cross = samples[name].t_s, samples[name].xy_um, samples[name].cross_um
         j = _at(md_t, t)
         at = np.where(j[:, None] >= 0, md[np.maximum(j, 0)], np.nan)
         err = np.hypot(*(xy - at).T)
