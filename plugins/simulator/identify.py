@@ -469,7 +469,7 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, per
     return out
 
 
-def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float, diffusion: float,
+def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, diffusion: float,
               jitter: float) -> tuple[float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
     standard error.
@@ -480,8 +480,7 @@ def _mobility(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, 
     factors estimated the very same way. Inside a window the diffusion accumulates, so its residuals are
     correlated; an analytic variance that treats them as white takes the excess for mobility. The error
     counts the recording's about T / (2 mobility_tau_s) independent values of the factor and the null's
-    spread across copies."""
-    drives = _drives(cmd, win, latency, opt.substep_s)
+    spread across copies. ``drives`` are the windows' delayed commands at the fitted latency."""
     base = simulate(theta, drives, win, opt)
     zero = theta.copy()
     zero[2] = 1e-9
@@ -592,7 +591,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     wts = (1.0 + z) ** -0.25
     se = _sandwich(jac, resid * wts, win)
     diff, jitter, se_diff, se_jitter = _noise(theta, cmd, det, opt, latency, t_start, t_split)
-    mob, se_mob = _mobility(theta, cmd, win, opt, latency, diff, jitter)
+    mob, se_mob = _mobility(theta, drives, win, opt, diff, jitter)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se), strict=True))
     notes = []
