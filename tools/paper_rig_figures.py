@@ -3,8 +3,8 @@
     .venv/bin/python tools/paper_rig_figures.py RUN.mcap [RUN.mcap ...] [--windows 0.2 0.5 1 2] [--json]
 
 For each recording: the distance error to the selected path from the detected swarm (``swarm`` topic, as
-the paper's camera saw it) and from the simulator's ``truth``, both by swarmbus.analysis.metrics (the
-recording read twice, once without its truth); the swarm speed over sliding windows (0.2 s: one or two frames apart)
+the paper's camera saw it) and from the simulator's ``truth``, both by swarmbus.analysis.metrics (its
+``error_detected_*`` and ``error_*`` rows); the swarm speed over sliding windows (0.2 s: one or two frames apart)
 from the truth and from the detections; the controller's own |e| (``command.e_um``: the detected centre's
 distance to the segment it follows, eq. 8's e); the detection error (detected minus true centre,
 along and across the ribbon's axis); targets tracked and when. Then the mean over the recordings.
@@ -27,7 +27,7 @@ import numpy as np
 from swarmbus.analysis.metrics import compute_metrics, windowed_speed
 from swarmbus.record.mcap_file import read_recording
 
-TOPICS = {"swarm", "path", "truth", "targets"}
+TOPICS = {"swarm", "path", "truth", "targets", "command"}
 
 
 def _speeds(t: np.ndarray, xy: np.ndarray, windows: list[float]) -> dict[str, dict[str, float]]:
@@ -42,11 +42,8 @@ def _speeds(t: np.ndarray, xy: np.ndarray, windows: list[float]) -> dict[str, di
 
 def figures(path: Path, windows: list[float]) -> dict[str, Any]:
     """The Fig. 8 figures of one recording (see the module docstring)."""
-    rec = read_recording(path, topics=TOPICS)
-    truth = compute_metrics(rec).flat()
-    rec.messages = [m for m in rec.messages if m.topic != "truth"]
-    det = compute_metrics(rec).flat()
-    full = read_recording(path, topics={"swarm", "truth", "command"})
+    full = read_recording(path, topics=TOPICS)
+    metrics = compute_metrics(full).flat()
     e_ctl = np.abs([m.data["e_um"] for m in full.topic("command")
                     if m.data.get("enabled", True) and m.data.get("e_um") is not None])
     tr = [m.data for m in full.topic("truth")]
@@ -70,8 +67,8 @@ def figures(path: Path, windows: list[float]) -> dict[str, Any]:
     tracked = [t for t in last if not t["active"]]
     return {
         "file": str(path),
-        "error_detections_um": {k: det.get(f"error_{k}_um") for k in ("mean", "p95", "max")},
-        "error_truth_um": {k: truth.get(f"error_{k}_um") for k in ("mean", "p95", "max")},
+        "error_detections_um": {k: metrics.get(f"error_detected_{k}_um") for k in ("mean", "p95", "max")},
+        "error_truth_um": {k: metrics.get(f"error_{k}_um") for k in ("mean", "p95", "max")},
         "error_controller_um": ({"mean": float(e_ctl.mean()), "p95": float(np.percentile(e_ctl, 95)),
                                  "max": float(e_ctl.max())} if len(e_ctl) else None),
         "speed_truth_um_s": _speeds(t_tr, xy_tr, windows),
@@ -80,7 +77,7 @@ def figures(path: Path, windows: list[float]) -> dict[str, Any]:
                                    "across": float(np.std(across)) if across else None},
         "lost_frames": sum(1 for m in full.topic("swarm") if m.data.get("lost")),
         "targets_tracked": len(tracked), "targets": len(last),
-        "all_tracked_s": truth.get("all_tracked_s"), "target_changes": truth.get("target_switches"),
+        "all_tracked_s": metrics.get("all_tracked_s"), "target_changes": metrics.get("target_switches"),
     }
 
 
