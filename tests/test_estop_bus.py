@@ -38,7 +38,8 @@ def test_estop_latches_the_field_off_until_cleared(walker_dist, tmp_path, port):
     profile = tmp_path / "rig.toml"
     profile.write_text(textwrap.dedent(PROFILE))
     hub = ["--connect", f"tcp/127.0.0.1:{port}"]
-    host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port)],
+    host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port),
+                             "--record", str(tmp_path / "run.mcap")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     watch = Watch(port, "estopbus", ("coil", "command"))
     try:

@@ -58,7 +58,8 @@ def test_a_silent_person_keeps_control_but_not_the_field() -> None:
 def test_teleop_takes_control_without_a_restart(walker_dist, tmp_path, port) -> None:
     profile = tmp_path / "rig.toml"
     profile.write_text(textwrap.dedent(PROFILE))
-    host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port)],
+    host = subprocess.Popen([SWARMBUS, "up", str(profile), "--duration", "120", "--port", str(port),
+                             "--record", str(tmp_path / "run.mcap")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     watch = Watch(port, "teleopbus", ("coil", "mode", "manual"))
     master, slave = os.openpty()
