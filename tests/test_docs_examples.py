@@ -438,8 +438,10 @@ def test_paths_named_in_the_docs_exist() -> None:
 def test_the_readme_keeps_its_quick_start_and_length() -> None:
     text = (ROOT / "README.md").read_text()
     assert len(text.splitlines()) <= 150
+    test_command = "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/pytest -n 2\n"
     assert ("python3 -m venv .venv && .venv/bin/pip install -q -e . && .venv/bin/swarmbus up profiles/demo.toml\n"
-            "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/pytest\n") in text
+            + test_command) in text
+    assert test_command in (ROOT / ".ci" / "run").read_text(), "CI must run the README's test command"
 
 
 BROKEN_PLUGIN = '''
