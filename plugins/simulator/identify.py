@@ -9,19 +9,24 @@ lag ``tau_speed_s``; the motion is turned by ``motion_bias_rad`` off the axis an
 The estimation is multiple shooting: from every few detections a short window (``horizon_s``) of the model
 is run from the detected position and axis through the delayed commands, and the predicted positions are
 compared with the detected ones. ``scipy.optimize.least_squares`` (trust-region reflective, bounds, a
-soft-L1 loss so wall contacts and detector glitches do not drag the fit) minimises those residuals; the
-latency, which moves the commands in whole substeps and so is not differentiable, is profiled over a grid
-around the best value (coarsely with the other parameters held, then finely with them refitted at each
-point, as the latency trades against the lags). Why scipy: a maintained, bounded, robust nonlinear least-squares solver with the
-Jacobian that the uncertainties need; a Kalman smoother would need the same model written as a state space
-with a hand-derived Jacobian of the turn-rate cap and the head-tail flip, for no gain in what is identified.
+soft-L1 loss so wall contacts and detector glitches do not drag the fit) minimises those residuals. The
+latency is first profiled over a grid of whole substeps around the best value (coarsely with the other
+parameters held, then finely with them refitted at each point, as the latency trades against the lags), then
+fitted jointly with the rest within two substeps of the profile's best point: a substep in which a delayed
+command switches is split at the switch, so the prediction is continuous in the latency. Why scipy: a
+maintained, bounded, robust nonlinear least-squares solver with the Jacobian that the uncertainties need; a
+Kalman smoother would need the same model written as a state space with a hand-derived Jacobian of the
+turn-rate cap and the head-tail flip, for no gain in what is identified.
 
 Uncertainties are cluster-robust (sandwich) standard errors with each window a cluster, because residuals
-inside one window share its initial error. The noise is split in two: the detection jitter (white, per axis)
-is minus the lag-1 autocovariance of the one-step prediction errors, and the position diffusion the rest of
-their variance. The mobility's std is the spread of a per-window speed factor beyond its estimation noise,
-the spread the same factors have on synthetic copies of the windows with the fitted noise and no mobility
-variation (a parametric bootstrap with a fixed seed).
+inside one window share its initial error. The detection jitter (white, per axis) is minus the lag-1
+autocovariance of the one-step prediction errors. The position diffusion comes from how the windows' errors
+grow with the step: their squared size is regressed (non-negative least squares, ``scipy.optimize.nnls``) on
+the jitter's constant, the diffusion's growth in k, the base's known heading noise (a fixed offset) and the
+model errors that grow with the predicted displacement; its error is a block bootstrap over the windows. The
+mobility's std is the spread of a per-window speed factor beyond its estimation noise, the spread the same
+factors have on synthetic copies of the windows with the fitted noise and no mobility variation (a parametric
+bootstrap with a fixed seed).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, nnls
 from swarmbus_plugins.simulator.physics import SwarmModel
 
 from swarmbus.contract.errors import SwarmbusError
@@ -46,6 +51,14 @@ UNLIMITED_TURN_RATE = 6.0
 #: recording gives the same fit).
 MOBILITY_NULL_COPIES = 8
 MOBILITY_NULL_SEED = 16
+#: The diffusion's growth regression: synthetic copies of the base's heading noise (its known share of the
+#: windows' errors), block-bootstrap replicates for its standard error, the blocks' length (s), the seed.
+HEADING_NOISE_COPIES = 8
+DIFFUSION_BOOTSTRAP = 100
+DIFFUSION_BLOCK_S = 4.0
+DIFFUSION_SEED = 17
+#: The final fit moves the latency at most this many substeps from the profile's best grid point.
+LATENCY_REACH = 2
 
 #: What to record instead, named in every excitation error.
 RECORD_INSTEAD = ("record an identification run instead: `swarmbus up profiles/rig/identify.toml` drives steps "
@@ -86,7 +99,7 @@ class FitOptions:
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
     stride_s: float = 0.5
-    #: Integration substep of the fit (s); also the latency's resolution.
+    #: Integration substep of the fit (s); also the latency profile's grid step (the final fit refines it).
     substep_s: float = 0.02
     #: Each window's model starts this long before it (from the detection then) so that its speed and
     #: heading at the window's start are the model's own, not an assumed steady state (s).
@@ -232,14 +245,22 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
 
 
 def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) -> tuple[np.ndarray, ...]:
-    """(W, N) arrays of alpha, gamma and field-on at each substep of each window, commands delayed."""
+    """(W, N) arrays of alpha, gamma and field-on at each substep of each window, commands delayed, and the
+    fraction of each substep after the last command switch inside it (1 where none switches).
+
+    A latency that is not a whole number of substeps puts a switch inside a substep; the simulation then
+    splits that substep at the switch (the command before it, that is the previous substep's, then the new
+    one), so the prediction, and the fit's cost, is continuous in the latency."""
     n = win.burn + win.steps * win.every
     t = win.t0[:, None] + substep_s * (np.arange(n)[None, :] - win.burn)
-    i = np.searchsorted(cmd.t_s + latency_s, t + 1e-9, side="right") - 1
-    valid = i >= 0
-    i = np.clip(i, 0, len(cmd.t_s) - 1)
-    on = valid & cmd.enabled.astype(bool)[i]
-    return cmd.alpha_rad[i], cmd.gamma_rad[i], on
+    eff = cmd.t_s + latency_s
+    # the command in effect at the substep's end, and whether another one was at its start
+    i = np.searchsorted(eff, t + substep_s - 1e-9, side="right") - 1
+    i0 = np.searchsorted(eff, t + 1e-9, side="right") - 1
+    ic = np.clip(i, 0, len(cmd.t_s) - 1)
+    on = (i >= 0) & cmd.enabled.astype(bool)[ic]
+    frac = np.where(i != i0, np.clip((t + substep_s - eff[ic]) / substep_s, 0.0, 1.0), 1.0)
+    return cmd.alpha_rad[ic], cmd.gamma_rad[ic], on, frac
 
 
 def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
@@ -254,7 +275,7 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
     tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (np.repeat(th[:, j], w) for j in range(th.shape[1]))
-    alpha, gamma, on = (np.tile(d, (k_sets, 1)) for d in drives) if k_sets > 1 else drives
+    alpha, gamma, on, frac = (np.tile(d, (k_sets, 1)) for d in drives) if k_sets > 1 else drives
     x0, y0, h0, hb = (np.tile(a, k_sets) for a in (win.x0, win.y0, win.h0, win.hb))
     h = opt.substep_s
     kh, kv = 1.0 - np.exp(-h / tau_h), 1.0 - np.exp(-h / tau_v)
@@ -271,25 +292,43 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     x, y, hd = x0.copy(), y0.copy(), hb.copy()
     v = v_cmd[:, 0].copy() if len(x) else x.copy()
     out = np.empty((len(x), win.steps, 3))
-    cap = rate * h
     flip_at = 0.5 * np.pi + opt.base.flip_margin_rad
+    split = np.flatnonzero((frac < 1.0).any(axis=0)) if frac.size else np.zeros(0, int)
+    split = set(split[split > 0].tolist())
+
+    def advance(a: np.ndarray, field_on: np.ndarray, g: np.ndarray, v_target: np.ndarray, cap: np.ndarray,
+                k_v: np.ndarray, dt: float | np.ndarray) -> None:
+        """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion."""
+        nonlocal x, y, hd, v
+        off = _wrap(a - hd)
+        if opt.base.head_tail_symmetric:
+            flip = field_on & (np.abs(off) > flip_at)
+            if flip.any():
+                hd = np.where(flip, hd + np.pi, hd)
+                v = np.where(flip, -v, v)
+                off = np.where(flip, _wrap(off - np.pi), off)
+        hd = hd + np.minimum(np.maximum(off * g, -cap), cap)
+        v = v + (v_target - v) * k_v
+        mv = hd + bias
+        x = x + (v * np.cos(mv) + fx) * dt
+        y = y + (v * np.sin(mv) + fy) * dt
+    full_cap = rate * h
     for i in range(alpha.shape[1]):
         if i == win.burn:
             # the window starts: position and axis as detected, the model's own speed in the detected sense
             v = np.where(np.cos(hd - h0) >= 0, v, -v)
             x, y, hd = x0.copy(), y0.copy(), h0.copy()
-        off = _wrap(alpha[:, i] - hd)
-        if opt.base.head_tail_symmetric:
-            flip = on[:, i] & (np.abs(off) > flip_at)
-            if flip.any():
-                hd = np.where(flip, hd + np.pi, hd)
-                v = np.where(flip, -v, v)
-                off = np.where(flip, _wrap(off - np.pi), off)
-        hd = hd + np.minimum(np.maximum(off * gain[:, i], -cap), cap)
-        v = v + (v_cmd[:, i] - v) * kv
-        mv = hd + bias
-        x = x + (v * np.cos(mv) + fx) * h
-        y = y + (v * np.sin(mv) + fy) * h
+        if i in split:
+            # a command switches inside this substep: the previous command until the switch, the new one after
+            f = frac[:, i]
+            before = (1.0 - f) * h
+            advance(alpha[:, i - 1], on[:, i - 1] & (f < 1.0), np.where(on[:, i - 1], 1.0 - np.exp(-before / tau_h), 0.0),
+                    v_cmd[:, i - 1], rate * before, 1.0 - np.exp(-before / tau_v), before)
+            after = f * h
+            advance(alpha[:, i], on[:, i], np.where(on[:, i], 1.0 - np.exp(-after / tau_h), 0.0), v_cmd[:, i],
+                    rate * after, 1.0 - np.exp(-after / tau_v), after)
+        else:
+            advance(alpha[:, i], on[:, i], gain[:, i], v_cmd[:, i], full_cap, kv, h)
         k = i + 1 - win.burn
         if k > 0 and k % win.every == 0:
             j = k // win.every - 1
@@ -339,6 +378,36 @@ def _solve(theta0: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     return res.x, float(2.0 * res.cost), res.jac
 
 
+def _residuals_with_latency(p: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions) -> np.ndarray:
+    return _residuals(p[:-1], _drives(cmd, win, float(p[-1]), opt.substep_s), win, opt)
+
+
+def _jacobian_with_latency(p: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions) -> np.ndarray:
+    """As :func:`_jacobian`, with a last column for the latency: a forward difference of a tenth of a substep
+    (the split substeps make the residuals continuous in it)."""
+    theta, lat = p[:-1], float(p[-1])
+    drives = _drives(cmd, win, lat, opt.substep_s)
+    step = 0.1 * opt.substep_s
+    r0 = _residuals(theta, drives, win, opt)
+    r1 = _residuals(theta, _drives(cmd, win, lat + step, opt.substep_s), win, opt)
+    return np.hstack([_jacobian(theta, drives, win, opt), ((r1 - r0) / step)[:, None]])
+
+
+def _solve_with_latency(theta0: np.ndarray, latency: float, cmd: Commands, win: _Windows, opt: FitOptions,
+                        max_nfev: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """The parameters and the latency fitted together, the latency within ``LATENCY_REACH`` substeps of the
+    profile's best grid point (the profile has found its basin; inside it the trust region slides along the
+    valley in which the latency trades against the lags). Returns theta, the latency and the Jacobian (the
+    latency's column last)."""
+    reach = LATENCY_REACH * opt.substep_s
+    lo, hi = max(0.0, latency - reach), min(opt.latency_max_s, latency + reach)
+    p0 = np.append(np.clip(theta0, LOWER + 1e-9, UPPER - 1e-9), np.clip(latency, lo + 1e-9, hi - 1e-9))
+    res = least_squares(_residuals_with_latency, p0, jac=_jacobian_with_latency, args=(cmd, win, opt),
+                        bounds=(np.append(LOWER, lo), np.append(UPPER, hi)), loss="soft_l1",
+                        f_scale=opt.f_scale_um, x_scale="jac", max_nfev=max_nfev)
+    return res.x[:-1], float(res.x[-1]), res.jac
+
+
 def _axis_weight(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> float:
     """Um per rad that puts the axis errors level with the position errors: the ratio of their robust scales
     (median absolute errors), within 5-500. A poorly detected axis so weighs little."""
@@ -375,28 +444,29 @@ def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows) -> np.ndarray:
     return np.sqrt(np.clip(np.diag(cov), 0.0, None))
 
 
-def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, n_windows: int, steps: int) -> float:
-    """From the curvature of the latency profile near its minimum, inflated for the windows' correlation."""
+def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, steps: int) -> float:
+    """From the curvature of the latency profile near its minimum, inflated for the windows' correlation (the
+    sandwich's error of the joint fit is several times smaller than the errors seen on known plants)."""
     i = int(np.argmin(costs))
     lo, hi = max(i - 2, 0), min(i + 3, len(grid))
     step = float(grid[1] - grid[0]) if len(grid) > 1 else 0.02
-    floor = step / math.sqrt(12.0)
     if hi - lo < 3:
-        return floor
+        return step
     c2 = np.polyfit(grid[lo:hi], costs[lo:hi], 2)[0]
-    s2 = costs[i] / max(n_resid, 1)
     if c2 <= 0:
-        return max(floor, step)
-    return max(floor, math.sqrt(2.0 * s2 / (2.0 * c2)) * math.sqrt(2.0 * steps))
+        return step
+    s2 = costs[i] / max(n_resid, 1)
+    return math.sqrt(2.0 * s2 / (2.0 * c2)) * math.sqrt(2.0 * steps)
 
 
-def _noise(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
-           t_to: float) -> tuple[float, float, float, float]:
-    """(diffusion um/sqrt(s), detection jitter um, and their standard errors) from one-step prediction errors
-    of consecutive detections."""
+def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
+            t_to: float) -> tuple[float, float]:
+    """The detection jitter (um per axis) and its standard error: minus the lag-1 autocovariance of the one-step
+    prediction errors of consecutive detections (white jitter n gives one-step errors n_{k+1} - n_k, whose lag-1
+    covariance is -jitter^2; the diffusion adds to the lag 0 only)."""
     win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
     if len(win.t0) < 10:
-        return 0.0, 0.0, math.inf, math.inf
+        return 0.0, math.inf
     pred = simulate(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
     d = (win.obs[:, 0] - pred[:, 0])  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
     ok = win.mask[:, 0]
@@ -404,25 +474,90 @@ def _noise(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, l
     # robust to wall contacts and glitches: drop errors beyond 5 robust standard deviations only (a trimmed
     # quantile would bias the variances of a Gaussian low)
     if not ok.any():
-        return 0.0, 0.0, math.inf, math.inf
+        return 0.0, math.inf
     med = np.median(d[ok], axis=0)
     scale = 1.4826 * np.median(np.abs(d[ok] - med), axis=0) + 1e-9
     ok = ok & np.all(np.abs(d - med) <= 5.0 * scale, axis=1)
     c1 = ok[:-1] & ok[1:] & gap
     if c1.sum() < 10:
-        return 0.0, 0.0, math.inf, math.inf
+        return 0.0, math.inf
     z = d - d[ok].mean(axis=0)
-    # white jitter n gives one-step errors n_{k+1} - n_k: variance 2 jitter^2 and lag-1 covariance -jitter^2;
-    # the diffusion adds its variance q^2 * period to the lag 0 only
     c0 = float(np.mean(z[:-1][c1] ** 2))
     lag1 = float(np.mean(z[:-1][c1] * z[1:][c1]))
-    jitter2 = max(0.0, -lag1)
-    diff2 = max(0.0, c0 - 2.0 * jitter2) / _period(det)
-    # sample (co)variances of n Gaussian errors have std about c0 * sqrt(k / n); the split's errors follow
-    n = int(c1.sum()) * 2
-    se_j2, se_d2 = c0 * math.sqrt(1.0 / n), c0 * math.sqrt(6.0 / n) / _period(det)
-    q, j = math.sqrt(diff2), math.sqrt(jitter2)
-    return q, j, se_d2 / (2.0 * max(q, math.sqrt(se_d2))), se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
+    j = math.sqrt(max(0.0, -lag1))
+    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n)
+    se_j2 = c0 * math.sqrt(1.0 / (int(c1.sum()) * 2))
+    return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
+
+
+def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """Non-negative coefficients of ``y ~ offset + x @ c`` for squared errors: least squares reweighted by the
+    fitted mean's inverse (a squared Gaussian error's std is proportional to its mean), so the many small
+    early errors are not drowned by the few large late ones."""
+    w = np.ones(len(y))
+    coef = np.zeros(x.shape[1])
+    for _ in range(iterations):
+        coef, _ = nnls(x * w[:, None], (y - offset) * w)
+        w = 1.0 / np.maximum(x @ coef + offset, 1e-6)
+    return coef
+
+
+def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+               period: float) -> tuple[float, float]:
+    """The position diffusion (um/sqrt(s)) and its standard error, from how the windows' errors grow with the
+    step k = 1..H.
+
+    Per window and step, the squared position error (both axes) has the mean 4 j^2 (the detection jitter at
+    the start and at the step) + 2 q^2 k T (the diffusion since the start) + the base's heading noise turning
+    the predicted path (known: simulated as in the mobility's null) + c_m |pred|^2 (a speed factor off 1: the
+    mobility) + c_h |d pred / d h0|^2 (an error of the detected start axis). These are regressed with
+    non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
+    jitter dominates a step, and the growth without the heading noise took it for diffusion. The error is a
+    block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors)."""
+    traj = simulate(theta, drives, win, opt)
+    zero = theta.copy()
+    zero[2] = 1e-9
+    pred = traj - simulate(zero, drives, win, opt)  # the displacement the speed makes (drift removed)
+    turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
+    r = win.obs - traj
+    use = win.mask.copy()
+    # robust to wall contacts and glitches: per step, drop errors beyond 5 robust standard deviations
+    for k in range(win.steps):
+        rk = r[:, k][use[:, k]]
+        if len(rk) < 10:
+            use[:, k] = False
+            continue
+        med = np.median(rk, axis=0)
+        scale = 1.4826 * np.median(np.abs(rk - med), axis=0) + 1e-9
+        use[:, k] &= np.all(np.abs(r[:, k] - med) <= 5.0 * scale, axis=1)
+    if use.sum() < 50:
+        return 0.0, math.inf
+    heading = np.zeros(use.shape)
+    noise = opt.base.heading_noise_rad_sqrt_s
+    if noise > 0:
+        rng = np.random.default_rng(DIFFUSION_SEED)
+        for _ in range(HEADING_NOISE_COPIES):
+            draw = _window_noise(rng, win, pred, period, 0.0, 0.0, noise, float(theta[0]))
+            heading += np.sum(draw ** 2, axis=-1) / HEADING_NOISE_COPIES
+    k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
+    cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
+            np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
+    x = np.stack([c[use] for c in cols], axis=1)
+    y, off = np.sum(r ** 2, axis=-1)[use], heading[use]
+    q = math.sqrt(_growth_fit(x, y, off)[1])
+    # block bootstrap: whole runs of consecutive windows drawn with replacement
+    which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
+    block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
+    n_blocks = int(block.max()) + 1
+    if n_blocks < 5:
+        return q, math.inf
+    rows = [np.flatnonzero(block == b) for b in range(n_blocks)]
+    rng = np.random.default_rng(DIFFUSION_SEED)
+    draws = []
+    for _ in range(DIFFUSION_BOOTSTRAP):
+        pick = np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)])
+        draws.append(math.sqrt(_growth_fit(x[pick], y[pick], off[pick])[1]))
+    return q, float(np.std(draws, ddof=1))
 
 
 def _speed_factors(pred: np.ndarray, disp: np.ndarray, mask: np.ndarray, use: np.ndarray) -> np.ndarray:
@@ -580,26 +715,29 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         if edge is None:
             break
         refit(edge)
-    fine = np.array(sorted(tried), float) * opt.substep_s
-    costs = np.array([tried[k][1] for k in sorted(tried)])
-    latency, theta = best_k * opt.substep_s, tried[best_k][0]
+    # then the latency between grid points jointly with the rest: the split substeps make the prediction
+    # continuous in it, and the trust region slides along the valley where it trades against the lags (a
+    # profile's separate refits stop short of their minima and so jump between neighbouring points)
+    theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
     drives = _drives(cmd, win, latency, opt.substep_s)
-    theta, _, jac = _solve(theta, drives, win, opt, 100)
     resid = _residuals(theta, drives, win, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
     wts = (1.0 + z) ** -0.25
     se = _sandwich(jac, resid * wts, win)
-    diff, jitter, se_diff, se_jitter = _noise(theta, cmd, det, opt, latency, t_start, t_split)
+    jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
+    diff, se_diff = _diffusion(theta, drives, win, opt, _period(det))
     mob, se_mob = _mobility(theta, drives, win, opt, diff, jitter)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
-    stderr = dict(zip(NAMES, (float(v) for v in se), strict=True))
+    stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
     values["command_latency_s"] = latency
-    stderr["command_latency_s"] = _latency_stderr(fine, costs, len(resid), len(win.t0), win.steps)
+    ks = sorted(tried)
+    stderr["command_latency_s"] = _latency_stderr(np.array(ks, float) * opt.substep_s,
+                                                  np.array([tried[k][1] for k in ks]), len(resid), win.steps)
     values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
