@@ -1,8 +1,8 @@
 """Benchmarks of `swarmbus fit`: fit time, parameter recovery on random plants, and the predictive check.
 
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
-    .venv/bin/python tools/bench_fit.py --recovery 20 [--dev]            # parameter recovery
-    .venv/bin/python tools/bench_fit.py --predictive 6 [--dev]           # the twin's closed-loop error
+    .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
+    .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
 
 Plants are drawn uniformly within tests/support/plants.RANGES with fixed seeds, each mode's fresh seeds
 (never used to develop the fit) reported apart from its development seeds (``--dev`` runs those too).
@@ -12,11 +12,11 @@ Fit time: one hand-made plant (the paper rig's heading, speed and latency) and `
 and timed through the command's own path: reading the MCAP into arrays (swarmbus.cli.fit.recorded_arrays)
 and the simulator's fitter. Prints wall and CPU time per case and the held-out prediction error.
 
-``--recovery N``: N fresh plants (seeds 6000..; development seeds 1000-1019), each recorded for 150 s under
+``--recovery N``: N fresh plants (seeds 6000 + K.. with ``--skip K``; development seeds 1000-1019), each recorded for 150 s under
 the excite law and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst case,
 plants within) and exits 1 if any quantity misses its tolerance on any plant.
 
-``--predictive N``: N fresh plants (seeds 5000..; development seeds 2000-2003). Each plant's 5-minute
+``--predictive N``: N fresh plants (seeds 5000 + K.. with ``--skip K``; development seeds 2000-2003). Each plant's 5-minute
 identification recording (the excite law, as profiles/rig/identify.toml runs it) is fitted; then the SM
 controller (gains/sm.toml) follows the Fig. 7 circle on ``--seeds`` seeds x 80 s on the plant and on its twin
 (the in-process loop, seed k of the plant and seed k of the twin drawing the same unit random numbers: common
@@ -164,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
-    ap.add_argument("--skip", type=int, default=0, help="predictive: start K seeds into the fresh set (5000 + K..)")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K..)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--noise-floor", action="store_true",
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.recovery:
         if args.dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
             status = 1
-        fresh = range(RECOVERY_FRESH, RECOVERY_FRESH + args.recovery)
+        fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
         if not recovery_table("recovery, fresh plants", fresh, 150.0):
             status = 1
     if args.predictive:
