@@ -182,3 +182,22 @@ def test_readers_of_something_that_is_not_mcap_exit_non_zero_with_one_sentence(t
             assert out.returncode == 2, (verb, name, out.stdout, err)
             assert f"{path}: not an MCAP recording" in err and "Traceback" not in err
     assert not (tmp_path / "figs").exists() and not list(tmp_path.glob("*.recovered.mcap"))
+
+
+def test_the_recorder_keeps_messages_whose_stamps_do_not_fit_mcap_times(tmp_path):
+    """A sender's stamp_ns outside MCAP's unsigned 64-bit times (negative, too large, not a number) is recorded
+    at its receipt time instead of crashing the recorder, under both clocks (found by the safety bus fuzz)."""
+    from mcap.reader import make_reader
+
+    payloads = [b'{"stamp_ns":-5,"x_um":1.0}', b'{"stamp_ns":18446744073709551616,"x_um":2.0}',
+                b'{"stamp_ns":1e999,"x_um":3.0}', b'{"stamp_ns":[1],"x_um":4.0}', b'{"stamp_ns":7,"x_um":5.0}']
+    for sim_epoch in (None, 2 ** 63):
+        path = tmp_path / f"stamps-{sim_epoch}.mcap"
+        rec = McapRecorder(path, sim_epoch_ns=sim_epoch)
+        for i, data in enumerate(payloads):
+            rec.write("swarm", data, 1_000 + i)
+        rec.finish()
+        with path.open("rb") as fh:
+            got = [(m.data, m.log_time) for _, _, m in make_reader(fh).iter_messages()]
+        assert sorted(d for d, _ in got) == sorted(payloads)
+        assert all(0 <= t < 2 ** 64 for _, t in got)

@@ -124,6 +124,8 @@ class McapRecorder:
         log_time, publish_time = log_time_ns, stamp_ns
         if self.sim_epoch_ns is not None:
             log_time, publish_time = self.sim_epoch_ns + stamp_ns, log_time_ns
+        # a sender's stamp is not trusted to fit MCAP's unsigned 64-bit times: outside them, the receipt time
+        log_time, publish_time = (t if 0 <= t < _TIME_LIMIT else log_time_ns for t in (log_time, publish_time))
         seq = self.counts.get(topic, 0)
         self._writer.add_message(self._channel(topic), log_time=log_time, data=data, publish_time=publish_time,
                                  sequence=seq)
@@ -145,6 +147,10 @@ class McapRecorder:
             self._file.close()
 
 
+#: MCAP's times are unsigned 64-bit nanoseconds.
+_TIME_LIMIT = 2 ** 64
+
+
 def _stamp_of(data: bytes, default: int) -> int:
     # The header's stamp_ns is the first key that the encoder writes; avoid parsing large frames in full.
     head = data[:64]
@@ -154,7 +160,7 @@ def _stamp_of(data: bytes, default: int) -> int:
             return int(digits)
     try:
         return int(json.loads(data).get("stamp_ns", default))
-    except (ValueError, AttributeError):
+    except (ValueError, AttributeError, TypeError, OverflowError):
         return default
 
 
