@@ -183,7 +183,8 @@ def test_live_view_serves_frames_scene_and_commands_during_a_run(tmp_path):
 
     ws_port = free_port()
     profile = tmp_path / "live.toml"
-    profile.write_text(f'extends = "{DEMO}"\n[clock]\nduration_s = 120.0\n'
+    # the run must outlast the client's connection on a busy machine: it is stopped once the messages arrived
+    profile.write_text(f'extends = "{DEMO}"\n[clock]\nduration_s = 600.0\n[nodes.sim.params]\nstop_when_done = false\n'
                        f'[nodes.live]\nplugin = "foxglove"\n[nodes.live.params]\nport = {ws_port}\n')
     run = subprocess.Popen([SWARMBUS, "up", str(profile), "--record", str(tmp_path / "live.mcap"),
                             "--port", str(free_port())], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
