@@ -3,6 +3,7 @@
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
     .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
+    .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
 
 Plants are drawn uniformly within tests/support/plants.RANGES with fixed seeds, each mode's fresh seeds
 (never used to develop the fit) reported apart from its development seeds (``--dev`` runs those too).
@@ -168,19 +169,22 @@ def main(argv: list[str] | None = None) -> int:
                     help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K..)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
+    ap.add_argument("--dev-only", action="store_true",
+                    help="run the mode's development seeds only (no fresh seed is used: for developing the fit)")
     ap.add_argument("--noise-floor", action="store_true",
                     help="predictive: also run each plant on a second, disjoint set of seeds (the statistic's noise)")
     args = ap.parse_args(argv)
     status = 0
-    if args.recovery:
-        if args.dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
-            status = 1
+    dev = args.dev or args.dev_only
+    if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
+        status = 1
+    if args.recovery and not args.dev_only:
         fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
         if not recovery_table("recovery, fresh plants", fresh, 150.0):
             status = 1
-    if args.predictive:
-        if args.dev:
-            predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
+    if args.predictive and dev:
+        predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
+    if args.predictive and not args.dev_only:
         fresh = range(PREDICTIVE_FRESH + args.skip, PREDICTIVE_FRESH + args.skip + args.predictive)
         predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0, args.noise_floor)
     if not (args.recovery or args.predictive):

@@ -236,11 +236,17 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
     ref = np.where(moved, np.arctan2(dy, dx), cmd.alpha_rad[ci])
     axis = np.where(np.isnan(axis), ref, axis)
     h0 = np.where(np.cos(ref - axis) >= 0, axis, axis + np.pi)
-    # at the burn-in's start: the detected axis then, in the sense of the command in effect
+    # at the burn-in's start: the detected axis then, in the sense of its motion over the next detections as at
+    # the window's start, else of the command in effect (a ribbon keeps its sense up to pi/2 + the flip margin
+    # off the command, so the command's sense is wrong in mid-turn, and the model's burn-in then rolls the
+    # other way)
     b = s - burn_steps
     cb = np.clip(np.searchsorted(cmd.t_s, t_first + b * period, side="right") - 1, 0, len(cmd.t_s) - 1)
     axis_b = np.where(np.isnan(gh[b]), h0, gh[b])
-    hb = np.where(np.cos(cmd.alpha_rad[cb] - axis_b) >= 0, axis_b, axis_b + np.pi)
+    look_b = min(burn_steps, max(2, int(round(0.5 / period))))
+    bx, by = np.nan_to_num(gx[b + look_b] - gx[b]), np.nan_to_num(gy[b + look_b] - gy[b])
+    ref_b = np.where(np.hypot(bx, by) > 2.0, np.arctan2(by, bx), cmd.alpha_rad[cb])
+    hb = np.where(np.cos(ref_b - axis_b) >= 0, axis_b, axis_b + np.pi)
     return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx])
 
 
@@ -366,8 +372,10 @@ def _jacobian(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, 
     return ((r[1:] - r[0]) / step[:, None]).T
 
 
-def _initial(opt: FitOptions) -> np.ndarray:
-    return np.array([0.3, 2.0, 40.0, 1.0, 0.4, 0.0, 0.0, 0.0])
+def _initial(opt: FitOptions) -> list[np.ndarray]:
+    """Starts of the first fit: a fast turn and a slow, capped one (from a fast start alone the first fit can
+    slide to a heading lag at its bound with a turn cap that hardly binds, a basin the later steps keep)."""
+    return [np.array([0.3, 2.0, 40.0, 1.0, 0.4, 0.0, 0.0, 0.0]), np.array([0.3, 0.5, 40.0, 1.0, 0.4, 0.0, 0.0, 0.0])]
 
 
 def _solve(theta0: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
@@ -686,10 +694,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
                             f"detected throughout; at least 20 are needed; {RECORD_INSTEAD}.")
     # short windows first: robust to a poor start, they fix the latency coarsely
     coarse = np.arange(0.0, opt.latency_max_s + 1e-9, 2 * opt.substep_s)
-    theta = _initial(opt)
     latency = 0.15
     drives = _drives(cmd, win, latency, opt.substep_s)
-    theta, _, _ = _solve(theta, drives, win, opt, 40)
+    theta = min((_solve(start, drives, win, opt, 40) for start in _initial(opt)), key=lambda r: r[1])[0]
     if opt.axis_weight_um_per_rad is None:
         opt = replace(opt, axis_weight_um_per_rad=_axis_weight(theta, drives, win, opt))
     latency, _ = _profile_latency(theta, cmd, win, opt, coarse)
