@@ -225,28 +225,22 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
     obs = np.stack([gx[idx], gy[idx]], axis=-1)
     mask = ~np.isnan(obs[..., 0])
     t0 = t_first + s * period
-    # the motion sense of the detected axis: the one within pi/2 of the net displacement over the next
-    # detections, else of the command in effect
-    axis = gh[s]
-    look = min(steps, max(2, int(round(0.5 / period))))
-    dx = np.nan_to_num(gx[s + look] - gx[s])
-    dy = np.nan_to_num(gy[s + look] - gy[s])
-    moved = np.hypot(dx, dy) > 2.0
-    ci = np.clip(np.searchsorted(cmd.t_s, t0, side="right") - 1, 0, len(cmd.t_s) - 1)
-    ref = np.where(moved, np.arctan2(dy, dx), cmd.alpha_rad[ci])
-    axis = np.where(np.isnan(axis), ref, axis)
-    h0 = np.where(np.cos(ref - axis) >= 0, axis, axis + np.pi)
-    # at the burn-in's start: the detected axis then, in the sense of its motion over the next detections as at
-    # the window's start, else of the command in effect (a ribbon keeps its sense up to pi/2 + the flip margin
-    # off the command, so the command's sense is wrong in mid-turn, and the model's burn-in then rolls the
-    # other way)
-    b = s - burn_steps
-    cb = np.clip(np.searchsorted(cmd.t_s, t_first + b * period, side="right") - 1, 0, len(cmd.t_s) - 1)
-    axis_b = np.where(np.isnan(gh[b]), h0, gh[b])
-    look_b = min(burn_steps, max(2, int(round(0.5 / period))))
-    bx, by = np.nan_to_num(gx[b + look_b] - gx[b]), np.nan_to_num(gy[b + look_b] - gy[b])
-    ref_b = np.where(np.hypot(bx, by) > 2.0, np.arctan2(by, bx), cmd.alpha_rad[cb])
-    hb = np.where(np.cos(ref_b - axis_b) >= 0, axis_b, axis_b + np.pi)
+    look = max(2, int(round(0.5 / period)))
+
+    def in_motion_sense(i: np.ndarray, ahead: int, undetected: np.ndarray | None) -> np.ndarray:
+        """The detected axis at grid points ``i`` in the sense within pi/2 of the net displacement over the
+        next ``ahead`` detections, else of the command in effect (a ribbon keeps its sense up to pi/2 + the flip
+        margin off the command, so the command's sense is wrong in mid-turn); where no axis was detected,
+        ``undetected`` (None: that motion's direction)."""
+        dx, dy = np.nan_to_num(gx[i + ahead] - gx[i]), np.nan_to_num(gy[i + ahead] - gy[i])
+        ci = np.clip(np.searchsorted(cmd.t_s, t_first + i * period, side="right") - 1, 0, len(cmd.t_s) - 1)
+        ref = np.where(np.hypot(dx, dy) > 2.0, np.arctan2(dy, dx), cmd.alpha_rad[ci])
+        axis = np.where(np.isnan(gh[i]), ref if undetected is None else undetected, gh[i])
+        return np.where(np.cos(ref - axis) >= 0, axis, axis + np.pi)
+
+    h0 = in_motion_sense(s, min(steps, look), None)
+    # at the burn-in's start by the same rule, so the model's burn-in does not roll the other way
+    hb = in_motion_sense(s - burn_steps, min(burn_steps, look), h0)
     return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx])
 
 
@@ -479,13 +473,9 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     d = (win.obs[:, 0] - pred[:, 0])  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
     ok = win.mask[:, 0]
     gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
-    # robust to wall contacts and glitches: drop errors beyond 5 robust standard deviations only (a trimmed
-    # quantile would bias the variances of a Gaussian low)
     if not ok.any():
         return 0.0, math.inf
-    med = np.median(d[ok], axis=0)
-    scale = 1.4826 * np.median(np.abs(d[ok] - med), axis=0) + 1e-9
-    ok = ok & np.all(np.abs(d - med) <= 5.0 * scale, axis=1)
+    ok = ok & _inliers(d, d[ok])
     c1 = ok[:-1] & ok[1:] & gap
     if c1.sum() < 10:
         return 0.0, math.inf
@@ -535,9 +525,7 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
         if len(rk) < 10:
             use[:, k] = False
             continue
-        med = np.median(rk, axis=0)
-        scale = 1.4826 * np.median(np.abs(rk - med), axis=0) + 1e-9
-        use[:, k] &= np.all(np.abs(r[:, k] - med) <= 5.0 * scale, axis=1)
+        use[:, k] &= _inliers(r[:, k], rk)
     if use.sum() < 50:
         return 0.0, math.inf
     heading = np.zeros(use.shape)
@@ -568,6 +556,15 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     return q, float(np.std(draws, ddof=1))
 
 
+def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
+    """Rows of ``values`` (N, D) within 5 robust standard deviations (1.4826 median absolute deviations, per
+    column, at least ``floor``) of ``sample``'s median on every column: wall contacts and glitches out, a
+    Gaussian's tails kept (a trimmed quantile would bias its variance low)."""
+    med = np.median(sample, axis=0)
+    scale = 1.4826 * np.median(np.abs(sample - med), axis=0) + floor
+    return np.all(np.abs(values - med) <= 5.0 * scale, axis=1)
+
+
 def _speed_factors(pred: np.ndarray, disp: np.ndarray, mask: np.ndarray, use: np.ndarray) -> np.ndarray:
     """Each used window's speed factor: the least-squares scale of its predicted displacements ``pred`` onto the
     observed ones ``disp`` (both (W, H, 2), drift removed)."""
@@ -579,9 +576,7 @@ def _robust_spread(f: np.ndarray) -> float:
     """The factors' variance without those beyond 5 robust standard deviations (windows with a wall contact or
     a glitch); not a quantile-based spread, which takes a lumpy spread of a few slow mobility values for less
     than it is."""
-    med = float(np.median(f))
-    scale = 1.4826 * float(np.median(np.abs(f - med))) + 1e-12
-    return float(np.var(f[np.abs(f - med) <= 5.0 * scale]))
+    return float(np.var(f[_inliers(f[:, None], f[:, None], floor=1e-12)]))
 
 
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, period: float, diffusion: float,
