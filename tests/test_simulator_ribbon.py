@@ -124,6 +124,28 @@ def test_the_ribbon_bends_into_its_turn_and_straightens_on_a_straight():
     assert open_sim(replace(QUIET, bend_follow=0.0)).shape.curvature_per_um == 0.0
 
 
+def test_a_reversal_of_the_rolling_sense_keeps_the_bent_ribbon_where_it_lies():
+    # A flip reads the same ribbon's axis the other way (heading + pi): its bend, measured to the left of the
+    # heading, changes sign, so the centre line the camera sees does not jump to the other side of the path.
+    sim = open_sim(replace(QUIET, max_turn_rate_rad_s=0.45))
+    drive_for(sim, 0.0, 1.0, 3.0)
+    drive_for(sim, 0.8, 1.0, 0.3)  # turning left: bent
+    assert sim.swarm.curvature_per_um > 0
+
+    def seen() -> np.ndarray:
+        s = sim.swarm
+        pose = Swarm(stamp_ns=0, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad, length_um=QUIET.length_um)
+        return ribbon_centreline(pose, sim.shape, 200).mean(axis=0)
+
+    before = seen()
+    heading = sim.swarm.heading_rad
+    drive_for(sim, 0.8 + math.pi, 1.0, 0.02)  # straight back: the ribbon reverses its rolling sense
+    assert abs(math.remainder(sim.swarm.heading_rad - heading - math.pi, 2 * math.pi)) < 0.05
+    assert sim.swarm.curvature_per_um < 0
+    after = seen()
+    assert np.hypot(*(after - before)) < 2.0  # it moved ~1 um in 0.02 s; a jump would be 2 x ~10 um
+
+
 def test_length_fluctuates_with_its_std_and_stretches_with_the_pitch():
     model = replace(QUIET, length_std=0.05, length_tau_s=5.0)
     lengths = []

@@ -159,24 +159,35 @@ class SwarmModel:
         return min(4, 1 + int(2.0 * (g - self.gamma_m_rad) / self.gamma_decay_rad))
 
     def gradient(self, x_um: float, y_um: float) -> tuple[float, float]:
-        """The field gradient's pull (um/s) at a point."""
+        """The field gradient's pull (um/s) at a point (or at arrays of points)."""
         if not self.gradient_pull_um_s or len(self.gradient_toward_um) != 2:
             return 0.0, 0.0
         dx, dy = self.gradient_toward_um[0] - x_um, self.gradient_toward_um[1] - y_um
+        if np.ndim(dx):
+            d = np.hypot(dx, dy)
+            scale = np.where(d > 0, self.gradient_pull_um_s * np.minimum(1.0, d / self.gradient_reach_um)
+                             / np.maximum(d, 1e-12), 0.0)
+            return dx * scale, dy * scale
         d = math.hypot(dx, dy)
         if d <= 0:
             return 0.0, 0.0
         scale = self.gradient_pull_um_s * min(1.0, d / self.gradient_reach_um) / d
         return dx * scale, dy * scale
 
+    def swirl(self, x_um: float, y_um: float) -> tuple[float, float]:
+        """The cellular flow's velocity (um/s) at a point (or at arrays of points)."""
+        if not self.swirl_um_s:
+            return 0.0, 0.0
+        k = math.pi / self.swirl_cell_um
+        xp = np if np.ndim(x_um) else math  # plain floats for the simulation's state and messages
+        return (self.swirl_um_s * xp.sin(k * x_um) * xp.cos(k * y_um),
+                -self.swirl_um_s * xp.cos(k * x_um) * xp.sin(k * y_um))
+
     def drift(self, x_um: float, y_um: float) -> tuple[float, float]:
-        """The fluid flow's velocity (um/s) at a point."""
+        """The fluid flow's velocity (um/s) at a point: the uniform drift and the cellular flow."""
         vx, vy = self.drift_um_s
-        if self.swirl_um_s:
-            k = math.pi / self.swirl_cell_um
-            vx += self.swirl_um_s * math.sin(k * x_um) * math.cos(k * y_um)
-            vy -= self.swirl_um_s * math.cos(k * x_um) * math.sin(k * y_um)
-        return vx, vy
+        sx, sy = self.swirl(x_um, y_um)
+        return vx + sx, vy + sy
 
 
 def step_out_factor(field_hz: float, step_out_hz: float) -> float:
@@ -345,8 +356,8 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift;
     the mobility is capped by its ceiling and a ribbon off the field's plane loses speed (alignment loss).
     A head-tail symmetric ribbon commanded more than pi/2 (+ the flip margin) off its direction of motion
-    reverses its rolling sense (heading + pi, speed negated, so its velocity is continuous) and turns the rest; the bend follows
-    the commanded turn rate over the speed.
+    reverses its rolling sense (heading + pi, speed and bend negated, so its velocity and shape are continuous)
+    and turns the rest; the bend follows the commanded turn rate over the speed.
     A move that would bring the centre within the contact radius of a wall slides along the wall (its
     component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
     """
@@ -362,6 +373,8 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
         if model.head_tail_symmetric and abs(off) > 0.5 * math.pi + model.flip_margin_rad:
             swarm.heading_rad = _wrap(swarm.heading_rad + math.pi)
             swarm.speed_um_s = -swarm.speed_um_s
+            # the same ribbon, its axis read the other way: its bend, to the left of the heading, changes sign
+            swarm.curvature_per_um = -swarm.curvature_per_um
             off = _wrap(off - math.pi)
         if model.alignment_speed_loss > 0:
             v_cmd *= 1.0 - model.alignment_speed_loss * (1.0 - max(math.cos(off), 0.0))
