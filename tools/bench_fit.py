@@ -55,7 +55,8 @@ from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
 
-BASE_NODES = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}}}
+# the recordings detect the reference point with white jitter, as the truth detector does
+BASE_NODES = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}}, "detector": {"plugin": "truth"}}
 RECOVERY_FRESH, RECOVERY_DEV = 6000, range(1000, 1020)
 PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
 

@@ -1,9 +1,11 @@
 """The simulator's fitter for `swarmbus fit`: from recorded arrays and the base profile to a FittedPlant.
 
 The node glue of :mod:`.identify`: it reads the known structure from the base profile's simulator node
-(gamma_m, head-tail symmetry, the mobility's correlation time), runs the fit and names what the twin sets: the simulator node's plant
-parameters and, when the base detects with the ``truth`` detector, its noise as the identified jitter (with
-the ``blob`` detector the jitter comes from the rendered picture and is only reported).
+(gamma_m, head-tail symmetry, the mobility's correlation time, and the effects the twin inherits: flows, slip,
+heading noise, shape), runs the fit and names what the twin sets: the simulator node's plant parameters and,
+when the base detects with the ``truth`` detector, its noise as the identified jitter. Any other detector
+sees the ribbon (the ``blob`` detector on rendered frames, a camera on a rig): the fit then models the seen
+centre's bend and end exchange, and the jitter, which comes from the picture, is only reported.
 """
 
 from __future__ import annotations
@@ -32,13 +34,17 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
                             "profile with one (e.g. profiles/rig/paper.toml or profiles/ab/fig8-base.toml).")
     # the base simulator's model, its defaults included, gives the structure the fit takes as known
     base = swarm_model(build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params"))
-    opt = FitOptions(base=base, holdout=float(options.get("holdout", 0.25)),
+    # a truth detector reports the reference point itself; any other sees the ribbon, bent and exchanging ends
+    det = _node_of(base_nodes, ("truth",))
+    opt = FitOptions(base=base, rendered=det is None, holdout=float(options.get("holdout", 0.25)),
                      horizon_s=float(options.get("horizon_s", 2.0)))
     result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
                  Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]), opt)
     nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, base.gamma_m_rad)}
     notes = list(result.notes)
-    det = _node_of(base_nodes, ("truth",))
+    if opt.rendered:
+        notes.append("the detections are taken as a camera's view of the ribbon (the base has no truth "
+                     "detector): its bend and end exchange are modelled as the base's shape has them")
     if det is not None:
         nodes[det] = {"noise_um": round(result.values["detection_jitter_um"], 4)}
     elif _node_of(base_nodes, ("blob",)) is not None:

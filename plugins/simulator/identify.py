@@ -5,6 +5,9 @@ feels it: a command stamped t acts from t + latency; the heading turns toward al
 (``tau_heading_s``) capped at ``max_turn_rate_rad_s``, head-tail symmetric (a command more than pi/2 off the
 motion reverses the rolling sense); the speed follows v_max * (|gamma| / gamma_m) ** speed_exponent with a
 lag ``tau_speed_s``; the motion is turned by ``motion_bias_rad`` off the axis and a uniform drift is added.
+What the base profile's simulator has beside (flows, alignment loss, stiction band, the seen ribbon's bend,
+slip, end exchange, heading noise) is known structure: the twin inherits it, so the fit models it as the base
+says instead of absorbing it into the fitted parameters (docs/twin.md, section 3).
 
 The estimation is multiple shooting: from every few detections a short window (``horizon_s``) of the model
 is run from the detected position and axis through the delayed commands, and the predicted positions are
@@ -51,9 +54,10 @@ UNLIMITED_TURN_RATE = 6.0
 #: recording gives the same fit).
 MOBILITY_NULL_COPIES = 8
 MOBILITY_NULL_SEED = 16
-#: The diffusion's growth regression: synthetic copies of the base's heading noise (its known share of the
-#: windows' errors), block-bootstrap replicates for its standard error, the blocks' length (s), the seed.
-HEADING_NOISE_COPIES = 8
+#: The diffusion's growth regression: synthetic copies of the base's known noise (heading noise, slip, end
+#: exchange: their share of the windows' errors), block-bootstrap replicates for its standard error, the
+#: blocks' length (s), the seed.
+KNOWN_NOISE_COPIES = 8
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
@@ -93,9 +97,16 @@ class FitOptions:
     #: Known structure, from the base profile's simulator: the pitch's stability limit (gamma_m_rad, and
     #: gamma_decay_rad above it), the head-tail symmetry (head_tail_symmetric, flip_margin_rad) and the mobility
     #: factor's correlation time (mobility_tau_s: how many independent values of it a recording holds, for the
-    #: mobility std's error) and the heading noise (heading_noise_rad_sqrt_s, in the mobility's null spread).
+    #: mobility std's error), and the effects the twin inherits: the flows (swirl_um_s, gradient_pull_um_s),
+    #: the alignment loss and stiction band, the shape (bend, end exchange), the slip and the heading noise.
     #: The fitted parameters' values in it are not used.
     base: SwarmModel = field(default_factory=SwarmModel)
+    #: The detections are of a ribbon as a camera sees it (the blob detector on frames, or a real rig), not of
+    #: the swarm's reference point: the base's shape then moves the seen centre, by the bend (a turning ribbon
+    #: lies on the arc its ends roll along, so its centre is seen inside the turn: bend_follow, bend_tau_s,
+    #: length_um, modelled in the prediction) and by the end exchange (along the axis: end_exchange_um,
+    #: end_tau_s, a known share of the errors' growth), which the fit must not take for diffusion.
+    rendered: bool = False
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
     stride_s: float = 0.5
@@ -269,8 +280,17 @@ def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, o
     return trajectory(theta, drives, win, opt)[..., :2]
 
 
+def seen_offset(kappa: np.ndarray, heading: np.ndarray, length_um: float) -> tuple[np.ndarray, np.ndarray]:
+    """The seen centre's offset (um, x and y) from the reference point of a ribbon of curvature ``kappa`` (1/um,
+    positive bending to the left of ``heading``): the mean of an arc's points through the reference point,
+    kappa L^2 / 24 to the left (to second order in kappa L)."""
+    d = kappa * length_um ** 2 / 24.0
+    return -d * np.sin(heading), d * np.cos(heading)
+
+
 def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
-    """As :func:`simulate`, with the predicted axis (rad) as a third channel: (W, H, 3) or (K, W, H, 3)."""
+    """As :func:`simulate`, with the predicted axis (rad) as a third channel: (W, H, 3) or (K, W, H, 3). With
+    ``opt.rendered`` the positions are of the centre as the camera sees it, the bend's offset included."""
     th = np.atleast_2d(np.asarray(theta, float))
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
@@ -291,15 +311,32 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     gain = np.where(on, kh[:, None], 0.0)
     x, y, hd = x0.copy(), y0.copy(), hb.copy()
     v = v_cmd[:, 0].copy() if len(x) else x.copy()
+    bend = opt.rendered and opt.base.bend_follow > 0
+    flows = bool(opt.base.swirl_um_s or opt.base.gradient_pull_um_s)
+    # the ribbon's curvature (1/um), as the simulator's shape dynamics bend it; in the window it follows a shadow
+    # of the heading that the window's start does not reset to the detected axis (whose errors would bend it)
+    kappa, hs = np.zeros(len(x)), None
+    bend_limit = 1.5 / opt.base.length_um
     out = np.empty((len(x), win.steps, 3))
     flip_at = 0.5 * np.pi + opt.base.flip_margin_rad
     split = np.flatnonzero((frac < 1.0).any(axis=0)) if frac.size else np.zeros(0, int)
     split = set(split[split > 0].tolist())
+    loss, band = opt.base.alignment_speed_loss, opt.base.turn_deadband_rad
+
+    def stuck(off: np.ndarray) -> np.ndarray:
+        """The heading error the turn acts on: less the base's stiction band."""
+        return np.sign(off) * np.maximum(np.abs(off) - band, 0.0) if band > 0 else off
+
+    def bent(kappa: np.ndarray, turn: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
+        """The curvature after a substep's ``turn``: toward the turn rate over the speed, low-passed."""
+        target = np.clip(opt.base.bend_follow * turn / np.maximum(dt, 1e-9) / np.maximum(np.abs(v), 5.0),
+                         -bend_limit, bend_limit)
+        return kappa + (target - kappa) * (1.0 - np.exp(-dt / opt.base.bend_tau_s))
 
     def advance(a: np.ndarray, field_on: np.ndarray, g: np.ndarray, v_target: np.ndarray, cap: np.ndarray,
                 k_v: np.ndarray, dt: float | np.ndarray) -> None:
-        """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion."""
-        nonlocal x, y, hd, v
+        """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion, bend."""
+        nonlocal x, y, hd, v, hs, kappa
         off = _wrap(a - hd)
         if opt.base.head_tail_symmetric:
             flip = field_on & (np.abs(off) > flip_at)
@@ -307,17 +344,46 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
                 hd = np.where(flip, hd + np.pi, hd)
                 v = np.where(flip, -v, v)
                 off = np.where(flip, _wrap(off - np.pi), off)
-        hd = hd + np.minimum(np.maximum(off * g, -cap), cap)
+                if bend and hs is None:
+                    kappa = np.where(flip, -kappa, kappa)
+        if loss:  # a ribbon rolled off its axis loses speed (the base's alignment loss)
+            v_target = v_target * (1.0 - loss * (1.0 - np.maximum(np.cos(off), 0.0)))
+        turn = np.minimum(np.maximum(stuck(off) * g, -cap), cap)
+        hd = hd + turn
         v = v + (v_target - v) * k_v
         mv = hd + bias
-        x = x + (v * np.cos(mv) + fx) * dt
-        y = y + (v * np.sin(mv) + fy) * dt
+        x = x + (v * np.cos(mv) + fx + flow[0]) * dt
+        y = y + (v * np.sin(mv) + fy + flow[1]) * dt
+        if not bend:
+            return
+        if hs is not None:  # in the window: the shadow heading, not reset to the detected axis, bends the ribbon
+            off = _wrap(a - hs)
+            if opt.base.head_tail_symmetric:
+                flip = field_on & (np.abs(off) > flip_at)
+                hs, kappa = np.where(flip, hs + np.pi, hs), np.where(flip, -kappa, kappa)
+                off = np.where(flip, _wrap(off - np.pi), off)
+            turn = np.minimum(np.maximum(stuck(off) * g, -cap), cap)
+            hs = hs + turn
+        kappa = bent(kappa, turn, dt)
+
     full_cap = rate * h
+    flow: tuple[np.ndarray | float, np.ndarray | float] = (0.0, 0.0)
     for i in range(alpha.shape[1]):
         if i == win.burn:
             # the window starts: position and axis as detected, the model's own speed in the detected sense
             v = np.where(np.cos(hd - h0) >= 0, v, -v)
-            x, y, hd = x0.copy(), y0.copy(), h0.copy()
+            if bend:  # the bend's shadow heading goes on; the reference point is behind the seen centre
+                hs = hd.copy()
+                ox, oy = seen_offset(kappa, hs, opt.base.length_um)
+                x, y, hd = x0 - ox, y0 - oy, h0.copy()
+            else:
+                x, y, hd = x0.copy(), y0.copy(), h0.copy()
+        if flows and i % win.every == 0:
+            # the base's cellular flow and gradient pull (known structure beside the fitted uniform drift),
+            # once a detection period: the swarm moves a few um in one, the cells are hundreds across
+            sx, sy = opt.base.swirl(x, y)
+            gx, gy = opt.base.gradient(x, y)
+            flow = (sx + gx, sy + gy)
         if i in split:
             # a command switches inside this substep: the previous command until the switch, the new one after
             f = frac[:, i]
@@ -333,6 +399,10 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
         if k > 0 and k % win.every == 0:
             j = k // win.every - 1
             out[:, j, 0], out[:, j, 1], out[:, j, 2] = x, y, hd
+            if bend:  # the centre as seen, inside the turn
+                ox, oy = seen_offset(kappa, hs, opt.base.length_um)
+                out[:, j, 0] += ox
+                out[:, j, 1] += oy
     out = out.reshape(k_sets, w, win.steps, 3)
     return out if np.ndim(theta) == 2 else out[0]
 
@@ -506,13 +576,14 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     step k = 1..H.
 
     Per window and step, the squared position error (both axes) has the mean 4 j^2 (the detection jitter at
-    the start and at the step) + 2 q^2 k T (the diffusion since the start) + the base's heading noise turning
-    the predicted path (known: simulated as in the mobility's null) + c_m |pred|^2 (a speed factor off 1: the
+    the start and at the step) + 2 q^2 k T (the diffusion since the start) + the base's known noise (heading
+    noise, slip, end exchange: simulated as in the mobility's null) + c_m |pred|^2 (a speed factor off 1: the
     mobility) + c_h |d pred / d h0|^2 (an error of the detected start axis). These are regressed with
     non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
     jitter dominates a step, and the growth without the heading noise took it for diffusion. The error is a
     block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors)."""
-    traj = simulate(theta, drives, win, opt)
+    full = trajectory(theta, drives, win, opt)
+    traj, axis = full[..., :2], full[..., 2]
     zero = theta.copy()
     zero[2] = 1e-9
     pred = traj - simulate(zero, drives, win, opt)  # the displacement the speed makes (drift removed)
@@ -528,18 +599,18 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
         use[:, k] &= _inliers(r[:, k], rk)
     if use.sum() < 50:
         return 0.0, math.inf
-    heading = np.zeros(use.shape)
-    noise = opt.base.heading_noise_rad_sqrt_s
-    if noise > 0:
+    known = np.zeros(use.shape)
+    noise = _known_noise(opt, float(theta[0]))
+    if noise.heading > 0 or noise.slip_um_s > 0 or noise.end_um > 0:
         rng = np.random.default_rng(DIFFUSION_SEED)
-        for _ in range(HEADING_NOISE_COPIES):
-            draw = _window_noise(rng, win, pred, period, 0.0, 0.0, noise, float(theta[0]))
-            heading += np.sum(draw ** 2, axis=-1) / HEADING_NOISE_COPIES
+        for _ in range(KNOWN_NOISE_COPIES):
+            draw = _window_noise(rng, win, pred, axis, period, noise)
+            known += np.sum(draw ** 2, axis=-1) / KNOWN_NOISE_COPIES
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
     x = np.stack([c[use] for c in cols], axis=1)
-    y, off = np.sum(r ** 2, axis=-1)[use], heading[use]
+    y, off = np.sum(r ** 2, axis=-1)[use], known[use]
     q = math.sqrt(_growth_fit(x, y, off)[1])
     # block bootstrap: whole runs of consecutive windows drawn with replacement
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
@@ -579,31 +650,78 @@ def _robust_spread(f: np.ndarray) -> float:
     return float(np.var(f[_inliers(f[:, None], f[:, None], floor=1e-12)]))
 
 
-def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, period: float, diffusion: float,
-                  jitter: float, heading_noise: float, tau_heading: float) -> np.ndarray:
+@dataclass(frozen=True)
+class _Noise:
+    """What a window's observations hold beside the model's prediction: the diffusion (um/sqrt(s)) and
+    detection jitter (um) the fit estimates, and what the base knows: the heading noise (rad/sqrt(s), relaxing
+    with the heading lag), the lateral slip (um/s bound, correlation time) and the seen centre's end exchange
+    (um along the axis, correlation time; detections of a rendered ribbon only)."""
+
+    diffusion: float = 0.0
+    jitter: float = 0.0
+    heading: float = 0.0
+    tau_heading_s: float = 1.0
+    slip_um_s: float = 0.0
+    slip_tau_s: float = 1.0
+    end_um: float = 0.0
+    end_tau_s: float = 1.0
+
+
+def _known_noise(opt: FitOptions, tau_heading_s: float, diffusion: float = 0.0, jitter: float = 0.0) -> _Noise:
+    """The base's known noise, beside a diffusion and jitter."""
+    b = opt.base
+    return _Noise(diffusion, jitter, b.heading_noise_rad_sqrt_s, tau_heading_s, b.slip_max_um_s, b.slip_tau_s,
+                  b.end_exchange_um if opt.rendered else 0.0, b.end_tau_s)
+
+
+def _ou_path(rng: np.random.Generator, n: int, tau_s: float, period: float) -> np.ndarray:
+    """A unit-variance Ornstein-Uhlenbeck process sampled every ``period`` (n values), from its stationary law."""
+    a = math.exp(-period / tau_s)
+    z = np.empty(n)
+    z[0] = rng.standard_normal()
+    kick = math.sqrt(1.0 - a * a) * rng.standard_normal(n)
+    for i in range(1, n):
+        z[i] = a * z[i - 1] + kick[i]
+    return z
+
+
+def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axis: np.ndarray, period: float,
+                  noise: _Noise) -> np.ndarray:
     """One synthetic draw (W, H, 2) of what the windows' observations hold beside the model's prediction, drawn
     once along the recording's detection grid so that overlapping windows share it, as they do in a recording:
     the diffusion as a random walk since the window's start, the detection jitter at each step minus that of
-    the start (each window starts from a detected position), and the heading noise (an Ornstein-Uhlenbeck
-    deviation relaxing with the heading lag, turning the window's predicted steps)."""
+    the start (each window starts from a detected position), the heading noise (an Ornstein-Uhlenbeck
+    deviation relaxing with the heading lag, turning the window's predicted steps ``pred``), the lateral slip
+    (across the predicted ``axis``, integrated since the start) and the end exchange (along the axis, minus
+    the start's)."""
     s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     n = int(s[-1]) + win.steps + 1
-    walk = np.cumsum(diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
-    jit = jitter * rng.standard_normal((n, 2))
-    idx = s[:, None] + np.arange(1, win.steps + 1)[None, :]
+    walk = np.cumsum(noise.diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
+    jit = noise.jitter * rng.standard_normal((n, 2))
+    steps = np.arange(1, win.steps + 1)[None, :]
+    idx = s[:, None] + steps
     out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
-    if heading_noise > 0:
-        a = math.exp(-period / tau_heading)
-        kick = heading_noise * math.sqrt(period) * rng.standard_normal(n)
+    if noise.heading > 0:
+        a = math.exp(-period / noise.tau_heading_s)
+        kick = noise.heading * math.sqrt(period) * rng.standard_normal(n)
         phi = np.empty(n)
-        phi[0] = kick[0] * math.sqrt(0.5 * tau_heading / period)
+        phi[0] = kick[0] * math.sqrt(0.5 * noise.tau_heading_s / period)
         for i in range(1, n):
             phi[i] = a * phi[i - 1] + kick[i]
         # the deviation from the window's start heading (the model starts from the detected axis)
-        dev = phi[idx] - phi[s][:, None] * a ** np.arange(1, win.steps + 1)[None, :]
+        dev = phi[idx] - phi[s][:, None] * a ** steps
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
         turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
         out = out + np.cumsum(turned, axis=1)
+    across = np.stack([-np.sin(axis), np.cos(axis)], axis=-1)
+    if noise.slip_um_s > 0:
+        slip = noise.slip_um_s * np.tanh(_ou_path(rng, n, noise.slip_tau_s, period))
+        out = out + np.cumsum(slip[idx - 1][..., None] * across * period, axis=1)
+    if noise.end_um > 0:
+        e = noise.end_um * _ou_path(rng, n, noise.end_tau_s, period)
+        along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
+        start = np.stack([np.cos(win.h0), np.sin(win.h0)], axis=-1)
+        out = out + e[idx][..., None] * along - (e[s][:, None] * start)[:, None, :]
     return out
 
 
@@ -619,7 +737,8 @@ def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, 
     correlated; an analytic variance that treats them as white takes the excess for mobility. The error
     counts the recording's about T / (2 mobility_tau_s) independent values of the factor and the null's
     spread across copies. ``drives`` are the windows' delayed commands at the fitted latency."""
-    base = simulate(theta, drives, win, opt)
+    full = trajectory(theta, drives, win, opt)
+    base, axis = full[..., :2], full[..., 2]
     zero = theta.copy()
     zero[2] = 1e-9
     still = simulate(zero, drives, win, opt)  # drift only
@@ -632,9 +751,9 @@ def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, 
     observed = _robust_spread(_speed_factors(pred, win.obs - still, win.mask, use))
     rng = np.random.default_rng(MOBILITY_NULL_SEED)
     period = opt.substep_s * win.every
-    null = np.array([_robust_spread(_speed_factors(
-        pred, pred + _window_noise(rng, win, pred, period, diffusion, jitter, opt.base.heading_noise_rad_sqrt_s,
-                             float(theta[0])), win.mask, use)) for _ in range(MOBILITY_NULL_COPIES)])
+    noise = _known_noise(opt, float(theta[0]), diffusion, jitter)
+    null = np.array([_robust_spread(_speed_factors(pred, pred + _window_noise(rng, win, pred, axis, period, noise),
+                                                   win.mask, use)) for _ in range(MOBILITY_NULL_COPIES)])
     null_mean = float(null.mean())
     std = math.sqrt(max(0.0, observed - null_mean))
     span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s

@@ -15,9 +15,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from swarmbus_plugins.excitation.law import Excitation, box_clearance, planned, safe_direction, schedule
 from swarmbus_plugins.simulator.identify import UNLIMITED_TURN_RATE, Commands, Detections, FitResult
-from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel
+from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel, ribbon_length
+from swarmbus_plugins.simulator.render import ribbon_centreline
 
 from swarmbus.config.world import World
+from swarmbus.contract.messages import Swarm
 
 #: The range of every parameter drawn for a random plant (uniform).
 RANGES: dict[str, tuple[float, float]] = {
@@ -80,8 +82,10 @@ class Record:
 
 
 def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0,
-           exc: Excitation | None = None) -> Record:
-    """The plant driven by the excitation law for ``duration_s``, detected at ``fps`` with its jitter."""
+           exc: Excitation | None = None, seen: bool = False) -> Record:
+    """The plant driven by the excitation law for ``duration_s``, detected at ``fps`` with its jitter; with
+    ``seen``, the detected centre is the mean of the ribbon's centre line as the camera draws it (bend and end
+    shift included), not its reference point."""
     exc = exc or Excitation()
     w, h = ARENA.width_um, ARENA.height_um
     sim = Simulation(ARENA, replace(plant.model, contact_radius_um=100.0),
@@ -96,8 +100,13 @@ def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0
         now = i * step_ns
         sim.advance(now)
         s = sim.swarm
-        x = s.x_um + plant.jitter_um * rng.standard_normal()
-        y = s.y_um + plant.jitter_um * rng.standard_normal()
+        cx, cy = s.x_um, s.y_um
+        if seen:
+            pose = Swarm(stamp_ns=now, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad,
+                         length_um=ribbon_length(s, sim.model))
+            cx, cy = ribbon_centreline(pose, sim.shape, 100).mean(axis=0)
+        x = cx + plant.jitter_um * rng.standard_normal()
+        y = cy + plant.jitter_um * rng.standard_normal()
         axis = math.remainder(s.heading_rad + 0.03 * rng.standard_normal(), math.pi)
         det_t.append(now / 1e9)
         dx.append(x)
@@ -121,7 +130,7 @@ def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command
     """The record as a coil rig's MCAP recording: ``command`` and ``swarm`` messages only (no truth)."""
     import msgspec
 
-    from swarmbus.contract.messages import Command, Swarm
+    from swarmbus.contract.messages import Command
     from swarmbus.record.mcap_file import McapRecorder
 
     rec = McapRecorder(path)

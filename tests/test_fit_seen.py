@@ -1,0 +1,99 @@
+"""The structure `swarmbus fit` takes as known from the base (docs/twin.md section 3): the twin inherits it, so
+the fit models it instead of absorbing it. The bend moves the seen centre of a ribbon inside its turn; the
+flows, the alignment loss and the stiction band shape the motion; the heading noise, slip and end exchange
+are a known share of the prediction errors."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from support.plants import Plant, excite
+from swarmbus_plugins.simulator.identify import (
+    FitOptions,
+    _drives,
+    _Noise,
+    _window_noise,
+    _windows,
+    seen_offset,
+    trajectory,
+)
+from swarmbus_plugins.simulator.physics import RibbonShape, SwarmModel
+from swarmbus_plugins.simulator.render import ribbon_centreline
+
+from swarmbus.contract.messages import Swarm
+
+
+@pytest.mark.parametrize("kappa", [0.001, 0.004, 1.5 / 196.0, -0.004])
+def test_the_seen_offset_is_the_mean_of_the_drawn_arc(kappa):
+    pose = Swarm(stamp_ns=0, x_um=500.0, y_um=700.0, heading_rad=0.7, length_um=196.0)
+    drawn = ribbon_centreline(pose, RibbonShape(curvature_per_um=kappa), 2000).mean(axis=0) - (500.0, 700.0)
+    ox, oy = seen_offset(np.array([kappa]), np.array([0.7]), 196.0)
+    assert math.hypot(*drawn) > 1.5  # a bend the camera sees
+    assert math.hypot(ox[0] - drawn[0], oy[0] - drawn[1]) < 0.03 * math.hypot(*drawn)
+
+
+def test_the_seen_centre_of_a_bent_ribbon_is_predicted_and_the_reference_point_is_not_needed():
+    # A turn-capped ribbon under the identification excitation, detected as the camera draws it (its bend moves
+    # the centre by up to L / 16 ~ 12 um); the fit's model with the true parameters predicts that centre over
+    # 2 s windows far better when it models the bend, as fitter.py does for a blob detector.
+    model = replace(SwarmModel(), length_um=196.0, tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0,
+                    tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0)
+    rec = excite(Plant(model, 0.2, 0.0), 3, 80.0, seen=True)
+    theta = np.array([0.5, 0.6, 36.0, 1.0, 0.5, 0.0, 0.0, 0.0])
+    rms = {}
+    for rendered in (False, True):
+        opt = FitOptions(base=model, rendered=rendered)
+        win = _windows(rec.commands, rec.detections, opt, 0.0, 80.0, 2.0, 0.5)
+        pred = trajectory(theta, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)[..., :2]
+        rms[rendered] = float(np.sqrt(np.mean(np.sum((pred - win.obs) ** 2, axis=-1)[win.mask])))
+    assert rms[False] > 2.0  # the bend is there to see
+    assert rms[True] < 0.5 * rms[False]
+
+
+def test_the_known_flows_alignment_loss_and_stiction_band_are_in_the_prediction():
+    # A plant in a cellular flow with a gradient pull, losing speed when rolled off its axis and with a
+    # stiction band: the fit's model with the true parameters predicts it over 2 s windows far better when the
+    # base names those effects (as the paper rig does) than when it leaves them out.
+    known = replace(SwarmModel(), tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0, tau_speed_s=0.5,
+                    noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0, swirl_um_s=4.0, swirl_cell_um=600.0,
+                    gradient_pull_um_s=2.0, gradient_toward_um=(4000.0, 0.0), gradient_reach_um=1500.0,
+                    alignment_speed_loss=0.8, turn_deadband_rad=0.05)
+    rec = excite(Plant(known, 0.2, 0.0), 4, 80.0)
+    theta = np.array([0.5, 0.6, 36.0, 1.0, 0.5, 0.0, 0.0, 0.0])
+    rms = {}
+    for label, base in (("ignored", SwarmModel()), ("known", known)):
+        opt = FitOptions(base=base)
+        win = _windows(rec.commands, rec.detections, opt, 0.0, 80.0, 2.0, 0.5)
+        pred = trajectory(theta, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)[..., :2]
+        rms[label] = float(np.sqrt(np.mean(np.sum((pred - win.obs) ** 2, axis=-1)[win.mask])))
+    assert rms["ignored"] > 3.0
+    assert rms["known"] < 0.3 * rms["ignored"]
+
+
+def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
+    # Windows on a straight line along +x: the end exchange moves the seen centre along the axis (its
+    # difference since the start has variance 2 a^2 (1 - exp(-t / tau))); the slip across it (an integrated
+    # Ornstein-Uhlenbeck velocity of bound s: tanh of a unit normal has a variance of about 0.39 s^2).
+    n_win, steps, period = 400, 20, 0.1
+    t0 = np.arange(n_win) * 1.0
+    win_kw = dict(x0=np.zeros(n_win), y0=np.zeros(n_win), h0=np.zeros(n_win), hb=np.zeros(n_win), burn=0,
+                  obs=np.zeros((n_win, steps, 2)), mask=np.ones((n_win, steps), bool), every=5, steps=steps)
+    from swarmbus_plugins.simulator.identify import _Windows
+
+    win = _Windows(t0=t0, **win_kw)
+    pred, axis = np.zeros((n_win, steps, 2)), np.zeros((n_win, steps))
+    rng = np.random.default_rng(5)
+    t = np.arange(1, steps + 1) * period
+    ends = np.stack([_window_noise(rng, win, pred, axis, period, _Noise(end_um=8.0, end_tau_s=2.0))
+                     for _ in range(20)])
+    along = np.mean(ends[..., 0] ** 2, axis=(0, 1))
+    assert np.allclose(along, 2 * 64.0 * (1 - np.exp(-t / 2.0)), rtol=0.15)
+    assert np.mean(ends[..., 1] ** 2) < 1e-12
+    slips = np.stack([_window_noise(rng, win, pred, axis, period, _Noise(slip_um_s=10.0, slip_tau_s=3.0))
+                      for _ in range(20)])
+    across = np.mean(slips[..., 1] ** 2, axis=(0, 1))
+    assert across[-1] == pytest.approx(0.39 * 100.0 * 2.0 ** 2, rel=0.25)  # nearly ballistic over 2 s << tau
+    assert np.mean(slips[..., 0] ** 2) < 1e-12
