@@ -15,7 +15,8 @@ Each row prints the distance-error mean and 95th percentile relative to the true
 parameter whose truth brings the twin back within (or whose fitted value alone pushes the plant out) is the one
 that carries the miss. The groups are those the fit trades against each other: the latency; the heading lag
 with the turn cap; v_max; the speed exponent; the speed lag; the motion bias; the drift (both axes); the
-diffusion (noise_um_sqrt_s); the detection jitter; the mobility std. Fits are cached as JSON in ``--cache``
+diffusion (noise_um_sqrt_s); the detection jitter; the mobility std; and two coupled pairs, v_max with the
+speed exponent and the diffusion with the mobility std (whose null is built on the diffusion). Fits are cached as JSON in ``--cache``
 (the fit is deterministic for a seed; the twin's parameters are derived from them anew), so a re-run only
 repeats the closed-loop runs (delete the cache after changing the fit itself). A development tool, not
 a test: seeds 2000-2003 are the predictive check's development plants; 5xxx seeds are the fresh sets.
@@ -49,6 +50,9 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("diffusion", ("noise_um_sqrt_s",)),
     ("jitter", ("detection_jitter_um",)),
     ("mobility_std", ("mobility_std",)),
+    # pairs the fit couples: the speed curve, and the noise (the mobility's null is built on the diffusion)
+    ("v_max+speed_exponent", ("v_max_um_s", "speed_exponent")),
+    ("diffusion+mobility_std", ("noise_um_sqrt_s", "mobility_std")),
 )
 
 

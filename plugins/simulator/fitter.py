@@ -31,12 +31,13 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
         raise SwarmbusError("the base profile has no simulator node; the twin is a simulator, so --base must be a "
                             "profile with one (e.g. profiles/rig/paper.toml or profiles/ab/fig8-base.toml).")
     # the base simulator's model, its defaults included, gives the structure the fit takes as known
-    base = swarm_model(build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params"))
+    sim_params = build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params")
+    base = swarm_model(sim_params)
     opt = FitOptions(base=base, holdout=float(options.get("holdout", 0.25)),
                      horizon_s=float(options.get("horizon_s", 2.0)))
     result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
                  Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]), opt)
-    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, base.gamma_m_rad)}
+    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, base.gamma_m_rad, sim_params.substep_s)}
     notes = list(result.notes)
     det = _node_of(base_nodes, ("truth",))
     if det is not None:

@@ -736,7 +736,11 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
-    values["command_latency_s"] = latency
+    # the model moves each substep with the heading and speed at its end, so it acts half a substep early: its
+    # latency is the delay from stamp to action plus half its substep (the 0.01-s plant matched best 0.005 s
+    # late by the 0.02-s model on plants 2001, 5012); reported is the delay itself (simulator_params maps it onto
+    # the twin's substeps)
+    values["command_latency_s"] = max(0.0, latency - 0.5 * opt.substep_s)
     ks = sorted(tried)
     stderr["command_latency_s"] = _latency_stderr(np.array(ks, float) * opt.substep_s,
                                                   np.array([tried[k][1] for k in ks]), len(resid), win.steps)
@@ -748,12 +752,24 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     return FitResult(values, stderr, prediction, len(win.t0), notes)
 
 
-def simulator_params(result: FitResult, gamma_m_rad: float) -> dict[str, object]:
-    """The simulator parameters (``[nodes.<sim>.params]``) the fit sets."""
+def twin_latency(delay_s: float, substep_s: float = 0.01) -> float:
+    """The simulator's ``command_latency_s`` whose commands act after ``delay_s`` (s, from stamp to action).
+
+    The simulator starts a command at the first substep from stamp + latency on and moves each substep with the
+    state at its end (acting half a substep early), so a latency on its grid acts after latency - substep / 2;
+    the nearest grid point. The fitted value as it was came out one substep late on every plant checked
+    (2000-2002, 5012, 5013): a sim plant's delay is rounded up once by its own simulator and was so again by
+    the twin's."""
+    return max(0.0, round(round((delay_s + 0.5 * substep_s) / substep_s) * substep_s, 6))
+
+
+def simulator_params(result: FitResult, gamma_m_rad: float, substep_s: float = 0.01) -> dict[str, object]:
+    """The simulator parameters (``[nodes.<sim>.params]``) the fit sets, for a simulator integrating in
+    ``substep_s`` (its ``substep_s`` parameter)."""
     v = result.values
     turn = v["max_turn_rate_rad_s"]
     return {
-        "command_latency_s": round(v["command_latency_s"], 4),
+        "command_latency_s": twin_latency(v["command_latency_s"], substep_s),
         "tau_heading_s": round(v["tau_heading_s"], 4),
         "max_turn_rate_rad_s": 0.0 if turn >= UNLIMITED_TURN_RATE else round(turn, 4),
         "v_max_um_s": round(v["v_max_um_s"], 3),
