@@ -97,3 +97,28 @@ def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
     across = np.mean(slips[..., 1] ** 2, axis=(0, 1))
     assert across[-1] == pytest.approx(0.39 * 100.0 * 2.0 ** 2, rel=0.25)  # nearly ballistic over 2 s << tau
     assert np.mean(slips[..., 0] ** 2) < 1e-12
+
+
+def test_the_heading_noise_accumulates_while_the_turn_cap_binds():
+    # A capped turn does not answer a heading deviation (the turn is at the cap whatever the deviation), so
+    # the known heading noise's deviation random-walks there: on a straight 40 um/s window the lateral error
+    # after k steps has the variance (v T)^2 sigma^2 T sum_{i,j<=k} min(i, j); relaxing with a 0.2 s lag it
+    # would be a small fraction of that.
+    from swarmbus_plugins.simulator.identify import _Windows
+
+    n_win, steps, period, sigma = 400, 20, 0.1, 0.2
+    win = _Windows(t0=np.arange(n_win) * 1.0, x0=np.zeros(n_win), y0=np.zeros(n_win), h0=np.zeros(n_win),
+                   hb=np.zeros(n_win), burn=0, obs=np.zeros((n_win, steps, 2)), mask=np.ones((n_win, steps), bool),
+                   every=5, steps=steps)
+    pred = np.zeros((n_win, steps, 2))
+    pred[..., 0] = 40.0 * period * np.arange(1, steps + 1)
+    axis = np.zeros((n_win, steps))
+    noise = _Noise(heading=sigma, tau_heading_s=0.2)
+    rng = np.random.default_rng(6)
+    lateral = {}
+    for label, capped in (("relaxing", None), ("capped", np.ones((n_win, steps), bool))):
+        draws = np.stack([_window_noise(rng, win, pred, axis, period, noise, capped) for _ in range(20)])
+        lateral[label] = float(np.mean(draws[:, :, -1, 1] ** 2))
+    walk = (40.0 * period) ** 2 * sigma ** 2 * period * steps * (steps + 1) * (2 * steps + 1) / 6
+    assert lateral["capped"] == pytest.approx(walk, rel=0.15)
+    assert lateral["relaxing"] < 0.2 * walk

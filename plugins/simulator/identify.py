@@ -603,8 +603,9 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     noise = _known_noise(opt, float(theta[0]))
     if noise.heading > 0 or noise.slip_um_s > 0 or noise.end_um > 0:
         rng = np.random.default_rng(DIFFUSION_SEED)
+        capped = _capped(axis, win, float(theta[1]), period)
         for _ in range(KNOWN_NOISE_COPIES):
-            draw = _window_noise(rng, win, pred, axis, period, noise)
+            draw = _window_noise(rng, win, pred, axis, period, noise, capped)
             known += np.sum(draw ** 2, axis=-1) / KNOWN_NOISE_COPIES
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
@@ -685,15 +686,23 @@ def _ou_path(rng: np.random.Generator, n: int, tau_s: float, period: float) -> n
     return z
 
 
+def _capped(axis: np.ndarray, win: _Windows, max_turn_rate: float, period: float) -> np.ndarray:
+    """(W, H): where the predicted axis turned at the turn cap over the whole step (mod pi, so a flip is no
+    turn)."""
+    turned = np.diff(np.concatenate([win.h0[:, None], axis], axis=1), axis=1)
+    return np.abs(np.remainder(turned + 0.5 * np.pi, np.pi) - 0.5 * np.pi) >= 0.9 * max_turn_rate * period
+
+
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axis: np.ndarray, period: float,
-                  noise: _Noise) -> np.ndarray:
+                  noise: _Noise, capped: np.ndarray | None = None) -> np.ndarray:
     """One synthetic draw (W, H, 2) of what the windows' observations hold beside the model's prediction, drawn
     once along the recording's detection grid so that overlapping windows share it, as they do in a recording:
     the diffusion as a random walk since the window's start, the detection jitter at each step minus that of
     the start (each window starts from a detected position), the heading noise (an Ornstein-Uhlenbeck
-    deviation relaxing with the heading lag, turning the window's predicted steps ``pred``), the lateral slip
-    (across the predicted ``axis``, integrated since the start) and the end exchange (along the axis, minus
-    the start's)."""
+    deviation relaxing with the heading lag, turning the window's predicted steps ``pred``; in the steps where
+    the turn cap binds, ``capped``, the turn does not answer the deviation, which then accumulates), the
+    lateral slip (across the predicted ``axis``, integrated since the start) and the end exchange (along the
+    axis, minus the start's)."""
     s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     n = int(s[-1]) + win.steps + 1
     walk = np.cumsum(noise.diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
@@ -702,14 +711,15 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     idx = s[:, None] + steps
     out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
     if noise.heading > 0:
-        a = math.exp(-period / noise.tau_heading_s)
+        a = np.full(idx.shape, math.exp(-period / noise.tau_heading_s))
+        if capped is not None:
+            a[capped] = 1.0
         kick = noise.heading * math.sqrt(period) * rng.standard_normal(n)
-        phi = np.empty(n)
-        phi[0] = kick[0] * math.sqrt(0.5 * noise.tau_heading_s / period)
-        for i in range(1, n):
-            phi[i] = a * phi[i - 1] + kick[i]
         # the deviation from the window's start heading (the model starts from the detected axis)
-        dev = phi[idx] - phi[s][:, None] * a ** steps
+        dev = np.empty(idx.shape)
+        dev[:, 0] = kick[idx[:, 0]]
+        for k in range(1, win.steps):
+            dev[:, k] = a[:, k] * dev[:, k - 1] + kick[idx[:, k]]
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
         turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
         out = out + np.cumsum(turned, axis=1)
@@ -752,8 +762,10 @@ def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, 
     rng = np.random.default_rng(MOBILITY_NULL_SEED)
     period = opt.substep_s * win.every
     noise = _known_noise(opt, float(theta[0]), diffusion, jitter)
-    null = np.array([_robust_spread(_speed_factors(pred, pred + _window_noise(rng, win, pred, axis, period, noise),
-                                                   win.mask, use)) for _ in range(MOBILITY_NULL_COPIES)])
+    capped = _capped(axis, win, float(theta[1]), period)
+    null = np.array([_robust_spread(_speed_factors(
+        pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped), win.mask, use))
+        for _ in range(MOBILITY_NULL_COPIES)])
     null_mean = float(null.mean())
     std = math.sqrt(max(0.0, observed - null_mean))
     span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
