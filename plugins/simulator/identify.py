@@ -333,22 +333,31 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
                          -bend_limit, bend_limit)
         return kappa + (target - kappa) * (1.0 - np.exp(-dt / opt.base.bend_tau_s))
 
+    def flipped(hd: np.ndarray, a: np.ndarray, field_on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The heading and its error to direction a after the head-tail flip, and where it flipped (None: nowhere)."""
+        off = _wrap(a - hd)
+        if not opt.base.head_tail_symmetric:
+            return hd, off, None
+        flip = field_on & (np.abs(off) > flip_at)
+        if not flip.any():
+            return hd, off, None
+        return np.where(flip, hd + np.pi, hd), np.where(flip, _wrap(off - np.pi), off), flip
+
+    def capped_turn(off: np.ndarray, g: np.ndarray, cap: np.ndarray | float) -> np.ndarray:
+        return np.minimum(np.maximum(stuck(off) * g, -cap), cap)
+
     def advance(a: np.ndarray, field_on: np.ndarray, g: np.ndarray, v_target: np.ndarray, cap: np.ndarray,
                 k_v: np.ndarray, dt: float | np.ndarray) -> None:
         """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion, bend."""
         nonlocal x, y, hd, v, hs, kappa
-        off = _wrap(a - hd)
-        if opt.base.head_tail_symmetric:
-            flip = field_on & (np.abs(off) > flip_at)
-            if flip.any():
-                hd = np.where(flip, hd + np.pi, hd)
-                v = np.where(flip, -v, v)
-                off = np.where(flip, _wrap(off - np.pi), off)
-                if bend and hs is None:
-                    kappa = np.where(flip, -kappa, kappa)
+        hd, off, flip = flipped(hd, a, field_on)
+        if flip is not None:
+            v = np.where(flip, -v, v)
+            if bend and hs is None:
+                kappa = np.where(flip, -kappa, kappa)
         if loss:  # a ribbon rolled off its axis loses speed (the base's alignment loss)
             v_target = v_target * (1.0 - loss * (1.0 - np.maximum(np.cos(off), 0.0)))
-        turn = np.minimum(np.maximum(stuck(off) * g, -cap), cap)
+        turn = capped_turn(off, g, cap)
         hd = hd + turn
         v = v + (v_target - v) * k_v
         mv = hd + bias
@@ -357,12 +366,10 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
         if not bend:
             return
         if hs is not None:  # in the window: the shadow heading, not reset to the detected axis, bends the ribbon
-            off = _wrap(a - hs)
-            if opt.base.head_tail_symmetric:
-                flip = field_on & (np.abs(off) > flip_at)
-                hs, kappa = np.where(flip, hs + np.pi, hs), np.where(flip, -kappa, kappa)
-                off = np.where(flip, _wrap(off - np.pi), off)
-            turn = np.minimum(np.maximum(stuck(off) * g, -cap), cap)
+            hs, off, flip = flipped(hs, a, field_on)
+            if flip is not None:
+                kappa = np.where(flip, -kappa, kappa)
+            turn = capped_turn(off, g, cap)
             hs = hs + turn
         kappa = bent(kappa, turn, dt)
 
@@ -558,6 +565,16 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
 
+def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
+               opt: FitOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The windows' predicted positions (W, H, 2) and axis (W, H), and the positions the drift alone makes
+    (v_max ~ 0): what the diffusion's and the mobility's estimates both start from."""
+    full = trajectory(theta, drives, win, opt)
+    zero = theta.copy()
+    zero[2] = 1e-9
+    return full[..., :2], full[..., 2], simulate(zero, drives, win, opt)
+
+
 def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, iterations: int = 4) -> np.ndarray:
     """Non-negative coefficients of ``y ~ offset + x @ c`` for squared errors: least squares reweighted by the
     fitted mean's inverse (a squared Gaussian error's std is proportional to its mean), so the many small
@@ -570,8 +587,8 @@ def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, iterations: in
     return coef
 
 
-def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-               period: float) -> tuple[float, float]:
+def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
+               predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[float, float]:
     """The position diffusion (um/sqrt(s)) and its standard error, from how the windows' errors grow with the
     step k = 1..H.
 
@@ -581,12 +598,10 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     mobility) + c_h |d pred / d h0|^2 (an error of the detected start axis). These are regressed with
     non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
     jitter dominates a step, and the growth without the heading noise took it for diffusion. The error is a
-    block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors)."""
-    full = trajectory(theta, drives, win, opt)
-    traj, axis = full[..., :2], full[..., 2]
-    zero = theta.copy()
-    zero[2] = 1e-9
-    pred = traj - simulate(zero, drives, win, opt)  # the displacement the speed makes (drift removed)
+    block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors).
+    ``predicted`` is :func:`_predicted`'s."""
+    traj, axis, still = predicted
+    pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     r = win.obs - traj
     use = win.mask.copy()
@@ -735,8 +750,8 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     return out
 
 
-def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, diffusion: float,
-              jitter: float) -> tuple[float, float]:
+def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+              diffusion: float, jitter: float) -> tuple[float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
     standard error.
 
@@ -746,12 +761,8 @@ def _mobility(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, 
     factors estimated the very same way. Inside a window the diffusion accumulates, so its residuals are
     correlated; an analytic variance that treats them as white takes the excess for mobility. The error
     counts the recording's about T / (2 mobility_tau_s) independent values of the factor and the null's
-    spread across copies. ``drives`` are the windows' delayed commands at the fitted latency."""
-    full = trajectory(theta, drives, win, opt)
-    base, axis = full[..., :2], full[..., 2]
-    zero = theta.copy()
-    zero[2] = 1e-9
-    still = simulate(zero, drives, win, opt)  # drift only
+    spread across copies. ``predicted`` is :func:`_predicted`'s at the fitted latency."""
+    base, axis, still = predicted
     pred = base - still
     m = win.mask[..., None]
     den = np.sum(pred * pred * m, axis=(1, 2))
@@ -859,8 +870,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     wts = (1.0 + z) ** -0.25
     se = _sandwich(jac, resid * wts, win)
     jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
-    diff, se_diff = _diffusion(theta, drives, win, opt, _period(det))
-    mob, se_mob = _mobility(theta, drives, win, opt, diff, jitter)
+    predicted = _predicted(theta, drives, win, opt)
+    diff, se_diff = _diffusion(theta, drives, win, opt, _period(det), predicted)
+    mob, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = []
