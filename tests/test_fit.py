@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support.plants import draw_plant, excite, recovery, write_mcap
+from support.plants import Plant, draw_plant, excite, recovery, write_mcap
 from swarmbus_plugins.simulator.identify import Commands, fit
 
 from swarmbus.config.profile import load_raw
@@ -55,6 +56,33 @@ def test_the_fit_predicts_the_held_out_part_better_than_constant_velocity(recove
         p = r.prediction
         assert p["one_step_rms_um"] < p["one_step_baseline_rms_um"]
         assert p["horizon_rms_um"] < 0.5 * p["horizon_baseline_rms_um"]
+
+
+@pytest.mark.timeout(300)
+def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
+    """A swarm without diffusion, seen with 4 um of jitter: the fit reads 0, and its error must still say how
+    large a diffusion the recording could hide (replicates bounded at 0 had reported 0 +- 0)."""
+    seed = PLANTS[0]
+    drawn = draw_plant(seed)
+    plant = Plant(replace(drawn.model, noise_um_sqrt_s=0.0, mobility_std=0.0), drawn.latency_s, 4.0)
+    rec = excite(plant, seed, RECORDING_S)
+    r = fit(rec.commands, rec.detections)
+    q, se = r.values["noise_um_sqrt_s"], r.stderr["noise_um_sqrt_s"]
+    assert q <= 3 * se
+    assert 0.1 <= se <= 2.0, f"diffusion {q:.2f} +- {se:.2f} um/sqrt(s)"
+
+
+@pytest.mark.timeout(300)
+def test_a_large_mobility_std_is_not_taken_for_diffusion():
+    """Plant 5013 (mobility std 0.18, diffusion 1.55 um/sqrt(s)): the growth regression's own speed-factor
+    column took only part of the mobility's error, and the diffusion read 1.90 from 150 s; with the mobility
+    the speed factors measure taken as known, it must land within 0.25 um/sqrt(s)."""
+    plant = draw_plant(5013)
+    rec = excite(plant, 5013, RECORDING_S)
+    r = fit(rec.commands, rec.detections)
+    true_q = plant.truth()["noise_um_sqrt_s"]
+    assert r.values["noise_um_sqrt_s"] == pytest.approx(true_q, abs=0.25)
+    assert r.values["mobility_std"] >= 0.08
 
 
 def test_too_little_excitation_is_refused_with_what_to_record():

@@ -21,15 +21,19 @@ maintained, bounded, robust nonlinear least-squares solver with the Jacobian tha
 Kalman smoother would need the same model written as a state space with a hand-derived Jacobian of the
 turn-rate cap and the head-tail flip, for no gain in what is identified.
 
-Uncertainties are cluster-robust (sandwich) standard errors with each window a cluster, because residuals
-inside one window share its initial error. The detection jitter (white, per axis) is minus the lag-1
+Uncertainties are cluster-robust (sandwich) standard errors, one cluster the windows starting within one
+burn-in and horizon of each other, because such windows share detections and one window's residuals share its
+initial error. They hold the noise's share of the error, not the bias of a model that cannot follow the plant
+(a mobility drifting within the recording): docs/twin.md gives their calibration on known plants. The detection jitter (white, per axis) is minus the lag-1
 autocovariance of the one-step prediction errors. The position diffusion comes from how the windows' errors
 grow with the step: their squared size is regressed (non-negative least squares, ``scipy.optimize.nnls``) on
 the jitter's constant, the diffusion's growth in k, the base's known heading noise (a fixed offset) and the
-model errors that grow with the predicted displacement; its error is a block bootstrap over the windows. The
+model errors that grow with the predicted displacement; its error is a block bootstrap over the windows (of the
+squared diffusion, unbounded, so that a diffusion fitted at 0 keeps the least one the recording would show). The
 mobility's std is the spread of a per-window speed factor beyond its estimation noise, the spread the same
 factors have on synthetic copies of the windows with the fitted noise and no mobility variation (a parametric
-bootstrap with a fixed seed).
+bootstrap with a fixed seed). Where those factors measure a mobility clearly, the growth regression takes it as
+known, and the diffusion and the mobility are estimated in turn until they agree.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import least_squares, nnls
+from scipy.optimize import least_squares, lsq_linear, nnls
 from swarmbus_plugins.simulator.physics import SwarmModel
 
 from swarmbus.contract.errors import SwarmbusError
@@ -61,6 +65,10 @@ KNOWN_NOISE_COPIES = 8
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
+#: At most this many rounds of the diffusion given the mobility and the mobility given the diffusion, which
+#: run only where the first round's mobility std is at least this many of its standard errors.
+NOISE_ROUNDS = 12
+MOBILITY_KNOWN_Z = 2.0
 #: The final fit moves the latency at most this many substeps from the profile's best grid point.
 LATENCY_REACH = 2
 
@@ -513,13 +521,17 @@ def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOp
     return float(grid[int(np.argmin(costs))]), costs
 
 
-def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows) -> np.ndarray:
-    """Cluster-robust standard errors, one cluster a window (its 2H residuals)."""
+def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows, block_s: float) -> np.ndarray:
+    """Cluster-robust standard errors, one cluster the windows starting within one block of ``block_s``: windows
+    that start closer than their burn-in and horizon share detections, so their errors are not independent."""
     w, per = len(win.t0), 3 * win.steps
     bread = np.linalg.pinv(jac.T @ jac)
     g = (jac * resid[:, None]).reshape(w, per, -1).sum(axis=1)
-    meat = g.T @ g
-    cov = bread @ meat @ bread * (w / max(w - jac.shape[1], 1))
+    block = np.floor((win.t0 - win.t0[0]) / block_s).astype(int)
+    g = np.stack([np.bincount(block, weights=col) for col in g.T], axis=1)
+    g = g[np.any(g != 0, axis=1)]
+    c = len(g)
+    cov = bread @ (g.T @ g) @ bread * (c / max(c - 1, 1))
     return np.sqrt(np.clip(np.diag(cov), 0.0, None))
 
 
@@ -575,31 +587,52 @@ def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     return full[..., :2], full[..., 2], simulate(zero, drives, win, opt)
 
 
-def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, iterations: int = 4) -> np.ndarray:
-    """Non-negative coefficients of ``y ~ offset + x @ c`` for squared errors: least squares reweighted by the
-    fitted mean's inverse (a squared Gaussian error's std is proportional to its mean), so the many small
-    early errors are not drowned by the few large late ones."""
+def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, free: int | None = None,
+                iterations: int = 4) -> np.ndarray:
+    """Non-negative coefficients of ``y ~ offset + x @ c`` for squared errors (column ``free`` may go negative):
+    least squares reweighted by the fitted mean's inverse (a squared Gaussian error's std is proportional to its
+    mean), so the many small early errors are not drowned by the few large late ones."""
     w = np.ones(len(y))
     coef = np.zeros(x.shape[1])
+    lower = np.zeros(x.shape[1])
+    if free is not None:
+        lower[free] = -np.inf
     for _ in range(iterations):
-        coef, _ = nnls(x * w[:, None], (y - offset) * w)
-        w = 1.0 / np.maximum(x @ coef + offset, 1e-6)
+        if free is None:
+            coef, _ = nnls(x * w[:, None], (y - offset) * w)
+        else:
+            coef = lsq_linear(x * w[:, None], (y - offset) * w, bounds=(lower, np.inf), method="bvls").x
+        # weighted by the mean the bounded coefficients give (with a negative one, the mean could reach 0)
+        w = 1.0 / np.maximum(x @ np.maximum(coef, 0.0) + offset, 1e-6)
     return coef
 
 
-def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
-               predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[float, float]:
-    """The position diffusion (um/sqrt(s)) and its standard error, from how the windows' errors grow with the
-    step k = 1..H.
+@dataclass(frozen=True)
+class _Growth:
+    """The diffusion's growth regression over the windows' used steps: regressors (jitter, diffusion, speed
+    factor, start axis), squared errors, the base's known noise as an offset, and each row's bootstrap block."""
+
+    x: np.ndarray
+    y: np.ndarray
+    known: np.ndarray
+    block: np.ndarray
+
+    def offset(self, mobility_std: float) -> np.ndarray:
+        """The known offset with a mobility of ``mobility_std`` taken as known (its column is |pred|^2)."""
+        return self.known + mobility_std ** 2 * self.x[:, 2]
+
+
+def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
+            predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> _Growth | None:
+    """How the windows' errors grow with the step k = 1..H, as a regression (None: too few errors).
 
     Per window and step, the squared position error (both axes) has the mean 4 j^2 (the detection jitter at
     the start and at the step) + 2 q^2 k T (the diffusion since the start) + the base's known noise (heading
     noise, slip, end exchange: simulated as in the mobility's null) + c_m |pred|^2 (a speed factor off 1: the
     mobility) + c_h |d pred / d h0|^2 (an error of the detected start axis). These are regressed with
     non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
-    jitter dominates a step, and the growth without the heading noise took it for diffusion. The error is a
-    block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors).
-    ``predicted`` is :func:`_predicted`'s."""
+    jitter dominates a step, and the growth without the heading noise took it for diffusion. ``predicted`` is
+    :func:`_predicted`'s."""
     traj, axis, still = predicted
     pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
@@ -613,7 +646,7 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
             continue
         use[:, k] &= _inliers(r[:, k], rk)
     if use.sum() < 50:
-        return 0.0, math.inf
+        return None
     known = np.zeros(use.shape)
     noise = _known_noise(opt, float(theta[0]))
     if noise.heading > 0 or noise.slip_um_s > 0 or noise.end_um > 0:
@@ -625,22 +658,64 @@ def _diffusion(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
-    x = np.stack([c[use] for c in cols], axis=1)
-    y, off = np.sum(r ** 2, axis=-1)[use], known[use]
-    q = math.sqrt(_growth_fit(x, y, off)[1])
-    # block bootstrap: whole runs of consecutive windows drawn with replacement
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
     block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
-    n_blocks = int(block.max()) + 1
+    return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[use], block)
+
+
+def _diffusion(growth: _Growth, mobility_std: float) -> float:
+    """The position diffusion (um/sqrt(s)) of the growth regression, the mobility's share taken as known."""
+    return math.sqrt(float(_growth_fit(growth.x, growth.y, growth.offset(mobility_std))[1]))
+
+
+def _diffusion_error(growth: _Growth, mobility_std: float) -> float:
+    """The diffusion's standard error: a block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as
+    overlapping windows share errors), of the squared diffusion unbounded; the error is half its one-sigma
+    interval mapped through the square root: se / 2q where q is well above the interval, sqrt(se) / 2 at 0 (not
+    0, as replicates bounded at 0 gave)."""
+    n_blocks = int(growth.block.max()) + 1
     if n_blocks < 5:
-        return q, math.inf
-    rows = [np.flatnonzero(block == b) for b in range(n_blocks)]
+        return math.inf
+    rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
+    off = growth.offset(mobility_std)
+    q2 = float(_growth_fit(growth.x, growth.y, off)[1])
     rng = np.random.default_rng(DIFFUSION_SEED)
     draws = []
     for _ in range(DIFFUSION_BOOTSTRAP):
         pick = np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)])
-        draws.append(math.sqrt(_growth_fit(x[pick], y[pick], off[pick])[1]))
-    return q, float(np.std(draws, ddof=1))
+        draws.append(_growth_fit(growth.x[pick], growth.y[pick], off[pick], free=1)[1])
+    se2 = float(np.std(draws, ddof=1))
+    return 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
+
+
+def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
+                            predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+                            jitter: float) -> tuple[float, float, float, float]:
+    """The diffusion and the mobility std with their errors, each taking the other's share as known.
+
+    The mobility's error grows with the displacement as the errors of a fit that is off do, so the growth
+    regression's own speed-factor column took only part of it (two thirds of the realised mobility variance on
+    plant 5013) and the diffusion the rest. The per-window speed factors measure the mobility directly, but
+    their null is built on the diffusion: so from no mobility, the diffusion given the mobility and the
+    mobility given the diffusion alternate until the mobility settles (to 0.001, a few rounds). That loop feeds
+    back (a diffusion read low shrinks the null, which reads the mobility high, which lowers the diffusion), so
+    it runs only where the factors measure a mobility of at least ``MOBILITY_KNOWN_Z`` standard errors; below,
+    the regression's own column takes it, as before (on development plants 1002 and 1009, 4.7 um of jitter and
+    little mobility, the loop drove the diffusion from 1.5 and 0.8 to 0, true 1.9 and 1.0)."""
+    if growth is None:
+        return 0.0, math.inf, *_mobility(theta, win, opt, predicted, 0.0, jitter)
+    mob = 0.0
+    for i in range(NOISE_ROUNDS):
+        diff = _diffusion(growth, mob)
+        new, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
+        if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
+            return diff, _diffusion_error(growth, 0.0), new, se_mob
+        settled = abs(new - mob) < 1e-3
+        mob = new
+        if settled:
+            break
+    diff = _diffusion(growth, mob)
+    return diff, _diffusion_error(growth, mob), mob, se_mob
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -868,11 +943,11 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
     wts = (1.0 + z) ** -0.25
-    se = _sandwich(jac, resid * wts, win)
+    se = _sandwich(jac, resid * wts, win, opt.burn_in_s + opt.horizon_s)
     jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
     predicted = _predicted(theta, drives, win, opt)
-    diff, se_diff = _diffusion(theta, drives, win, opt, _period(det), predicted)
-    mob, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
+    growth = _growth(theta, drives, win, opt, _period(det), predicted)
+    diff, se_diff, mob, se_mob = _diffusion_and_mobility(growth, theta, win, opt, predicted, jitter)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = []
