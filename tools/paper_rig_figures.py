@@ -35,7 +35,7 @@ def _speeds(t: np.ndarray, xy: np.ndarray, windows: list[float]) -> dict[str, di
     for w in windows:
         _, sp = windowed_speed(t, xy, w)
         if len(sp):
-            out[f"{w:g}"] = {"p5": float(np.percentile(sp, 5)), "p50": float(np.median(sp)),
+            out[f"{w:g}"] = {"min": float(sp.min()), "p5": float(np.percentile(sp, 5)), "p50": float(np.median(sp)),
                              "p95": float(np.percentile(sp, 95)), "max": float(sp.max()), "mean": float(sp.mean())}
     return out
 
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{ec['p95']:.1f} / {ec['max']:.1f} um")
         for src in ("truth", "detections"):
             sp = r[f"speed_{src}_um_s"]
-            print(f"  speed ({src}) " + "; ".join(f"{w} s: p5 {s['p5']:.1f} p50 {s['p50']:.1f} p95 {s['p95']:.1f}"
+            print(f"  speed ({src}) " + "; ".join(f"{w} s: min {s['min']:.1f} p5 {s['p5']:.1f} p50 {s['p50']:.1f} p95 {s['p95']:.1f}"
                                                  f" max {s['max']:.1f}" for w, s in sp.items()))
         d = r["detection_error_std_um"]
         print(f"  detection error std along {d['along']:.1f}, across {d['across']:.1f} um; lost {r['lost_frames']};"
