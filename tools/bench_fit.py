@@ -22,8 +22,9 @@ identification recording (the excite law, as profiles/rig/identify.toml runs it)
 controller (gains/sm.toml) follows the Fig. 7 circle on ``--seeds`` seeds x 80 s on the plant and on its twin
 (the in-process loop, seed k of the plant and seed k of the twin drawing the same unit random numbers: common
 random numbers, the twin seeing none of the plant's parameters), and the distance errors' mean and 95th
-percentile are compared (target: within 20 %). With ``--noise-floor`` the plant is also run on a second,
-disjoint set of seeds: how far it lands from itself is the statistic's own noise.
+percentile are compared (target: within 20 %). With ``--noise-floor`` plant and twin are also run on a second,
+disjoint set of seeds: how far the plant lands from itself is the statistic's own noise, and the twin against
+the plant there is the check replicated (a miss on one seed set alone is within that noise).
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
     print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}; {minutes:g}-minute identification recordings; SM on the "
           f"Fig. 7 circle, {n_seeds} seeds x 80 s (target: twin within 20 % on mean and p95)", flush=True)
     print(f"  {'plant':>5} {'mean: plant -> twin':>26} {'p95: plant -> twin':>28}  both  "
-          + (f"{'plant itself, other seeds':>26}  " if noise_floor else "")
+          + (f"{'other seeds: plant itself; twin':>38}  " if noise_floor else "")
           + "latency, diffusion, mobility std: fit/true")
     within = 0
     for seed in seeds:
@@ -145,9 +146,11 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
         rp, tp = (float(np.percentile(e, 95)) for e in (real, sim))
         floor = ""
         if noise_floor:
-            again = follow_errors(plant, other)
+            again, twin_again = follow_errors(plant, other), follow_errors(twin, other)
             am, ap = again.mean(), float(np.percentile(again, 95))
-            floor = f"mean {am / rm - 1:+4.0%}, p95 {ap / rp - 1:+4.0%}       "
+            bm, bp = twin_again.mean(), float(np.percentile(twin_again, 95))
+            floor = (f"{am / rm - 1:+4.0%} / {ap / rp - 1:+4.0%};  {bm / am - 1:+4.0%} / {bp / ap - 1:+4.0%}"
+                     f"{'':>10}")
         ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
         within += ok
         t = plant.truth()
