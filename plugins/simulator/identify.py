@@ -24,8 +24,9 @@ turn-rate cap and the head-tail flip, for no gain in what is identified.
 Uncertainties are cluster-robust (sandwich) standard errors, one cluster the windows starting within one
 burn-in and horizon of each other, because such windows share detections and one window's residuals share its
 initial error. They hold the noise's share of the error, not the bias of a model that cannot follow the plant
-(a mobility drifting within the recording): docs/twin.md gives their calibration on known plants. The detection jitter (white, per axis) is minus the lag-1
-autocovariance of the one-step prediction errors. The position diffusion comes from how the windows' errors
+(a mobility drifting within the recording); v_max's also counts the recording's mean mobility, which a
+recording cannot tell from v_max. docs/twin.md gives their calibration on known plants. The detection jitter
+(white, per axis) is minus the lag-1 autocovariance of the one-step prediction errors. The position diffusion comes from how the windows' errors
 grow with the step: their squared size is regressed (non-negative least squares, ``scipy.optimize.nnls``) on
 the jitter's constant, the diffusion's growth in k, the base's known heading noise (a fixed offset) and the
 model errors that grow with the predicted displacement; its error is a block bootstrap over the windows (of the
@@ -825,6 +826,13 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     return out
 
 
+def _mobility_values(win: _Windows, opt: FitOptions) -> float:
+    """How many independent values of the mobility factor the fitted windows span (at least 1): one per two
+    correlation times (``mobility_tau_s``)."""
+    span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
+    return max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
+
+
 def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
               diffusion: float, jitter: float) -> tuple[float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
@@ -854,8 +862,7 @@ def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tupl
         for _ in range(MOBILITY_NULL_COPIES)])
     null_mean = float(null.mean())
     std = math.sqrt(max(0.0, observed - null_mean))
-    span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
-    n_eff = max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
+    n_eff = _mobility_values(win, opt)
     # the error: the mobility's few independent values (as a sample std), beside the noise's own share of the
     # observed spread (one copy's worth of the null's spread across copies) and the null mean's (over the copies)
     null_sd = float(null.std(ddof=1))
@@ -966,6 +973,10 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
     stderr["mobility_std"] = se_mob
+    # the recording's v_max is its day's: v_max times the mean mobility over it, which is off 1 by the mobility
+    # std over the square root of the independent values the recording holds; the twin's v_max is the long-run one
+    day = values["v_max_um_s"] * mob / math.sqrt(_mobility_values(win, opt))
+    stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], day)
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
 
