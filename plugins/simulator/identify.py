@@ -26,15 +26,15 @@ burn-in and horizon of each other, because such windows share detections and one
 initial error. They hold the noise's share of the error, not the bias of a model that cannot follow the plant
 (a mobility drifting within the recording); v_max's also counts the recording's mean mobility, which a
 recording cannot tell from v_max. docs/twin.md gives their calibration on known plants. The detection jitter
-(white, per axis) is minus the lag-1 autocovariance of the one-step prediction errors. The position diffusion comes from how the windows' errors
-grow with the step: their squared size is regressed (non-negative least squares, ``scipy.optimize.nnls``) on
-the jitter's constant, the diffusion's growth in k, the base's known heading noise (a fixed offset) and the
-model errors that grow with the predicted displacement; its error is a block bootstrap over the windows (of the
-squared diffusion, unbounded, so that a diffusion fitted at 0 keeps the least one the recording would show). The
-mobility's std is the spread of a per-window speed factor beyond its estimation noise, the spread the same
-factors have on synthetic copies of the windows with the fitted noise and no mobility variation (a parametric
-bootstrap with a fixed seed). Where those factors measure a mobility clearly, the growth regression takes it as
-known, and the diffusion and the mobility are estimated in turn until they agree.
+(white, per axis) is minus the lag-1 autocovariance of the one-step prediction errors. The position diffusion
+comes from how the windows' errors grow with the step: their squared size is regressed (non-negative least
+squares, ``scipy.optimize.nnls``) on the jitter's constant, the diffusion's growth in k, the base's known
+heading noise (a fixed offset) and the model errors that grow with the predicted displacement; its error is a
+block bootstrap over the windows (of the squared diffusion, unbounded, so that a diffusion fitted at 0 keeps
+an error). The mobility's std is the spread of a per-window speed factor beyond its estimation noise, the
+spread the same factors have on synthetic copies of the windows with the fitted noise and no mobility
+variation (a parametric bootstrap with a fixed seed). Where those factors measure a mobility clearly, the
+growth regression takes it as known, and the diffusion and the mobility are estimated in turn until they agree.
 """
 
 from __future__ import annotations
