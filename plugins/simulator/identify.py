@@ -669,17 +669,17 @@ def _diffusion(growth: _Growth, mobility_std: float) -> float:
     return math.sqrt(float(_growth_fit(growth.x, growth.y, growth.offset(mobility_std))[1]))
 
 
-def _diffusion_error(growth: _Growth, mobility_std: float) -> float:
-    """The diffusion's standard error: a block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as
-    overlapping windows share errors), of the squared diffusion unbounded; the error is half its one-sigma
-    interval mapped through the square root: se / 2q where q is well above the interval, sqrt(se) / 2 at 0 (not
-    0, as replicates bounded at 0 gave)."""
+def _diffusion_error(growth: _Growth, mobility_std: float, diffusion: float) -> float:
+    """The standard error of ``diffusion``, :func:`_diffusion`'s at ``mobility_std``: a block bootstrap over the
+    windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors), of the squared diffusion
+    unbounded; the error is half its one-sigma interval mapped through the square root: se / 2q where q is well
+    above the interval, sqrt(se) / 2 at 0 (not 0, as replicates bounded at 0 gave)."""
     n_blocks = int(growth.block.max()) + 1
     if n_blocks < 5:
         return math.inf
     rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
     off = growth.offset(mobility_std)
-    q2 = float(_growth_fit(growth.x, growth.y, off)[1])
+    q2 = diffusion ** 2
     rng = np.random.default_rng(DIFFUSION_SEED)
     draws = []
     for _ in range(DIFFUSION_BOOTSTRAP):
@@ -710,13 +710,13 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
         diff = _diffusion(growth, mob)
         new, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
         if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
-            return diff, _diffusion_error(growth, 0.0), new, se_mob
+            return diff, _diffusion_error(growth, 0.0, diff), new, se_mob
         settled = abs(new - mob) < 1e-3
         mob = new
         if settled:
             break
     diff = _diffusion(growth, mob)
-    return diff, _diffusion_error(growth, mob), mob, se_mob
+    return diff, _diffusion_error(growth, mob, diff), mob, se_mob
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
