@@ -44,8 +44,8 @@ from support.plants import (  # noqa: E402
     TOLERANCES,
     Plant,
     draw_plant,
+    error_stats,
     excite,
-    follow_errors,
     recovery,
     twin_plant,
     write_mcap,
@@ -141,16 +141,11 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
         rec = excite(plant, seed, minutes * 60.0)
         r = fit(rec.commands, rec.detections)
         twin = twin_plant(r.values, simulator_params(r, 1.0), plant)
-        real, sim = follow_errors(plant, runs), follow_errors(twin, runs)
-        rm, tm = real.mean(), sim.mean()
-        rp, tp = (float(np.percentile(e, 95)) for e in (real, sim))
+        (rm, rp), (tm, tp) = error_stats(plant, runs), error_stats(twin, runs)
         floor = ""
         if noise_floor:
-            again, twin_again = follow_errors(plant, other), follow_errors(twin, other)
-            am, ap = again.mean(), float(np.percentile(again, 95))
-            bm, bp = twin_again.mean(), float(np.percentile(twin_again, 95))
-            floor = (f"{am / rm - 1:+4.0%} / {ap / rp - 1:+4.0%};  {bm / am - 1:+4.0%} / {bp / ap - 1:+4.0%}"
-                     f"{'':>10}")
+            (am, ap), (bm, bp) = error_stats(plant, other), error_stats(twin, other)
+            floor = f"{am / rm - 1:+4.0%} / {ap / rp - 1:+4.0%};  {bm / am - 1:+4.0%} / {bp / ap - 1:+4.0%}" + " " * 10
         ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
         within += ok
         t = plant.truth()

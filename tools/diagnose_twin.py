@@ -31,11 +31,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from support.plants import Plant, draw_plant, excite, follow_errors, twin_plant  # noqa: E402
+from support.plants import Plant, draw_plant, error_stats, excite, twin_plant  # noqa: E402
 from swarmbus_plugins.simulator.identify import FitResult, fit, simulator_params  # noqa: E402
 
 #: The ablation's groups: a label and the flat parameter names (as Plant.truth() names them) set together.
@@ -91,18 +89,13 @@ def fitted_twin(seed: int, minutes: float, cache: Path | None) -> tuple[Plant, P
     return plant, twin, saved
 
 
-def stats(plant: Plant, runs: range) -> tuple[float, float]:
-    e = follow_errors(plant, runs)
-    return float(e.mean()), float(np.percentile(e, 95))
-
-
 def diagnose(seed: int, n_seeds: int, minutes: float, cache: Path | None, reverse: bool) -> None:
     runs = range(1, 1 + n_seeds)
     plant, twin, saved = fitted_twin(seed, minutes, cache)
     truth, fitted = flat_of(plant), flat_of(twin)
     t0 = time.process_time()
-    rm, rp = stats(plant, runs)
-    tm, tp = stats(twin, runs)
+    rm, rp = error_stats(plant, runs)
+    tm, tp = error_stats(twin, runs)
 
     def rel(m: float, p: float) -> str:
         return f"{m / rm - 1:+6.0%} {p / rp - 1:+6.0%}"
@@ -115,10 +108,10 @@ def diagnose(seed: int, n_seeds: int, minutes: float, cache: Path | None, revers
         t_txt = "/".join(f"{truth[n]:.3g}" for n in names)
         f_txt = "/".join(f"{fitted[n]:.3g}" for n in names)
         fix = dict(fitted, **{n: truth[n] for n in names})
-        line = f"  {label:<22} {t_txt:>16} {f_txt:>16}   {rel(*stats(plant_of(fix, plant), runs)):>15}"
+        line = f"  {label:<22} {t_txt:>16} {f_txt:>16}   {rel(*error_stats(plant_of(fix, plant), runs)):>15}"
         if reverse:
             put = dict(truth, **{n: fitted[n] for n in names})
-            line += f"   {rel(*stats(plant_of(put, plant), runs)):>18}"
+            line += f"   {rel(*error_stats(plant_of(put, plant), runs)):>18}"
         print(line, flush=True)
     print(f"  ({time.process_time() - t0:.0f} s CPU for the closed-loop runs)", flush=True)
 

@@ -187,6 +187,12 @@ def follow_errors(plant: Plant, seeds: range, duration_s: float = 80.0) -> np.nd
     return np.concatenate(errs)
 
 
+def error_stats(plant: Plant, seeds: range) -> tuple[float, float]:
+    """The mean and 95th percentile (um) of :func:`follow_errors`: what the predictive check compares."""
+    e = follow_errors(plant, seeds)
+    return float(e.mean()), float(np.percentile(e, 95))
+
+
 def turn_time_s(tau_s: float, rate_rad_s: float, latency_s: float, turn_rad: float = math.pi / 2) -> float:
     """Time from a command to 90 % of a turn of ``turn_rad`` (latency, lag and rate cap in series)."""
     rate = math.inf if rate_rad_s <= 0 else rate_rad_s
