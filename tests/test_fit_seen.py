@@ -16,6 +16,7 @@ from swarmbus_plugins.simulator.identify import (
     _drives,
     _Noise,
     _window_noise,
+    _Windows,
     _windows,
     seen_offset,
     trajectory,
@@ -24,6 +25,23 @@ from swarmbus_plugins.simulator.physics import RibbonShape, SwarmModel
 from swarmbus_plugins.simulator.render import ribbon_centreline
 
 from swarmbus.contract.messages import Swarm
+
+#: The true parameters of the plants below, in identify.NAMES order.
+THETA = np.array([0.5, 0.6, 36.0, 1.0, 0.5, 0.0, 0.0, 0.0])
+
+
+def _window_rms(rec, opt: FitOptions) -> float:
+    """RMS position error (um) of the fit's model with THETA over 2 s windows of the recording."""
+    win = _windows(rec.commands, rec.detections, opt, 0.0, 80.0, 2.0, 0.5)
+    pred = trajectory(THETA, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)[..., :2]
+    return float(np.sqrt(np.mean(np.sum((pred - win.obs) ** 2, axis=-1)[win.mask])))
+
+
+def _straight_windows(n_win: int, steps: int) -> _Windows:
+    """Windows a second apart, all starting at the origin heading along +x, observing nothing."""
+    zero = np.zeros(n_win)
+    return _Windows(t0=np.arange(n_win) * 1.0, x0=zero, y0=zero, h0=zero, hb=zero, burn=0,
+                    obs=np.zeros((n_win, steps, 2)), mask=np.ones((n_win, steps), bool), every=5, steps=steps)
 
 
 @pytest.mark.parametrize("kappa", [0.001, 0.004, 1.5 / 196.0, -0.004])
@@ -42,13 +60,7 @@ def test_the_seen_centre_of_a_bent_ribbon_is_predicted_and_the_reference_point_i
     model = replace(SwarmModel(), length_um=196.0, tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0,
                     tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.0)
     rec = excite(Plant(model, 0.2, 0.0), 3, 80.0, seen=True)
-    theta = np.array([0.5, 0.6, 36.0, 1.0, 0.5, 0.0, 0.0, 0.0])
-    rms = {}
-    for rendered in (False, True):
-        opt = FitOptions(base=model, rendered=rendered)
-        win = _windows(rec.commands, rec.detections, opt, 0.0, 80.0, 2.0, 0.5)
-        pred = trajectory(theta, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)[..., :2]
-        rms[rendered] = float(np.sqrt(np.mean(np.sum((pred - win.obs) ** 2, axis=-1)[win.mask])))
+    rms = {rendered: _window_rms(rec, FitOptions(base=model, rendered=rendered)) for rendered in (False, True)}
     assert rms[False] > 2.0  # the bend is there to see
     assert rms[True] < 0.5 * rms[False]
 
@@ -62,13 +74,7 @@ def test_the_known_flows_alignment_loss_and_stiction_band_are_in_the_prediction(
                     gradient_pull_um_s=2.0, gradient_toward_um=(4000.0, 0.0), gradient_reach_um=1500.0,
                     alignment_speed_loss=0.8, turn_deadband_rad=0.05)
     rec = excite(Plant(known, 0.2, 0.0), 4, 80.0)
-    theta = np.array([0.5, 0.6, 36.0, 1.0, 0.5, 0.0, 0.0, 0.0])
-    rms = {}
-    for label, base in (("ignored", SwarmModel()), ("known", known)):
-        opt = FitOptions(base=base)
-        win = _windows(rec.commands, rec.detections, opt, 0.0, 80.0, 2.0, 0.5)
-        pred = trajectory(theta, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)[..., :2]
-        rms[label] = float(np.sqrt(np.mean(np.sum((pred - win.obs) ** 2, axis=-1)[win.mask])))
+    rms = {label: _window_rms(rec, FitOptions(base=base)) for label, base in (("ignored", SwarmModel()), ("known", known))}
     assert rms["ignored"] > 3.0
     assert rms["known"] < 0.3 * rms["ignored"]
 
@@ -78,12 +84,7 @@ def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
     # difference since the start has variance 2 a^2 (1 - exp(-t / tau))); the slip across it (an integrated
     # Ornstein-Uhlenbeck velocity of bound s: tanh of a unit normal has a variance of about 0.39 s^2).
     n_win, steps, period = 400, 20, 0.1
-    t0 = np.arange(n_win) * 1.0
-    win_kw = dict(x0=np.zeros(n_win), y0=np.zeros(n_win), h0=np.zeros(n_win), hb=np.zeros(n_win), burn=0,
-                  obs=np.zeros((n_win, steps, 2)), mask=np.ones((n_win, steps), bool), every=5, steps=steps)
-    from swarmbus_plugins.simulator.identify import _Windows
-
-    win = _Windows(t0=t0, **win_kw)
+    win = _straight_windows(n_win, steps)
     pred, axis = np.zeros((n_win, steps, 2)), np.zeros((n_win, steps))
     rng = np.random.default_rng(5)
     t = np.arange(1, steps + 1) * period
@@ -104,12 +105,8 @@ def test_the_heading_noise_accumulates_while_the_turn_cap_binds():
     # the known heading noise's deviation random-walks there: on a straight 40 um/s window the lateral error
     # after k steps has the variance (v T)^2 sigma^2 T sum_{i,j<=k} min(i, j); relaxing with a 0.2 s lag it
     # would be a small fraction of that.
-    from swarmbus_plugins.simulator.identify import _Windows
-
     n_win, steps, period, sigma = 400, 20, 0.1, 0.2
-    win = _Windows(t0=np.arange(n_win) * 1.0, x0=np.zeros(n_win), y0=np.zeros(n_win), h0=np.zeros(n_win),
-                   hb=np.zeros(n_win), burn=0, obs=np.zeros((n_win, steps, 2)), mask=np.ones((n_win, steps), bool),
-                   every=5, steps=steps)
+    win = _straight_windows(n_win, steps)
     pred = np.zeros((n_win, steps, 2))
     pred[..., 0] = 40.0 * period * np.arange(1, steps + 1)
     axis = np.zeros((n_win, steps))
