@@ -70,9 +70,9 @@ def case(name: str, values: dict[str, object], folder: Path, seeds: int, duratio
           "--jobs", "1", "--out", str(folder / "study")], folder / "compare.log")
     rows = list(csv.DictReader((folder / "study" / "runs.csv").open()))
     out: dict = {"fit_s": t2 - t1, "identify_s": t1 - t0}
-    for label, variant_name in (("plant", "plant"), ("twin", "twin")):
+    for variant_name in ("plant", "twin"):
         mine = [r for r in rows if r["variant"] == variant_name]
-        out[label] = {m: sum(float(r[m]) for r in mine) / len(mine) for m, _ in METRICS}
+        out[variant_name] = {m: sum(float(r[m]) for r in mine) / len(mine) for m, _ in METRICS}
     fitted = tomllib.loads(twin.read_text())["nodes"]["sim"]["params"]
     nominal = tomllib.loads((ROOT / "profiles" / "rig" / "paper.toml").read_text())["nodes"]["sim"]["params"]
     out["fit"] = {k: (fitted.get(k), values.get(k, nominal.get(k))) for k in SHOWN}
