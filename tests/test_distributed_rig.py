@@ -126,7 +126,8 @@ def test_restored_link_resumes_tracking_without_restart(run: dict[str, Any]) -> 
     assert run.get("second") is not None, "the second target was not tracked after the link returned"
     log = run["rig"].log("microscope") + run["rig"].log("planner")
     assert "restarting '" not in log and "crashed with exit code" not in log
-    assert run["codes"] == {"microscope": 130, "planner": 130}  # both ran until told to stop
+    tails = {h: run["rig"].log(h)[-1500:] for h in ("microscope", "planner")}
+    assert run["codes"] == {"microscope": 130, "planner": 130}, tails  # both ran until told to stop
 
 
 def test_recording_holds_the_latency_chain_across_hosts(run: dict[str, Any]) -> None:

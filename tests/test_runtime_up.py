@@ -145,10 +145,11 @@ def test_signal_stops_everything_within_two_seconds_and_keeps_the_recording(walk
     assert len(nodes) == 3  # walker, homing, recorder
     t0 = time.monotonic()
     host.send_signal(sig)
-    host.wait(timeout=10)
+    _, err = host.communicate(timeout=10)
     # The promise is 2 s (STOP_GRACE_S per group); 1.5 s of margin for a busy 2-core machine.
     assert time.monotonic() - t0 < 2.0 + 1.5
     assert host.returncode == 130  # interrupted (docs/cli.md), for Ctrl-C and SIGTERM alike
+    assert "by force" not in err  # the orderly stop, not the interrupt guard's forced end
     time.sleep(0.1)
     assert not alive(nodes)
     rec = read_recording(tmp_path / "run.mcap")

@@ -7,6 +7,7 @@ a node's request, Ctrl-C or SIGTERM) ends every node within two seconds and fina
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -34,7 +35,9 @@ from swarmbus.runtime.auth import resolve_usrpwd
 from swarmbus.runtime.bus import Bus, check_port_free, data_key, open_session, sys_key
 from swarmbus.runtime.clock import Participant, SimClock
 from swarmbus.runtime.estop import EstopKeeper
+from swarmbus.runtime.interrupt import InterruptGuard
 from swarmbus.runtime.metadata import git_revision
+from swarmbus.runtime.node import TERM_EXIT_S
 from swarmbus.runtime.presence import HostPresence
 
 #: Seconds a node group gets to finish after the end message, and again after SIGTERM; two groups stay < 2 s.
@@ -395,34 +398,32 @@ class Host:
         self.bus.subscribe(sys_key(rig, "dropped"), self._on_dropped)
         if self.clock is None:  # under the sim clock the done reports count every message; no copy needed here
             self.bus.subscribe(data_key(rig, "**"), self._on_data)
-        previous = {s: signal.signal(s, lambda *_: self.request_stop("interrupted")) for s in (signal.SIGINT, signal.SIGTERM)}
         exit_code = 0
-        try:
-            if self.before_nodes is not None:
-                self.before_nodes(self.settings, session, lambda: self.stop_reason is not None)
-            self._create_nodes(hub)
-            for np_ in self.nodes.values():
-                self._spawn(np_)
-            self._wait_ready()
-            self.ready_after_s = time.monotonic() - (self.started_at or t0)
-            self._started = True
-            self._go([n for n, p in self.nodes.items() if p.ready.is_set()])
-            if self.clock is not None:
-                self._run_sim()
-            else:
-                self._run_wall()
-        except SwarmbusError as exc:
-            if self.stop_reason != "interrupted":  # Ctrl-C during start-up is an interruption (130), not a failure
-                self.failures.append(str(exc))
-                self.request_stop(str(exc))
-        finally:
-            self._shutdown()
-            for s, handler in previous.items():
-                signal.signal(s, handler)
-            self.presence.close()
-            self.estop.close()
-            self.bus.close()
-            session.close()
+        with InterruptGuard(lambda: self.request_stop("interrupted"), self._end_nodes_now, self.console.print):
+            try:
+                if self.before_nodes is not None:
+                    self.before_nodes(self.settings, session, lambda: self.stop_reason is not None)
+                self._create_nodes(hub)
+                for np_ in self.nodes.values():
+                    self._spawn(np_)
+                self._wait_ready()
+                self.ready_after_s = time.monotonic() - (self.started_at or t0)
+                self._started = True
+                self._go([n for n, p in self.nodes.items() if p.ready.is_set()])
+                if self.clock is not None:
+                    self._run_sim()
+                else:
+                    self._run_wall()
+            except SwarmbusError as exc:
+                if self.stop_reason != "interrupted":  # Ctrl-C during start-up is an interruption (130), not a failure
+                    self.failures.append(str(exc))
+                    self.request_stop(str(exc))
+            finally:
+                self._shutdown()
+                self.presence.close()
+                self.estop.close()
+                self.bus.close()
+                session.close()
         if self.failures:
             exit_code = 1
         elif self.stop_reason == "interrupted":
@@ -550,6 +551,20 @@ class Host:
                 np_.state = "stopped"
             if np_.log_file is not None:
                 np_.log_file.close()
+
+
+    def _end_nodes_now(self) -> None:
+        """SIGTERM to every node still running, SIGKILL to any left after its cleanup time (for a forced end)."""
+        running = [p.proc for p in list(self.nodes.values()) if p.alive]
+        for proc in running:
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGTERM)  # type: ignore[union-attr]
+        deadline = time.monotonic() + TERM_EXIT_S + 0.5
+        while any(p.poll() is None for p in running) and time.monotonic() < deadline:  # type: ignore[union-attr]
+            time.sleep(0.02)
+        for proc in running:
+            if proc.poll() is None:  # type: ignore[union-attr]
+                proc.kill()  # type: ignore[union-attr]
 
 
 def _has_param(plugin: str, name: str) -> bool:
