@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -44,7 +45,7 @@ def secured_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     from swarmbus.runtime.bus import free_port
 
     port = free_port()
-    proc = subprocess.Popen([SWARMBUS, "up", str(d / "secured.toml"), "--duration", "25", "--record",
+    proc = subprocess.Popen([SWARMBUS, "up", str(d / "secured.toml"), "--duration", "300", "--record",
                              str(d / "run.mcap"), "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     out: dict[str, Any] = {"refused": []}
@@ -82,7 +83,9 @@ def secured_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             out["doctor"] = subprocess.run([SWARMBUS, "doctor", str(d / "doctor.toml"), "--json"], capture_output=True,
                                            text=True, timeout=60)
         out["viewer_saw_coil"] = len(seen)
-        _, err = proc.communicate(timeout=90)
+        out["ran_on"] = proc.poll() is None  # the viewer's @sys/stop, seconds ago, did not stop it
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -98,8 +101,8 @@ def test_sessions_without_the_rigs_credentials_cannot_connect(secured_run: dict[
 
 def test_a_viewer_reads_the_rig_but_its_commands_and_stop_are_refused(secured_run: dict[str, Any]) -> None:
     assert secured_run["viewer_saw_coil"] > 10
-    assert secured_run["code"] == 0, secured_run["err"]
-    assert "duration of 25 s elapsed" in secured_run["err"]  # the viewer's @sys/stop did not stop it
+    assert secured_run["ran_on"], secured_run["err"]
+    assert secured_run["code"] == 130 and "run ended: interrupted" in secured_run["err"], secured_run["err"]
     rec = secured_run["rec"]
     sources = {m.data["source"] for m in rec.topic("command")}
     assert "controller" in sources and "intruder" not in sources
