@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, draw_plant, excite, recovery, write_mcap
-from swarmbus_plugins.simulator.identify import Commands, fit
+from swarmbus_plugins.simulator.identify import Commands, fit, mobility_path
 
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
@@ -92,6 +92,54 @@ def test_a_large_mobility_std_is_not_taken_for_diffusion():
     true_q = plant.truth()["noise_um_sqrt_s"]
     assert r.values["noise_um_sqrt_s"] == pytest.approx(true_q, abs=0.25)
     assert r.values["mobility_std"] >= 0.08
+
+
+@pytest.mark.timeout(300)
+def test_a_drifting_mobility_is_not_read_as_the_speed_curve():
+    """Plant 6048 (mobility std 0.16, correlation time 20 s, 150 s recorded): with one speed scale for the whole
+    recording, the fit read the mobility's drift as the speed curve (exponent 1.42 for 1.16, v_max x mean
+    mobility 18 % high); with the mobility's path smoothed from the windows' speed factors taken as known, both
+    must land within the recovery tolerances."""
+    plant = draw_plant(6048)
+    rec = excite(plant, 6048, RECORDING_S)
+    r = fit(rec.commands, rec.detections)
+    errors = recovery(plant, rec, r)
+    for name in ("speed_exponent (+-0.2)", "v_max x mean mobility (rel 12 %)"):
+        err, limit = errors[name]
+        assert err <= limit, f"{name}: error {err:.3g} > {limit:.3g}"
+
+
+def test_the_mobility_path_follows_the_factors_as_far_as_their_noise_lets_it():
+    """The smoother of the speed factors (mobility_path): an Ornstein-Uhlenbeck mobility measured with noise is
+    recovered closer than the raw factors are; a mobility std of 0 gives 1 everywhere."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 150.0, 0.5)
+    a = np.exp(-0.5 / 20.0)
+    z = np.empty(len(t))
+    z[0] = rng.standard_normal()
+    for i in range(1, len(t)):
+        z[i] = a * z[i - 1] + np.sqrt(1 - a * a) * rng.standard_normal()
+    truth = 1.0 + 0.15 * z
+    # each factor's noise shared with its neighbours as overlapping 2-s windows share detections: a moving mean
+    # of 4 white values 0.5 s apart has the correlation 1 - lag / 2 s the smoother assumes
+    noise = np.convolve(rng.standard_normal(len(t) + 3), np.full(4, 0.5), mode="valid")
+    factors = truth + 0.1 * noise
+    path = mobility_path(t, factors, t, 0.15, 20.0, 0.01, 2.0)
+    # (1 everywhere would be 0.15 off, the factors themselves 0.1; the smoother is some 0.056 off)
+    assert np.sqrt(np.mean((path - truth) ** 2)) < 0.7 * np.sqrt(np.mean((factors - truth) ** 2))
+    assert np.allclose(mobility_path(t, factors, t, 0.0, 20.0, 0.01, 2.0), 1.0)
+    # a speed curve that is off adds a share that follows the pitch; where the pitches visited drift as slowly as
+    # a mobility does, a smoother takes it for mobility. With the pitch and a constant as regressors it stays out
+    # of the path, which then leaves the level to v_max (compared: the shapes)
+    pitch = -0.75 + 0.75 * np.sin(2 * np.pi * t / 50.0)
+    curve = np.stack([np.ones(len(t)), pitch], axis=1)
+    off = factors + 0.1 * pitch
+    shape = truth - truth.mean()
+    rms = {}
+    for k, x in (("with", curve), ("without", None)):
+        path = mobility_path(t, off, t, 0.15, 20.0, 0.01, 2.0, x)
+        rms[k] = np.sqrt(np.mean((path - path.mean() - shape) ** 2))
+    assert rms["with"] < 0.06 < rms["without"], rms
 
 
 def test_too_little_excitation_is_refused_with_what_to_record():

@@ -70,6 +70,8 @@ DIFFUSION_SEED = 17
 #: run only where the first round's mobility std is at least this many of its standard errors.
 NOISE_ROUNDS = 12
 MOBILITY_KNOWN_Z = 2.0
+#: Refits with the mobility's path taken as known (where the mobility is measured).
+MOBILITY_PATH_ROUNDS = 2
 #: The final fit moves the latency at most this many substeps from the profile's best grid point.
 LATENCY_REACH = 2
 
@@ -176,6 +178,7 @@ class _Windows:
     every: int  # substeps per detection period
     steps: int  # H
     axis: np.ndarray | None = None  # (W, H) detected axis (rad, mod pi) at steps 1..H, NaN where not detected
+    scale: np.ndarray | None = None  # (W,) the mobility factor taken as known in each window (None: 1)
 
 
 def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
@@ -304,6 +307,8 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
     tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (np.repeat(th[:, j], w) for j in range(th.shape[1]))
+    if win.scale is not None:
+        v_max = v_max * np.tile(win.scale, k_sets)
     alpha, gamma, on, frac = (np.tile(d, (k_sets, 1)) for d in drives) if k_sets > 1 else drives
     x0, y0, h0, hb = (np.tile(a, k_sets) for a in (win.x0, win.y0, win.h0, win.hb))
     h = opt.substep_s
@@ -833,26 +838,36 @@ def _mobility_values(win: _Windows, opt: FitOptions) -> float:
     return max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
 
 
-def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
-              diffusion: float, jitter: float) -> tuple[float, float]:
-    """Relative std of the speed factor across windows beyond what the windows' noise explains, and its
-    standard error.
+@dataclass(frozen=True)
+class _Factors:
+    """The used windows' speed factors (the mask ``use`` over all windows), and the variance a factor would
+    have with no mobility variation (the windows' noise alone) with that variance's spread across null copies."""
+
+    use: np.ndarray
+    values: np.ndarray
+    null_mean: float
+    null_sd: float
+    null_copies: int
+
+
+def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+             diffusion: float, jitter: float) -> _Factors | None:
+    """Each window's speed factor and their null variance (None: fewer than 10 windows move far enough).
 
     The null spread (what the factors' spread would be with no mobility variation) is a parametric bootstrap:
     ``MOBILITY_NULL_COPIES`` synthetic copies of the windows' observations, the fitted model's own predictions
     plus the fitted diffusion, detection jitter and the base's heading noise, drawn with a fixed seed, their
     factors estimated the very same way. Inside a window the diffusion accumulates, so its residuals are
-    correlated; an analytic variance that treats them as white takes the excess for mobility. The error
-    counts the recording's about T / (2 mobility_tau_s) independent values of the factor and the null's
-    spread across copies. ``predicted`` is :func:`_predicted`'s at the fitted latency."""
+    correlated; an analytic variance that treats them as white takes the excess for mobility. ``predicted`` is
+    :func:`_predicted`'s at the fitted latency."""
     base, axis, still = predicted
     pred = base - still
     m = win.mask[..., None]
     den = np.sum(pred * pred * m, axis=(1, 2))
     use = den > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
     if use.sum() < 10:
-        return 0.0, math.inf
-    observed = _robust_spread(_speed_factors(pred, win.obs - still, win.mask, use))
+        return None
+    values = _speed_factors(pred, win.obs - still, win.mask, use)
     rng = np.random.default_rng(MOBILITY_NULL_SEED)
     period = opt.substep_s * win.every
     noise = _known_noise(opt, float(theta[0]), diffusion, jitter)
@@ -860,15 +875,58 @@ def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tupl
     null = np.array([_robust_spread(_speed_factors(
         pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped), win.mask, use))
         for _ in range(MOBILITY_NULL_COPIES)])
-    null_mean = float(null.mean())
-    std = math.sqrt(max(0.0, observed - null_mean))
+    return _Factors(use, values, float(null.mean()), float(null.std(ddof=1)), len(null))
+
+
+def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+              diffusion: float, jitter: float) -> tuple[float, float]:
+    """Relative std of the speed factor across windows beyond what the windows' noise explains (the
+    :func:`_factors`' null), and its standard error: it counts the recording's about T / (2 mobility_tau_s)
+    independent values of the factor and the null's spread across copies."""
+    f = _factors(theta, win, opt, predicted, diffusion, jitter)
+    if f is None:
+        return 0.0, math.inf
+    std = math.sqrt(max(0.0, _robust_spread(f.values) - f.null_mean))
     n_eff = _mobility_values(win, opt)
     # the error: the mobility's few independent values (as a sample std), beside the noise's own share of the
     # observed spread (one copy's worth of the null's spread across copies) and the null mean's (over the copies)
-    null_sd = float(null.std(ddof=1))
-    se_noise = null_sd * math.sqrt(1.0 + 1.0 / len(null))
-    se_values = max(std, math.sqrt(null_mean)) / math.sqrt(2.0 * n_eff)
+    se_noise = f.null_sd * math.sqrt(1.0 + 1.0 / f.null_copies)
+    se_values = max(std, math.sqrt(f.null_mean)) / math.sqrt(2.0 * n_eff)
     return std, math.hypot(se_values, se_noise / (2.0 * max(std, math.sqrt(se_noise))))
+
+
+def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: float, tau_s: float,
+                  noise_var: float, noise_span_s: float, regressors: np.ndarray | None = None) -> np.ndarray:
+    """The mobility factor at times ``at_s``: the posterior mean of an Ornstein-Uhlenbeck process of mean 1,
+    std ``std`` and correlation time ``tau_s``, given speed factors measured at ``t_s`` with an error of variance
+    ``noise_var`` shared between measurements less than ``noise_span_s`` apart in proportion to their overlap
+    (overlapping windows share their detections). A Gaussian-process smoother: it follows the factors as far
+    as their noise lets it and returns to 1 where they say nothing.
+
+    With ``regressors`` (N, p), the factors' share along them (a speed curve off the truth reads as a factor
+    that follows the pitch) is estimated jointly, by generalised least squares under the same covariance, and
+    left out of the path: the path then takes only what the mobility's time structure tells apart."""
+    def prior(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return std ** 2 * np.exp(-np.abs(a[:, None] - b[None, :]) / tau_s)
+
+    lag = np.abs(t_s[:, None] - t_s[None, :])
+    cov = prior(t_s, t_s) + noise_var * np.maximum(0.0, 1.0 - lag / noise_span_s)
+    y = factors - 1.0
+    if regressors is not None:
+        x = np.asarray(regressors, float).reshape(len(y), -1)
+        cx = np.linalg.solve(cov, x)
+        y = y - x @ np.linalg.solve(x.T @ cx, cx.T @ y)
+    return 1.0 + prior(at_s, t_s) @ np.linalg.solve(cov, y)
+
+
+def _pitch_regressors(drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    """(W, 2): per window a constant and the mean log pitch ratio min(|gamma| / gamma_m, 1) of its driven
+    substeps, the directions in which v_max and the speed exponent move a window's speed factor."""
+    _, gamma, on, _ = drives
+    g = np.log(np.clip(np.abs(gamma[:, win.burn:]) / opt.base.gamma_m_rad, 1e-3, 1.0))
+    driven = on[:, win.burn:]
+    mean = np.sum(g * driven, axis=1) / np.maximum(driven.sum(axis=1), 1)
+    return np.stack([np.ones(len(mean)), mean], axis=1)
 
 
 def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float,
@@ -946,15 +1004,32 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # profile's separate refits stop short of their minima and so jump between neighbouring points)
     theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
     drives = _drives(cmd, win, latency, opt.substep_s)
-    resid = _residuals(theta, drives, win, opt)
-    # the robust loss's weights, as least_squares applied them, for the sandwich
-    z = (resid / opt.f_scale_um) ** 2
-    wts = (1.0 + z) ** -0.25
-    se = _sandwich(jac, resid * wts, win, opt.burn_in_s + opt.horizon_s)
     jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
     predicted = _predicted(theta, drives, win, opt)
     growth = _growth(theta, drives, win, opt, _period(det), predicted)
     diff, se_diff, mob, se_mob = _diffusion_and_mobility(growth, theta, win, opt, predicted, jitter)
+    fitted = win
+    for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
+        # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
+        # curve wherever the pitches visited happen to follow it: fit again with the mobility's path, smoothed
+        # from the windows' speed factors, taken as known (the smoother stays near 1 for a small mobility)
+        factors = _factors(theta, win, opt, predicted, diff, jitter)
+        if factors is None:
+            break
+        mid = win.t0 + 0.5 * opt.horizon_s
+        fitted = replace(win, scale=mobility_path(mid[factors.use], factors.values, mid, mob, opt.base.mobility_tau_s,
+                                                  factors.null_mean, opt.horizon_s,
+                                                  _pitch_regressors(drives, win, opt)[factors.use]))
+        theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
+        drives = _drives(cmd, win, latency, opt.substep_s)
+        predicted = _predicted(theta, drives, win, opt)
+        growth = _growth(theta, drives, win, opt, _period(det), predicted)
+        diff, se_diff, mob, se_mob = _diffusion_and_mobility(growth, theta, win, opt, predicted, jitter)
+    resid = _residuals(theta, drives, fitted, opt)
+    # the robust loss's weights, as least_squares applied them, for the sandwich
+    z = (resid / opt.f_scale_um) ** 2
+    wts = (1.0 + z) ** -0.25
+    se = _sandwich(jac, resid * wts, fitted, opt.burn_in_s + opt.horizon_s)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = []
