@@ -70,7 +70,7 @@ DIFFUSION_SEED = 17
 #: run only where the first round's mobility std is at least this many of its standard errors.
 NOISE_ROUNDS = 12
 MOBILITY_KNOWN_Z = 2.0
-#: Refits with the mobility's path taken as known (where the mobility is measured).
+#: Refits with the mobility's path taken as known (wherever the speed factors show a mobility).
 MOBILITY_PATH_ROUNDS = 2
 #: The final fit moves the latency at most this many substeps from the profile's best grid point.
 LATENCY_REACH = 2

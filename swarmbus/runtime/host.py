@@ -552,7 +552,6 @@ class Host:
             if np_.log_file is not None:
                 np_.log_file.close()
 
-
     def _end_nodes_now(self) -> None:
         """SIGTERM to every node still running, SIGKILL to any left after its cleanup time (for a forced end)."""
         running = [p.proc for p in list(self.nodes.values()) if p.alive]
