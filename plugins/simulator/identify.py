@@ -1005,10 +1005,19 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
     drives = _drives(cmd, win, latency, opt.substep_s)
     jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
-    predicted = _predicted(theta, drives, win, opt)
-    growth = _growth(theta, drives, win, opt, _period(det), predicted)
-    diff, se_diff, mob, se_mob = _diffusion_and_mobility(growth, theta, win, opt, predicted, jitter)
+    period = _period(det)
+
+    Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+    def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float]:
+        """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors."""
+        predicted = _predicted(theta, drives, win, opt)
+        growth = _growth(theta, drives, win, opt, period, predicted)
+        return (predicted, *_diffusion_and_mobility(growth, theta, win, opt, predicted, jitter))
+
+    predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     fitted = win
+    mid = win.t0 + 0.5 * opt.horizon_s
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
         # curve wherever the pitches visited happen to follow it: fit again with the mobility's path, smoothed
@@ -1016,15 +1025,12 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         factors = _factors(theta, win, opt, predicted, diff, jitter)
         if factors is None:
             break
-        mid = win.t0 + 0.5 * opt.horizon_s
         fitted = replace(win, scale=mobility_path(mid[factors.use], factors.values, mid, mob, opt.base.mobility_tau_s,
                                                   factors.null_mean, opt.horizon_s,
                                                   _pitch_regressors(drives, win, opt)[factors.use]))
         theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
         drives = _drives(cmd, win, latency, opt.substep_s)
-        predicted = _predicted(theta, drives, win, opt)
-        growth = _growth(theta, drives, win, opt, _period(det), predicted)
-        diff, se_diff, mob, se_mob = _diffusion_and_mobility(growth, theta, win, opt, predicted, jitter)
+        predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2

@@ -554,16 +554,14 @@ class Host:
 
     def _end_nodes_now(self) -> None:
         """SIGTERM to every node still running, SIGKILL to any left after its cleanup time (for a forced end)."""
-        running = [p.proc for p in list(self.nodes.values()) if p.alive]
-        for proc in running:
+        running = [p for p in list(self.nodes.values()) if p.alive]
+        for np_ in running:
             with contextlib.suppress(ProcessLookupError):
-                proc.send_signal(signal.SIGTERM)  # type: ignore[union-attr]
-        deadline = time.monotonic() + TERM_EXIT_S + 0.5
-        while any(p.poll() is None for p in running) and time.monotonic() < deadline:  # type: ignore[union-attr]
-            time.sleep(0.02)
-        for proc in running:
-            if proc.poll() is None:  # type: ignore[union-attr]
-                proc.kill()  # type: ignore[union-attr]
+                np_.proc.send_signal(signal.SIGTERM)  # type: ignore[union-attr]
+        _wait_exit(running, TERM_EXIT_S + 0.5)
+        for np_ in running:
+            if np_.alive:
+                np_.proc.kill()  # type: ignore[union-attr]
 
 
 def _has_param(plugin: str, name: str) -> bool:
