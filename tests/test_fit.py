@@ -109,6 +109,19 @@ def test_a_drifting_mobility_is_not_read_as_the_speed_curve():
         assert err <= limit, f"{name}: error {err:.3g} > {limit:.3g}"
 
 
+@pytest.mark.timeout(300)
+def test_the_latency_is_not_pulled_by_flips_decided_at_their_threshold():
+    """Plant 6129 (latency 0.31 s, heading lag 0.74 s, turn cap 0.83 rad/s, 150 s recorded): a few windows in
+    which the model reversed the rolling sense and the swarm, a few hundredths of a radian of heading away,
+    turned instead, pulled the fitted latency to 0.15 s with the lags too long. Held in doubt, each such
+    window taking the outcome its detections show, the latency and the heading lag must land near the truth."""
+    plant = draw_plant(6129)
+    rec = excite(plant, 6129, RECORDING_S)
+    r = fit(rec.commands, rec.detections)
+    assert r.values["command_latency_s"] == pytest.approx(plant.latency_s, abs=0.06)
+    assert r.values["tau_heading_s"] == pytest.approx(plant.model.tau_heading_s, rel=0.15)
+
+
 def test_the_mobility_path_follows_the_factors_as_far_as_their_noise_lets_it():
     """The smoother of the speed factors (mobility_path): an Ornstein-Uhlenbeck mobility measured with noise is
     recovered closer than the raw factors are; a mobility std of 0 gives 1 everywhere."""

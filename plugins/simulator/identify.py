@@ -74,6 +74,11 @@ MOBILITY_KNOWN_Z = 2.0
 MOBILITY_PATH_ROUNDS = 2
 #: The final fit moves the latency at most this many substeps from the profile's best grid point.
 LATENCY_REACH = 2
+#: How far (rad) off its threshold a flip decision is held in doubt (see :func:`trajectory`).
+FLIP_SLACK_RAD = 0.05
+#: A window's detected motion over its first 0.5 s sets its rolling sense when it is beyond this many stds of
+#: the jitter (else the model's own sense does, see :func:`trajectory`).
+SENSE_Z = 2.0
 
 #: What to record instead, named in every excitation error.
 RECORD_INSTEAD = ("record an identification run instead: `swarmbus up profiles/rig/identify.toml` drives steps "
@@ -179,6 +184,17 @@ class _Windows:
     steps: int  # H
     axis: np.ndarray | None = None  # (W, H) detected axis (rad, mod pi) at steps 1..H, NaN where not detected
     scale: np.ndarray | None = None  # (W,) the mobility factor taken as known in each window (None: 1)
+    doubtful: np.ndarray | None = None  # windows whose flip decisions the model makes near its threshold
+    flip_shift: np.ndarray | None = None  # (W,) shift of each window's flip threshold (rad; None: 0)
+    sure: np.ndarray | None = None  # (W,) the sense of the motion detected at the start stands out of the jitter
+
+    def take(self, rows: np.ndarray, flip_shift: np.ndarray) -> _Windows:
+        """These windows (repeated as ``rows`` says), each with its own shift of the flip threshold."""
+        def sub(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[rows]
+        return replace(self, t0=self.t0[rows], x0=self.x0[rows], y0=self.y0[rows], h0=self.h0[rows],
+                       hb=self.hb[rows], obs=self.obs[rows], mask=self.mask[rows], axis=sub(self.axis),
+                       scale=sub(self.scale), sure=sub(self.sure), doubtful=None, flip_shift=flip_shift)
 
 
 def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
@@ -264,7 +280,20 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
     h0 = in_motion_sense(s, min(steps, look), None)
     # at the burn-in's start by the same rule, so the model's burn-in does not roll the other way
     hb = in_motion_sense(s - burn_steps, min(burn_steps, look), h0)
-    return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx])
+    ahead = min(steps, look)
+    along = np.nan_to_num(gx[s + ahead] - gx[s]) * np.cos(h0) + np.nan_to_num(gy[s + ahead] - gy[s]) * np.sin(h0)
+    sure = np.abs(along) > max(SENSE_Z * math.sqrt(2.0) * _jitter_guess(gx, gy), 2.0)
+    return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx],
+                    sure=sure)
+
+
+def _jitter_guess(gx: np.ndarray, gy: np.ndarray) -> float:
+    """The detection jitter (um) from the positions' second differences on the detection grid (6 jitter^2 per
+    axis where the motion is smooth), by their median absolute deviation: before any fit, to tell a detected
+    motion from the jitter."""
+    d2 = np.concatenate([np.diff(gx, 2), np.diff(gy, 2)])
+    d2 = d2[~np.isnan(d2)]
+    return 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0) if len(d2) else 0.0
 
 
 def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) -> tuple[np.ndarray, ...]:
@@ -302,7 +331,34 @@ def seen_offset(kappa: np.ndarray, heading: np.ndarray, length_um: float) -> tup
 
 def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
     """As :func:`simulate`, with the predicted axis (rad) as a third channel: (W, H, 3) or (K, W, H, 3). With
-    ``opt.rendered`` the positions are of the centre as the camera sees it, the bend's offset included."""
+    ``opt.rendered`` the positions are of the centre as the camera sees it, the bend's offset included.
+
+    Whether a ribbon commanded about pi/2 + the flip margin off its motion reverses or turns is decided by a
+    few hundredths of a radian of heading, less than the detected axis and the heading noise tell: in the
+    doubtful windows the prediction is that of the flip threshold, or of it FLIP_SLACK_RAD earlier or later,
+    whichever the window's detections fit best (a window's outcome otherwise pulls the latency to put the
+    model's heading on the right side of the threshold at that moment)."""
+    if win.doubtful is None or not len(win.doubtful):
+        return _trajectory(theta, drives, win, opt)
+    w, f = len(win.t0), win.doubtful
+    rows = np.concatenate([np.arange(w), f, f])
+    shift = np.concatenate([np.zeros(w), np.full(len(f), -FLIP_SLACK_RAD), np.full(len(f), FLIP_SLACK_RAD)])
+    wide = win.take(rows, shift)
+    out = _trajectory(theta, tuple(d[rows] for d in drives), wide, opt)
+    z = (_stacked(out, wide, opt) / opt.f_scale_um) ** 2
+    cost = np.sum(np.sqrt(1.0 + z) - 1.0, axis=(-2, -1))  # (..., W + 2F), soft-L1 as the fit's loss
+    options = np.stack([f, w + np.arange(len(f)), w + len(f) + np.arange(len(f))])  # (3, F) rows per window
+    best = options[np.argmin(cost[..., options], axis=-2), np.arange(len(f))]  # (..., F)
+    chosen = out[np.arange(len(out))[:, None], best] if out.ndim == 4 else out[best]
+    out = out[..., :w, :, :].copy()
+    out[..., f, :, :] = chosen
+    return out
+
+
+def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+                near: np.ndarray | None = None) -> np.ndarray:
+    """:func:`trajectory` with every window's flip threshold as it is; with ``near`` ((W,) bool), marks the
+    windows in which a flip decision comes within FLIP_SLACK_RAD of the threshold."""
     th = np.atleast_2d(np.asarray(theta, float))
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
@@ -333,6 +389,9 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     bend_limit = 1.5 / opt.base.length_um
     out = np.empty((len(x), win.steps, 3))
     flip_at = 0.5 * np.pi + opt.base.flip_margin_rad
+    if win.flip_shift is not None:
+        flip_at = flip_at + np.tile(win.flip_shift, k_sets)
+    in_window = False
     split = np.flatnonzero((frac < 1.0).any(axis=0)) if frac.size else np.zeros(0, int)
     split = set(split[split > 0].tolist())
     loss, band = opt.base.alignment_speed_loss, opt.base.turn_deadband_rad
@@ -352,6 +411,8 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
         off = _wrap(a - hd)
         if not opt.base.head_tail_symmetric:
             return hd, off, None
+        if near is not None and in_window and hd is not hs:  # the heading's decisions, not the shadow's
+            near[:] |= field_on & (np.abs(np.abs(off) - flip_at) < FLIP_SLACK_RAD)
         flip = field_on & (np.abs(off) > flip_at)
         if not flip.any():
             return hd, off, None
@@ -391,8 +452,14 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     flow: tuple[np.ndarray | float, np.ndarray | float] = (0.0, 0.0)
     for i in range(alpha.shape[1]):
         if i == win.burn:
-            # the window starts: position and axis as detected, the model's own speed in the detected sense
-            v = np.where(np.cos(hd - h0) >= 0, v, -v)
+            # the window starts: position and axis as detected; the rolling sense (the axis is mod pi) that of
+            # the detected motion where it stands out of the jitter (the model's speed then turned to it), else
+            # the model's own: between flips a ribbon keeps its sense, which the burn-in has followed
+            agree = np.cos(hd - h0) >= 0
+            sure = np.tile(win.sure, k_sets) if win.sure is not None else np.zeros(len(agree), bool)
+            v = np.where(agree | ~sure, v, -v)
+            h0 = np.where(agree | sure, h0, h0 + np.pi)
+            in_window = True
             if bend:  # the bend's shadow heading goes on; the reference point is behind the seen centre
                 hs = hd.copy()
                 ox, oy = seen_offset(kappa, hs, opt.base.length_um)
@@ -441,6 +508,16 @@ def _stacked(traj: np.ndarray, win: _Windows, opt: FitOptions) -> np.ndarray:
         d = np.remainder(traj[..., 2] - np.nan_to_num(win.axis) + 0.5 * np.pi, np.pi) - 0.5 * np.pi
         r[..., 2] = np.where(seen, d, 0.0) * weight
     return r
+
+
+def _with_doubtful(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> _Windows:
+    """``win`` with its doubtful windows marked: those where the model at ``theta`` decides a flip near its
+    threshold."""
+    if not opt.base.head_tail_symmetric or not len(win.t0):
+        return win
+    near = np.zeros(len(win.t0), bool)
+    _trajectory(theta, drives, win, opt, near)
+    return replace(win, doubtful=np.flatnonzero(near))
 
 
 def _residuals(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
@@ -978,6 +1055,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         opt = replace(opt, axis_weight_um_per_rad=_axis_weight(theta, drives, win, opt))
     latency, _ = _profile_latency(theta, cmd, win, opt, coarse)
     theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 60)
+    win = _with_doubtful(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
     # the latency trades against the lags: profile it jointly, the other parameters refitted at each point,
     # on a fine grid around the coarse value, extended while the best point is at its edge
     tried: dict[int, tuple[np.ndarray, float]] = {}
@@ -1010,10 +1088,13 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
 
     def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float]:
-        """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors."""
-        predicted = _predicted(theta, drives, win, opt)
-        growth = _growth(theta, drives, win, opt, period, predicted)
-        return (predicted, *_diffusion_and_mobility(growth, theta, win, opt, predicted, jitter))
+        """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors
+        (with every flip at its threshold: the twin draws its own heading noise, and picking each doubtful
+        window's best outcome would take part of the diffusion for the flips' timing)."""
+        plain = replace(win, doubtful=None)
+        predicted = _predicted(theta, drives, plain, opt)
+        growth = _growth(theta, drives, plain, opt, period, predicted)
+        return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
 
     predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     fitted = win
