@@ -78,10 +78,12 @@ def test_a_host_that_ends_in_time_leaves_the_guard_normally(tmp_path: Path) -> N
         from swarmbus.runtime.interrupt import InterruptGuard
 
         stop = threading.Event()
+        # the handler before (a shell that starts the suite in the background hands SIGINT on ignored)
+        before = signal.getsignal(signal.SIGINT)
         with InterruptGuard(stop.set, lambda: print("forced"), print, force_after_s=5.0):
             print("waiting", flush=True)
             stop.wait(60)
-        print("stopped", stop.is_set(), signal.getsignal(signal.SIGINT) is signal.default_int_handler, flush=True)
+        print("stopped", stop.is_set(), signal.getsignal(signal.SIGINT) is before, flush=True)
     """))
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "waiting"  # type: ignore[union-attr]
