@@ -277,10 +277,10 @@ def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_t
         axis = np.where(np.isnan(gh[i]), ref if undetected is None else undetected, gh[i])
         return np.where(np.cos(ref - axis) >= 0, axis, axis + np.pi)
 
-    h0 = in_motion_sense(s, min(steps, look), None)
+    ahead = min(steps, look)
+    h0 = in_motion_sense(s, ahead, None)
     # at the burn-in's start by the same rule, so the model's burn-in does not roll the other way
     hb = in_motion_sense(s - burn_steps, min(burn_steps, look), h0)
-    ahead = min(steps, look)
     along = np.nan_to_num(gx[s + ahead] - gx[s]) * np.cos(h0) + np.nan_to_num(gy[s + ahead] - gy[s]) * np.sin(h0)
     sure = np.abs(along) > max(SENSE_Z * math.sqrt(2.0) * _jitter_guess(gx, gy), 2.0)
     return _Windows(t0, gx[s], gy[s], _wrap(h0), _wrap(hb), burn, np.nan_to_num(obs), mask, every, steps, gh[idx],
@@ -293,7 +293,12 @@ def _jitter_guess(gx: np.ndarray, gy: np.ndarray) -> float:
     motion from the jitter."""
     d2 = np.concatenate([np.diff(gx, 2), np.diff(gy, 2)])
     d2 = d2[~np.isnan(d2)]
-    return 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0) if len(d2) else 0.0
+    return float(_mad_std(d2)) / math.sqrt(6.0) if len(d2) else 0.0
+
+
+def _mad_std(a: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """The robust standard deviation: 1.4826 median absolute deviations (a Gaussian's std)."""
+    return 1.4826 * np.median(np.abs(a - np.median(a, axis=axis)), axis=axis)
 
 
 def _drives(cmd: Commands, win: _Windows, latency_s: float, substep_s: float) -> tuple[np.ndarray, ...]:
@@ -345,8 +350,7 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     shift = np.concatenate([np.zeros(w), np.full(len(f), -FLIP_SLACK_RAD), np.full(len(f), FLIP_SLACK_RAD)])
     wide = win.take(rows, shift)
     out = _trajectory(theta, tuple(d[rows] for d in drives), wide, opt)
-    z = (_stacked(out, wide, opt) / opt.f_scale_um) ** 2
-    cost = np.sum(np.sqrt(1.0 + z) - 1.0, axis=(-2, -1))  # (..., W + 2F), soft-L1 as the fit's loss
+    cost = np.sum(_soft_l1(_stacked(out, wide, opt), opt), axis=(-2, -1))  # (..., W + 2F)
     options = np.stack([f, w + np.arange(len(f)), w + len(f) + np.arange(len(f))])  # (3, F) rows per window
     best = options[np.argmin(cost[..., options], axis=-2), np.arange(len(f))]  # (..., F)
     chosen = out[np.arange(len(out))[:, None], best] if out.ndim == 4 else out[best]
@@ -411,8 +415,6 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
         off = _wrap(a - hd)
         if not opt.base.head_tail_symmetric:
             return hd, off, None
-        if near is not None and in_window and hd is not hs:  # the heading's decisions, not the shadow's
-            near[:] |= field_on & (np.abs(np.abs(off) - flip_at) < FLIP_SLACK_RAD)
         flip = field_on & (np.abs(off) > flip_at)
         if not flip.any():
             return hd, off, None
@@ -425,6 +427,8 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
                 k_v: np.ndarray, dt: float | np.ndarray) -> None:
         """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion, bend."""
         nonlocal x, y, hd, v, hs, kappa
+        if near is not None and in_window:
+            near[:] |= field_on & (np.abs(np.abs(_wrap(a - hd)) - flip_at) < FLIP_SLACK_RAD)
         hd, off, flip = flipped(hd, a, field_on)
         if flip is not None:
             v = np.where(flip, -v, v)
@@ -592,10 +596,14 @@ def _axis_weight(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     return float(np.clip(np.median(pos) / max(float(np.median(ax)), 1e-6), 5.0, 500.0))
 
 
+def _soft_l1(r: np.ndarray, opt: FitOptions) -> np.ndarray:
+    """The fit's soft-L1 loss of each residual, over 2 f_scale^2 (least_squares' rho at f_scale)."""
+    return np.sqrt(1.0 + (r / opt.f_scale_um) ** 2) - 1.0
+
+
 def _cost_at(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, latency: float) -> float:
     r = _residuals(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
-    z = (r / opt.f_scale_um) ** 2
-    return float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)) * opt.f_scale_um ** 2)
+    return float(np.sum(2.0 * _soft_l1(r, opt)) * opt.f_scale_um ** 2)
 
 
 def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions,
@@ -806,7 +814,7 @@ def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.
     column, at least ``floor``) of ``sample``'s median on every column: wall contacts and glitches out, a
     Gaussian's tails kept (a trimmed quantile would bias its variance low)."""
     med = np.median(sample, axis=0)
-    scale = 1.4826 * np.median(np.abs(sample - med), axis=0) + floor
+    scale = _mad_std(sample, axis=0) + floor
     return np.all(np.abs(values - med) <= 5.0 * scale, axis=1)
 
 
@@ -1086,12 +1094,12 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     period = _period(det)
 
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
+    plain = replace(win, doubtful=None)
 
     def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float]:
         """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors
         (with every flip at its threshold: the twin draws its own heading noise, and picking each doubtful
         window's best outcome would take part of the diffusion for the flips' timing)."""
-        plain = replace(win, doubtful=None)
         predicted = _predicted(theta, drives, plain, opt)
         growth = _growth(theta, drives, plain, opt, period, predicted)
         return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
