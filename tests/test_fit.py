@@ -95,6 +95,18 @@ def test_a_large_mobility_std_is_not_taken_for_diffusion():
 
 
 @pytest.mark.timeout(300)
+def test_the_mobility_drift_within_a_recording_is_not_read_as_diffusion():
+    """Plant 2001 (diffusion 2.60 um/sqrt(s), mobility std 0.09, 5 minutes recorded): with one mobility std as
+    every window's share, the recording's own drift of the mobility (its mean factor off 1, the factors of its
+    fast windows off the rest) was partly read as diffusion, 3.32 um/sqrt(s); with the mobility's path taken as
+    known and only the path's variance as the share, the diffusion must land within 0.35 of the truth."""
+    plant = draw_plant(2001)
+    rec = excite(plant, 2001, 300.0)
+    r = fit(rec.commands, rec.detections)
+    assert r.values["noise_um_sqrt_s"] == pytest.approx(plant.truth()["noise_um_sqrt_s"], abs=0.35)
+
+
+@pytest.mark.timeout(300)
 def test_a_drifting_mobility_is_not_read_as_the_speed_curve():
     """Plant 6048 (mobility std 0.16, correlation time 20 s, 150 s recorded): with one speed scale for the whole
     recording, the fit read the mobility's drift as the speed curve (exponent 1.42 for 1.16, v_max x mean
@@ -124,7 +136,8 @@ def test_the_latency_is_not_pulled_by_flips_decided_at_their_threshold():
 
 def test_the_mobility_path_follows_the_factors_as_far_as_their_noise_lets_it():
     """The smoother of the speed factors (mobility_path): an Ornstein-Uhlenbeck mobility measured with noise is
-    recovered closer than the raw factors are; a mobility std of 0 gives 1 everywhere."""
+    recovered closer than the raw factors are, within the error its variance states; a mobility std of 0 gives
+    1 everywhere."""
     rng = np.random.default_rng(3)
     t = np.arange(0.0, 150.0, 0.5)
     a = np.exp(-0.5 / 20.0)
@@ -137,10 +150,15 @@ def test_the_mobility_path_follows_the_factors_as_far_as_their_noise_lets_it():
     # of 4 white values 0.5 s apart has the correlation 1 - lag / 2 s the smoother assumes
     noise = np.convolve(rng.standard_normal(len(t) + 3), np.full(4, 0.5), mode="valid")
     factors = truth + 0.1 * noise
-    path = mobility_path(t, factors, t, 0.15, 20.0, 0.01, 2.0)
+    path, var = mobility_path(t, factors, t, 0.15, 20.0, 0.01, 2.0)
     # (1 everywhere would be 0.15 off, the factors themselves 0.1; the smoother is some 0.056 off)
-    assert np.sqrt(np.mean((path - truth) ** 2)) < 0.7 * np.sqrt(np.mean((factors - truth) ** 2))
-    assert np.allclose(mobility_path(t, factors, t, 0.0, 20.0, 0.01, 2.0), 1.0)
+    off_truth = np.sqrt(np.mean((path - truth) ** 2))
+    assert off_truth < 0.7 * np.sqrt(np.mean((factors - truth) ** 2))
+    # its variance says how far off it is (the diffusion takes it as the mobility's share left), and is nil
+    # with no mobility
+    assert 0.5 < off_truth / np.sqrt(np.mean(var)) < 2.0, (off_truth, np.sqrt(np.mean(var)))
+    flat, flat_var = mobility_path(t, factors, t, 0.0, 20.0, 0.01, 2.0)
+    assert np.allclose(flat, 1.0) and np.allclose(flat_var, 0.0)
     # a speed curve that is off adds a share that follows the pitch; where the pitches visited drift as slowly as
     # a mobility does, a smoother takes it for mobility. With the pitch and a constant as regressors it stays out
     # of the path, which then leaves the level to v_max (compared: the shapes)
@@ -150,7 +168,7 @@ def test_the_mobility_path_follows_the_factors_as_far_as_their_noise_lets_it():
     shape = truth - truth.mean()
     rms = {}
     for k, x in (("with", curve), ("without", None)):
-        path = mobility_path(t, off, t, 0.15, 20.0, 0.01, 2.0, x)
+        path = mobility_path(t, off, t, 0.15, 20.0, 0.01, 2.0, x)[0]
         rms[k] = np.sqrt(np.mean((path - path.mean() - shape) ** 2))
     assert rms["with"] < 0.06 < rms["without"], rms
 

@@ -701,16 +701,20 @@ def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, free: int | No
 @dataclass(frozen=True)
 class _Growth:
     """The diffusion's growth regression over the windows' used steps: regressors (jitter, diffusion, speed
-    factor, start axis), squared errors, the base's known noise as an offset, and each row's bootstrap block."""
+    factor, start axis), squared errors, the base's known noise as an offset, each row's bootstrap block and
+    window."""
 
     x: np.ndarray
     y: np.ndarray
     known: np.ndarray
     block: np.ndarray
+    window: np.ndarray
 
-    def offset(self, mobility_std: float) -> np.ndarray:
-        """The known offset with a mobility of ``mobility_std`` taken as known (its column is |pred|^2)."""
-        return self.known + mobility_std ** 2 * self.x[:, 2]
+    def offset(self, mobility_var: float | np.ndarray) -> np.ndarray:
+        """The known offset with the mobility's share taken as known: ``mobility_var`` is the variance of the
+        speed factor about the windows' scale, one value or one per window (its column is |pred|^2)."""
+        var = mobility_var[self.window] if np.ndim(mobility_var) else mobility_var
+        return self.known + var * self.x[:, 2]
 
 
 def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
@@ -751,16 +755,17 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
     block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
-    return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[use], block)
+    return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[use], block, which)
 
 
-def _diffusion(growth: _Growth, mobility_std: float) -> float:
-    """The position diffusion (um/sqrt(s)) of the growth regression, the mobility's share taken as known."""
-    return math.sqrt(float(_growth_fit(growth.x, growth.y, growth.offset(mobility_std))[1]))
+def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
+    """The position diffusion (um/sqrt(s)) of the growth regression, the mobility's share (see
+    :meth:`_Growth.offset`) taken as known."""
+    return math.sqrt(float(_growth_fit(growth.x, growth.y, growth.offset(mobility_var))[1]))
 
 
-def _diffusion_error(growth: _Growth, mobility_std: float, diffusion: float) -> float:
-    """The standard error of ``diffusion``, :func:`_diffusion`'s at ``mobility_std``: a block bootstrap over the
+def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusion: float) -> float:
+    """The standard error of ``diffusion``, :func:`_diffusion`'s at ``mobility_var``: a block bootstrap over the
     windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors), of the squared diffusion
     unbounded; the error is half its one-sigma interval mapped through the square root: se / 2q where q is well
     above the interval, sqrt(se) / 2 at 0 (not 0, as replicates bounded at 0 gave)."""
@@ -768,7 +773,7 @@ def _diffusion_error(growth: _Growth, mobility_std: float, diffusion: float) -> 
     if n_blocks < 5:
         return math.inf
     rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
-    off = growth.offset(mobility_std)
+    off = growth.offset(mobility_var)
     q2 = diffusion ** 2
     rng = np.random.default_rng(DIFFUSION_SEED)
     draws = []
@@ -797,7 +802,7 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
         return 0.0, math.inf, *_mobility(theta, win, opt, predicted, 0.0, jitter)
     mob = 0.0
     for i in range(NOISE_ROUNDS):
-        diff = _diffusion(growth, mob)
+        diff = _diffusion(growth, mob ** 2)
         new, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
         if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
             return diff, _diffusion_error(growth, 0.0, diff), new, se_mob
@@ -805,8 +810,8 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
         mob = new
         if settled:
             break
-    diff = _diffusion(growth, mob)
-    return diff, _diffusion_error(growth, mob, diff), mob, se_mob
+    diff = _diffusion(growth, mob ** 2)
+    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_mob
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -981,16 +986,20 @@ def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tupl
 
 
 def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: float, tau_s: float,
-                  noise_var: float, noise_span_s: float, regressors: np.ndarray | None = None) -> np.ndarray:
-    """The mobility factor at times ``at_s``: the posterior mean of an Ornstein-Uhlenbeck process of mean 1,
-    std ``std`` and correlation time ``tau_s``, given speed factors measured at ``t_s`` with an error of variance
-    ``noise_var`` shared between measurements less than ``noise_span_s`` apart in proportion to their overlap
-    (overlapping windows share their detections). A Gaussian-process smoother: it follows the factors as far
-    as their noise lets it and returns to 1 where they say nothing.
+                  noise_var: float, noise_span_s: float,
+                  regressors: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The mobility factor at times ``at_s`` and its variance about it: the posterior mean and variance of an
+    Ornstein-Uhlenbeck process of mean 1, std ``std`` and correlation time ``tau_s``, given speed factors
+    measured at ``t_s`` with an error of variance ``noise_var`` shared between measurements less than
+    ``noise_span_s`` apart in proportion to their overlap (overlapping windows share their detections). A
+    Gaussian-process smoother: it follows the factors as far as their noise lets it and returns to 1 where they
+    say nothing; its variance is what is left of the mobility's share of a window's errors once the path is
+    taken as known.
 
     With ``regressors`` (N, p), the factors' share along them (a speed curve off the truth reads as a factor
     that follows the pitch) is estimated jointly, by generalised least squares under the same covariance, and
-    left out of the path: the path then takes only what the mobility's time structure tells apart."""
+    left out of the path: the path then takes only what the mobility's time structure tells apart (the
+    variance leaves out that estimate's own error, which is small beside the path's)."""
     def prior(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return std ** 2 * np.exp(-np.abs(a[:, None] - b[None, :]) / tau_s)
 
@@ -1001,7 +1010,9 @@ def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: f
         x = np.asarray(regressors, float).reshape(len(y), -1)
         cx = np.linalg.solve(cov, x)
         y = y - x @ np.linalg.solve(x.T @ cx, cx.T @ y)
-    return 1.0 + prior(at_s, t_s) @ np.linalg.solve(cov, y)
+    ahead = prior(at_s, t_s)
+    gain = np.linalg.solve(cov, ahead.T).T  # (M, N): the posterior mean's weights on the factors
+    return 1.0 + gain @ y, np.maximum(std ** 2 - np.sum(gain * ahead, axis=1), 0.0)
 
 
 def _pitch_regressors(drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
@@ -1104,22 +1115,42 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         growth = _growth(theta, drives, plain, opt, period, predicted)
         return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
 
+    def path(theta: np.ndarray, drives: tuple[np.ndarray, ...], predicted: Predicted, diff: float,
+             mob: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The mobility's path over the windows, smoothed from their speed factors, and its variance (None: too
+        few windows move far enough to measure a factor)."""
+        factors = _factors(theta, plain, opt, predicted, diff, jitter)
+        if factors is None:
+            return None
+        return mobility_path(mid[factors.use], factors.values, mid, mob, opt.base.mobility_tau_s,
+                             factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use])
+
     predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     fitted = win
     mid = win.t0 + 0.5 * opt.horizon_s
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
-        # curve wherever the pitches visited happen to follow it: fit again with the mobility's path, smoothed
-        # from the windows' speed factors, taken as known (the smoother stays near 1 for a small mobility)
-        factors = _factors(theta, win, opt, predicted, diff, jitter)
-        if factors is None:
+        # curve wherever the pitches visited happen to follow it: fit again with the mobility's path taken as
+        # known (the smoother stays near 1 for a small mobility)
+        smoothed = path(theta, drives, predicted, diff, mob)
+        if smoothed is None:
             break
-        fitted = replace(win, scale=mobility_path(mid[factors.use], factors.values, mid, mob, opt.base.mobility_tau_s,
-                                                  factors.null_mean, opt.horizon_s,
-                                                  _pitch_regressors(drives, win, opt)[factors.use]))
+        fitted = replace(win, scale=smoothed[0])
         theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
         drives = _drives(cmd, win, latency, opt.substep_s)
         predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
+    smoothed = path(theta, drives, predicted, diff, mob) if mob > 0 else None
+    if smoothed is not None:
+        # the diffusion once more, from the windows with the mobility's path taken as known and only the path's
+        # own variance as the mobility's share: one mobility std for every window took the day's drift (the
+        # recording's mean factor off 1, its fast windows' factors off the rest) partly for diffusion (development
+        # plant 5045: 2.48 um/sqrt(s) for 1.75; now 2.08); then the mobility given that diffusion
+        scaled = replace(plain, scale=smoothed[0])
+        growth = _growth(theta, drives, scaled, opt, period, _predicted(theta, drives, scaled, opt))
+        if growth is not None:
+            diff = _diffusion(growth, smoothed[1])
+            se_diff = _diffusion_error(growth, smoothed[1], diff)
+            mob, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
