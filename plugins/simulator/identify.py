@@ -987,7 +987,7 @@ def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tupl
 
 def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: float, tau_s: float,
                   noise_var: float, noise_span_s: float,
-                  regressors: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  regressors: np.ndarray | None = None, leave_out_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The mobility factor at times ``at_s`` and its variance about it: the posterior mean and variance of an
     Ornstein-Uhlenbeck process of mean 1, std ``std`` and correlation time ``tau_s``, given speed factors
     measured at ``t_s`` with an error of variance ``noise_var`` shared between measurements less than
@@ -999,7 +999,11 @@ def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: f
     With ``regressors`` (N, p), the factors' share along them (a speed curve off the truth reads as a factor
     that follows the pitch) is estimated jointly, by generalised least squares under the same covariance, and
     left out of the path: the path then takes only what the mobility's time structure tells apart (the
-    variance leaves out that estimate's own error, which is small beside the path's)."""
+    variance leaves out that estimate's own error, which is small beside the path's).
+
+    With ``leave_out_s``, each estimate leaves out the factors measured less than that from it, so that its
+    error is independent of the noise a window there shares with them: a path that follows a window's own
+    factor takes part of that window's noise along, and its variance then understates the window's error."""
     def prior(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return std ** 2 * np.exp(-np.abs(a[:, None] - b[None, :]) / tau_s)
 
@@ -1011,8 +1015,27 @@ def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: f
         cx = np.linalg.solve(cov, x)
         y = y - x @ np.linalg.solve(x.T @ cx, cx.T @ y)
     ahead = prior(at_s, t_s)
-    gain = np.linalg.solve(cov, ahead.T).T  # (M, N): the posterior mean's weights on the factors
-    return 1.0 + gain @ y, np.maximum(std ** 2 - np.sum(gain * ahead, axis=1), 0.0)
+    if leave_out_s <= 0:
+        gain = np.linalg.solve(cov, ahead.T).T  # (M, N): the posterior mean's weights on the factors
+        return 1.0 + gain @ y, np.maximum(std ** 2 - np.sum(gain * ahead, axis=1), 0.0)
+    prec = np.linalg.inv(cov)
+    z = prec @ y
+    w = prec @ ahead.T  # (N, M)
+    mean = np.empty(len(at_s))
+    var = np.empty(len(at_s))
+    for m, a in enumerate(at_s):
+        out = np.abs(t_s - a) < leave_out_s
+        alpha, beta = z.copy(), w[:, m].copy()
+        if out.any():
+            # the solve without the factors left out, by the Schur complement of the precision P:
+            # K_RR^-1 v_R = (P v)_R - P_RS P_SS^-1 (P v)_S
+            ps = prec[:, out]
+            corr = ps @ np.linalg.solve(prec[np.ix_(out, out)], np.stack([z[out], beta[out]], axis=1))
+            alpha, beta = alpha - corr[:, 0], beta - corr[:, 1]
+            alpha[out], beta[out] = 0.0, 0.0
+        mean[m] = ahead[m] @ alpha
+        var[m] = std ** 2 - ahead[m] @ beta
+    return 1.0 + mean, np.maximum(var, 0.0)
 
 
 def _pitch_regressors(drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
@@ -1115,19 +1138,21 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         growth = _growth(theta, drives, plain, opt, period, predicted)
         return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
 
+    mid = win.t0 + 0.5 * opt.horizon_s
+
     def path(theta: np.ndarray, drives: tuple[np.ndarray, ...], predicted: Predicted, diff: float,
-             mob: float) -> tuple[np.ndarray, np.ndarray] | None:
+             mob: float, leave_out_s: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
         """The mobility's path over the windows, smoothed from their speed factors, and its variance (None: too
-        few windows move far enough to measure a factor)."""
+        few windows move far enough to measure a factor); see :func:`mobility_path` for ``leave_out_s``."""
         factors = _factors(theta, plain, opt, predicted, diff, jitter)
         if factors is None:
             return None
         return mobility_path(mid[factors.use], factors.values, mid, mob, opt.base.mobility_tau_s,
-                             factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use])
+                             factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use],
+                             leave_out_s)
 
     predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     fitted = win
-    mid = win.t0 + 0.5 * opt.horizon_s
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
         # curve wherever the pitches visited happen to follow it: fit again with the mobility's path taken as
@@ -1139,12 +1164,13 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
         drives = _drives(cmd, win, latency, opt.substep_s)
         predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
-    smoothed = path(theta, drives, predicted, diff, mob) if mob > 0 else None
+    # the diffusion once more, from the windows with the mobility's path taken as known and only the path's own
+    # variance as the mobility's share: one mobility std for every window took the recording's own drift of the
+    # mobility partly for diffusion (plant 2001: 3.32 um/sqrt(s) for 2.60). Each window's path leaves out the
+    # factors of the windows it overlaps: following them, it took part of their diffusion along (5050: 2.50 for
+    # 2.99; now 3.05). Then the mobility given that diffusion
+    smoothed = path(theta, drives, predicted, diff, mob, opt.horizon_s) if mob > 0 else None
     if smoothed is not None:
-        # the diffusion once more, from the windows with the mobility's path taken as known and only the path's
-        # own variance as the mobility's share: one mobility std for every window took the day's drift (the
-        # recording's mean factor off 1, its fast windows' factors off the rest) partly for diffusion (development
-        # plant 5045: 2.48 um/sqrt(s) for 1.75; now 2.08); then the mobility given that diffusion
         scaled = replace(plain, scale=smoothed[0])
         growth = _growth(theta, drives, scaled, opt, period, _predicted(theta, drives, scaled, opt))
         if growth is not None:
