@@ -13,7 +13,9 @@ import pytest
 from support.plants import Plant, excite
 from swarmbus_plugins.simulator.identify import (
     FitOptions,
+    _capped,
     _drives,
+    _known_noise,
     _Noise,
     _window_noise,
     _Windows,
@@ -119,3 +121,33 @@ def test_the_heading_noise_accumulates_while_the_turn_cap_binds():
     walk = (40.0 * period) ** 2 * sigma ** 2 * period * steps * (steps + 1) * (2 * steps + 1) / 6
     assert lateral["capped"] == pytest.approx(walk, rel=0.15)
     assert lateral["relaxing"] < 0.2 * walk
+
+
+def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it():
+    # A ribbon turning back from a deviation of its heading turns while it rolls, so it bends and its seen
+    # centre moves across its axis; the model, turning only by the command, does not. With the paper rig's
+    # heading noise (0.2 rad/sqrt(s)) and no other noise, the known share drawn with that bend accounts for
+    # the errors of the model with the true parameters over 2 s windows; without it, for well under half (the
+    # rest was read as diffusion: the paper rig's 1 um/sqrt(s) fitted 5.1 in-process, 3.9 on rendered frames).
+    model = replace(SwarmModel(), length_um=196.0, tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0,
+                    tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.2)
+    rec = excite(Plant(model, 0.2, 0.0), 7, 120.0, seen=True)
+    opt = FitOptions(base=model, rendered=True)
+    win = _windows(rec.commands, rec.detections, opt, 0.0, 120.0, 2.0, 0.5)
+    traj = trajectory(THETA, _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)
+    pred, axis = traj[..., :2], traj[..., 2]
+    err = np.sum((win.obs - pred) ** 2, axis=-1)
+    measured = np.array([np.mean(err[win.mask[:, k], k]) for k in range(win.steps)])
+    still = trajectory(np.r_[THETA[:2], 1e-9, THETA[3:]], _drives(rec.commands, win, 0.2, opt.substep_s), win, opt)
+    period = 0.1
+    capped = _capped(axis, win, 0.6, period)
+    known = {}
+    for label, noise in (("with the bend", _known_noise(opt, 0.5)),
+                         ("without", replace(_known_noise(opt, 0.5), bend_follow=0.0))):
+        rng = np.random.default_rng(8)
+        draws = [_window_noise(rng, win, pred - still[..., :2], axis, period, noise, capped) for _ in range(8)]
+        known[label] = np.mean([np.sum(d ** 2, axis=-1) for d in draws], axis=(0, 1))
+    late = slice(win.steps // 2, None)
+    ratio = {k: float(np.mean(v[late]) / np.mean(measured[late])) for k, v in known.items()}
+    assert 0.7 < ratio["with the bend"] < 1.4, ratio
+    assert ratio["without"] < 0.45, ratio

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear, nnls
+from scipy.signal import lfilter
 from swarmbus_plugins.simulator.physics import SwarmModel
 
 from swarmbus.contract.errors import SwarmbusError
@@ -841,8 +842,9 @@ def _robust_spread(f: np.ndarray) -> float:
 class _Noise:
     """What a window's observations hold beside the model's prediction: the diffusion (um/sqrt(s)) and
     detection jitter (um) the fit estimates, and what the base knows: the heading noise (rad/sqrt(s), relaxing
-    with the heading lag), the lateral slip (um/s bound, correlation time) and the seen centre's end exchange
-    (um along the axis, correlation time; detections of a rendered ribbon only)."""
+    with the heading lag), the lateral slip (um/s bound, correlation time), and for detections of a rendered
+    ribbon the seen centre's end exchange (um along the axis, correlation time) and the bend of the heading's
+    corrections (the shape's bend_follow, bend_tau_s, length and the stiction band; 0: no bend)."""
 
     diffusion: float = 0.0
     jitter: float = 0.0
@@ -852,13 +854,19 @@ class _Noise:
     slip_tau_s: float = 1.0
     end_um: float = 0.0
     end_tau_s: float = 1.0
+    bend_follow: float = 0.0
+    bend_tau_s: float = 1.0
+    length_um: float = 0.0
+    turn_band_rad: float = 0.0
 
 
 def _known_noise(opt: FitOptions, tau_heading_s: float, diffusion: float = 0.0, jitter: float = 0.0) -> _Noise:
     """The base's known noise, beside a diffusion and jitter."""
     b = opt.base
+    seen = opt.rendered
     return _Noise(diffusion, jitter, b.heading_noise_rad_sqrt_s, tau_heading_s, b.slip_max_um_s, b.slip_tau_s,
-                  b.end_exchange_um if opt.rendered else 0.0, b.end_tau_s)
+                  b.end_exchange_um if seen else 0.0, b.end_tau_s, b.bend_follow if seen else 0.0, b.bend_tau_s,
+                  b.length_um, b.turn_deadband_rad)
 
 
 def _ou_path(rng: np.random.Generator, n: int, tau_s: float, period: float) -> np.ndarray:
@@ -909,6 +917,8 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
         turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
         out = out + np.cumsum(turned, axis=1)
+        if noise.bend_follow > 0:
+            out = out + _correction_bend(kick, s, idx, step, axis, win.h0, period, noise, capped)
     across = np.stack([-np.sin(axis), np.cos(axis)], axis=-1)
     if noise.slip_um_s > 0:
         slip = noise.slip_um_s * np.tanh(_ou_path(rng, n, noise.slip_tau_s, period))
@@ -919,6 +929,51 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
         start = np.stack([np.cos(win.h0), np.sin(win.h0)], axis=-1)
         out = out + e[idx][..., None] * along - (e[s][:, None] * start)[:, None, :]
     return out
+
+
+def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.ndarray, axis: np.ndarray,
+                     h0: np.ndarray, period: float, noise: _Noise, capped: np.ndarray | None) -> np.ndarray:
+    """The seen centre's move (W, H, 2) by the bend of the heading's corrections: a ribbon turning back from a
+    deviation of its heading (drawn from the heading noise's ``kick`` along the detection grid, relaxing with the
+    heading lag) turns while it rolls, so it bends (the shape's bend_follow times the turn rate over the speed,
+    low-passed, beyond the stiction band) and its seen centre moves across its axis, which the model, turning
+    only by the command, does not do. Not where the turn is at the cap (``capped``: no correction) or the
+    predicted turn already bends the ribbon to its limit; minus the bend at the window's start, which its
+    detected start holds. On the paper rig (0.2 rad/sqrt(s), heading lag 0.6 s) the deviation's std is 0.11 rad
+    and its correction moves the seen centre by several um."""
+    a = math.exp(-period / noise.tau_heading_s)
+    # the deviation as the exact discretisation of its Ornstein-Uhlenbeck law (kicks of variance
+    # sigma^2 tau (1 - a^2) / 2, not sigma^2 T: 21 % more variance at T / tau = 0.2), from its stationary law
+    kick = kick * math.sqrt(noise.tau_heading_s * (1.0 - a * a) / (2.0 * period))
+    kick[0] /= math.sqrt(1.0 - a * a)
+    dev = lfilter([1.0], [1.0, -a], kick)
+    rate = -np.sign(dev) * np.maximum(np.abs(dev) - noise.turn_band_rad, 0.0) / noise.tau_heading_s
+    b = 1.0 - math.exp(-period / noise.bend_tau_s)
+    speed = np.maximum(np.hypot(step[..., 0], step[..., 1]) / period, 5.0)
+    limit = 1.5 / noise.length_um
+    # the predicted turns, in the model's rolling sense (a flip, a turn of about pi, negates the curvature: the
+    # same ribbon, its axis read the other way); the first step's as the second's
+    turned = _wrap(np.diff(axis, axis=1, prepend=2.0 * axis[:, :1] - axis[:, 1:2]))
+    flip = np.abs(turned) > 0.5 * np.pi
+    turned = np.where(flip, _wrap(turned - np.pi), turned) / period
+    flip[:, 0] = False
+    # at the window's start: as on a straight path, less what the predicted turn's bend leaves to the limit
+    nominal = noise.bend_follow * turned[:, 0] / speed[:, 0]
+    straight = noise.bend_follow * lfilter([b], [1.0, b - 1.0], rate)[s] / speed[:, 0]
+    kappa = np.clip(nominal + straight, -limit, limit) - np.clip(nominal, -limit, limit)
+    kappa0 = kappa.copy()
+    extra = np.where(capped, 0.0, rate[idx]) if capped is not None else rate[idx]
+    bent = np.empty(axis.shape)
+    for k in range(axis.shape[1]):
+        kappa = np.where(flip[:, k], -kappa, kappa)
+        nominal = noise.bend_follow * turned[:, k] / speed[:, k]
+        target = (np.clip(nominal + noise.bend_follow * extra[:, k] / speed[:, k], -limit, limit)
+                  - np.clip(nominal, -limit, limit))
+        kappa = kappa + (target - kappa) * b
+        bent[:, k] = kappa
+    ox, oy = seen_offset(bent, axis, noise.length_um)
+    sx, sy = seen_offset(kappa0, axis[:, 0], noise.length_um)
+    return np.stack([ox - sx[:, None], oy - sy[:, None]], axis=-1)
 
 
 def _mobility_values(win: _Windows, opt: FitOptions) -> float:
