@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, draw_plant, excite, recovery, write_mcap
-from swarmbus_plugins.simulator.identify import Commands, fit, mobility_path
+from swarmbus_plugins.simulator.identify import Commands, fit, mobility_path, speed_curve_mobility_share
 
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
@@ -119,6 +119,34 @@ def test_a_drifting_mobility_is_not_read_as_the_speed_curve():
     for name in ("speed_exponent (+-0.2)", "v_max x mean mobility (rel 12 %)"):
         err, limit = errors[name]
         assert err <= limit, f"{name}: error {err:.3g} > {limit:.3g}"
+
+
+def test_the_speed_curves_mobility_share_is_the_spread_of_the_drift_a_fit_takes_along():
+    """speed_curve_mobility_share: the variances of log v_max and of the exponent that an Ornstein-Uhlenbeck
+    mobility lends a least-squares speed curve are those of the regression of drawn mobility paths onto the
+    pitch regressors; the constant's is the recording's day (about var 2 tau / T over a long recording), and the
+    exponent's grows when the pitches visited change as slowly as the mobility does (the 5-minute development
+    plants' exponents were 2.4 of their printed errors off at the median without it, 1.1 with it)."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 240.0, 0.5)
+    std, tau, draws = 0.15, 20.0, 3000
+    a = np.exp(-0.5 / tau)
+    z = np.empty((draws, len(t)))
+    z[:, 0] = rng.standard_normal(draws)
+    for i in range(1, len(t)):
+        z[:, i] = a * z[:, i - 1] + np.sqrt(1 - a * a) * rng.standard_normal(draws)
+    shares = {}
+    for period_s in (100.0, 4.0):
+        x = np.stack([np.ones(len(t)), -0.75 + 0.6 * np.sin(2 * np.pi * t / period_s)], axis=1)
+        beta = np.linalg.lstsq(x, (std * z).T, rcond=None)[0]
+        var_v, var_n = speed_curve_mobility_share(t, x, std ** 2, tau)
+        assert var_v == pytest.approx(np.var(beta[0]), rel=0.12)
+        assert var_n == pytest.approx(np.var(beta[1]), rel=0.12)
+        shares[period_s] = var_n
+    assert shares[100.0] > 5 * shares[4.0]
+    day, _ = speed_curve_mobility_share(t, np.stack([np.ones(len(t)), np.sin(t)], axis=1), std ** 2, tau)
+    assert day == pytest.approx(std ** 2 * 2 * tau / 240.0, rel=0.25)
+    assert speed_curve_mobility_share(t, x, 0.0, tau) == (0.0, 0.0)
 
 
 @pytest.mark.timeout(300)

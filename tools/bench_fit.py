@@ -25,6 +25,9 @@ random numbers, the twin seeing none of the plant's parameters), and the distanc
 percentile are compared (target: within 20 %). With ``--noise-floor`` plant and twin are also run on a second,
 disjoint set of seeds: how far the plant lands from itself is the statistic's own noise, and the twin against
 the plant there is the check replicated (a miss on one seed set alone is within that noise).
+
+Both modes end with the printed standard errors' calibration over their fits: per parameter the median
+|fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05).
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from support.plants import (  # noqa: E402
     write_mcap,
 )
 from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
-from swarmbus_plugins.simulator.identify import fit, simulator_params  # noqa: E402
+from swarmbus_plugins.simulator.identify import FitResult, fit, simulator_params  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
@@ -98,15 +101,28 @@ def fit_time(minutes: float, n_fresh: int) -> None:
               f"the wall time counts only on an otherwise idle machine)")
 
 
+def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]) -> None:
+    """How well the printed standard errors cover the truth: per parameter, the median of |z| = |fit - truth| /
+    error (a normal's: 0.67) and the share of |z| > 2 (0.05). v_max against the long-run v_max, as the twin uses it;
+    heading lag and turn cap trade against each other where the cap binds (their series response is what is
+    identified), so theirs run high."""
+    print(f"  {label}, printed errors: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
+    for name in fits[0][1].stderr:
+        z = np.array([abs(r.values[name] - truth[name]) / max(r.stderr[name], 1e-12) for truth, r in fits])
+        print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}")
+
+
 def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
     """Fit every plant, print the per-quantity table; True when every quantity is within on every plant."""
     print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}, {recording_s:g} s recordings", flush=True)
     rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in TOLERANCES}
+    fits = []
     for seed in seeds:
         plant = draw_plant(seed)
         rec = excite(plant, seed, recording_s)
         c0 = time.process_time()
         result = fit(rec.commands, rec.detections)
+        fits.append((plant.truth(), result))
         misses = []
         for name, (err, limit) in recovery(plant, rec, result).items():
             rows[name].append((err, limit, seed))
@@ -122,6 +138,7 @@ def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
         ok &= within == len(vals)
         print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
     plants_ok = sum(all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds)))
+    calibration_table(label, fits)
     print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on {plants_ok} of {len(seeds)} "
           f"plants", flush=True)
     return ok
@@ -135,11 +152,12 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
     print(f"  {'plant':>5} {'mean: plant -> twin':>26} {'p95: plant -> twin':>28}  both  "
           + (f"{'other seeds: plant itself; twin':>38}  " if noise_floor else "")
           + "latency, diffusion, mobility std: fit/true")
-    within = 0
+    within, fits = 0, []
     for seed in seeds:
         plant = draw_plant(seed)
         rec = excite(plant, seed, minutes * 60.0)
         r = fit(rec.commands, rec.detections)
+        fits.append((plant.truth(), r))
         twin = twin_plant(r.values, simulator_params(r, 1.0), plant)
         (rm, rp), (tm, tp) = error_stats(plant, runs), error_stats(twin, runs)
         floor = ""
@@ -154,6 +172,7 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
               f"{r.values['command_latency_s']:.2f}/{t['command_latency_s']:.2f} s, "
               f"{r.values['noise_um_sqrt_s']:.2f}/{t['noise_um_sqrt_s']:.2f} um/sqrt(s), "
               f"{r.values['mobility_std']:.3f}/{t['mobility_std']:.3f}", flush=True)
+    calibration_table(label, fits)
     print(f"{label}: {within} of {len(seeds)} plants within 20 % on both", flush=True)
     return within
 

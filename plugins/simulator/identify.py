@@ -1093,6 +1093,20 @@ def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: f
     return 1.0 + mean, np.maximum(var, 0.0)
 
 
+def speed_curve_mobility_share(t_s: np.ndarray, regressors: np.ndarray, mobility_var: float,
+                               tau_s: float) -> tuple[float, float]:
+    """The variances of log v_max and of the speed exponent that a mobility drifting in time lends the speed
+    curve: its factor over windows at ``t_s`` (an Ornstein-Uhlenbeck process of variance ``mobility_var`` and
+    correlation time ``tau_s``) projected by least squares onto ``regressors`` (:func:`_pitch_regressors`), as a
+    fit with one speed curve takes it. The constant's share is the recording's day (its mean mobility)."""
+    if len(t_s) < 2 or mobility_var <= 0:
+        return 0.0, 0.0
+    cov = mobility_var * np.exp(-np.abs(t_s[:, None] - t_s[None, :]) / tau_s)
+    proj = np.linalg.pinv(np.asarray(regressors, float))
+    share = proj @ cov @ proj.T
+    return float(share[0, 0]), float(share[1, 1])
+
+
 def _pitch_regressors(drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
     """(W, 2): per window a constant and the mean log pitch ratio min(|gamma| / gamma_m, 1) of its driven
     substeps, the directions in which v_max and the speed exponent move a window's speed factor."""
@@ -1255,10 +1269,14 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
     stderr["mobility_std"] = se_mob
-    # the recording's v_max is its day's: v_max times the mean mobility over it, which is off 1 by the mobility
-    # std over the square root of the independent values the recording holds; the twin's v_max is the long-run one
-    day = values["v_max_um_s"] * mob / math.sqrt(_mobility_values(win, opt))
-    stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], day)
+    # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
+    # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
+    # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
+    driven = drives[2][:, win.burn:].any(axis=1)
+    var_log_v, var_exponent = speed_curve_mobility_share(
+        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s)
+    stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
+    stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
 
