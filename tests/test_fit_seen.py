@@ -123,6 +123,29 @@ def test_the_heading_noise_accumulates_while_the_turn_cap_binds():
     assert lateral["relaxing"] < 0.2 * walk
 
 
+def test_the_heading_noise_is_not_corrected_inside_the_stiction_band():
+    # A heading turns only by its error to the command beyond the stiction band, so a deviation inside the
+    # band is not corrected: where the model does not turn (it is inside the band too), the known heading
+    # noise's deviation random-walks while inside the band and relaxes beyond it. A band wider than the
+    # deviation ever gets leaves the random walk; the paper rig's 0.05 rad lies between it and no band. (On a
+    # plant of the fit's model with 0.2 rad/sqrt(s) of heading noise and a 0.05 rad band, the share without
+    # the band was 0.65-0.88 of the model's errors at the true parameters, with it 0.72-0.97.)
+    n_win, steps, period, sigma = 400, 20, 0.1, 0.2
+    win = _straight_windows(n_win, steps)
+    pred = np.zeros((n_win, steps, 2))
+    pred[..., 0] = 40.0 * period * np.arange(1, steps + 1)
+    axis = np.zeros((n_win, steps))
+    rng = np.random.default_rng(6)
+    lateral = {}
+    for band in (0.0, 0.05, 50.0):
+        noise = _Noise(heading=sigma, tau_heading_s=0.2, turn_band_rad=band)
+        draws = np.stack([_window_noise(rng, win, pred, axis, period, noise) for _ in range(20)])
+        lateral[band] = float(np.mean(draws[:, :, -1, 1] ** 2))
+    walk = (40.0 * period) ** 2 * sigma ** 2 * period * steps * (steps + 1) * (2 * steps + 1) / 6
+    assert lateral[50.0] == pytest.approx(walk, rel=0.15)
+    assert 1.3 * lateral[0.0] < lateral[0.05] < 0.7 * walk, (lateral, walk)
+
+
 def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it():
     # A ribbon turning back from a deviation of its heading turns while it rolls, so it bends and its seen
     # centre moves across its axis; the model, turning only by the command, does not. With the paper rig's

@@ -905,15 +905,18 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     idx = s[:, None] + steps
     out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
     if noise.heading > 0:
-        a = np.full(idx.shape, math.exp(-period / noise.tau_heading_s))
-        if capped is not None:
-            a[capped] = 1.0
         kick = noise.heading * math.sqrt(period) * rng.standard_normal(n)
-        # the deviation from the window's start heading (the model starts from the detected axis)
-        dev = np.empty(idx.shape)
-        dev[:, 0] = kick[idx[:, 0]]
-        for k in range(1, win.steps):
-            dev[:, k] = a[:, k] * dev[:, k - 1] + kick[idx[:, k]]
+        if noise.turn_band_rad > 0:
+            dev = _banded_deviation(kick, s, idx, axis, period, noise, capped)
+        else:
+            a = np.full(idx.shape, math.exp(-period / noise.tau_heading_s))
+            if capped is not None:
+                a[capped] = 1.0
+            # the deviation from the window's start heading (the model starts from the detected axis)
+            dev = np.empty(idx.shape)
+            dev[:, 0] = kick[idx[:, 0]]
+            for k in range(1, win.steps):
+                dev[:, k] = a[:, k] * dev[:, k - 1] + kick[idx[:, k]]
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
         turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
         out = out + np.cumsum(turned, axis=1)
@@ -928,6 +931,41 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
         along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
         start = np.stack([np.cos(win.h0), np.sin(win.h0)], axis=-1)
         out = out + e[idx][..., None] * along - (e[s][:, None] * start)[:, None, :]
+    return out
+
+
+def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np.ndarray, period: float,
+                      noise: _Noise, capped: np.ndarray | None) -> np.ndarray:
+    """(W, H) the heading's deviation from the model's under a stiction band: a heading turns only by its
+    error to the command beyond the band, so inside it the deviation the noise ``kick`` makes is not corrected.
+    The model's error per step is read from its predicted turn (beyond the band by the turn over 1 - a); where
+    it does not turn, it is inside the band, where the swarm's error was at the window's start (drawn along the
+    recording with the same kicks and a steady command) as the model starts from the detected axis."""
+    band, a = noise.turn_band_rad, math.exp(-period / noise.tau_heading_s)
+
+    def corrected(off: np.ndarray) -> np.ndarray:
+        return np.sign(off) * np.maximum(np.abs(off) - band, 0.0) * (1.0 - a)
+
+    off = np.empty(len(kick))
+    o, g = 0.0, 1.0 - a
+    for i, k in enumerate(kick.tolist()):
+        o -= math.copysign(max(abs(o) - band, 0.0) * g, o) + k
+        off[i] = o
+    # the predicted turns (a flip, a turn of about pi, is none); the first step's as the second's
+    turned = _wrap(np.diff(axis, axis=1, prepend=2.0 * axis[:, :1] - axis[:, 1:2]))
+    turned = np.where(np.abs(turned) > 0.5 * np.pi, _wrap(turned - np.pi), turned)
+    model = np.clip(off[s], -band, band)
+    dev = np.zeros(len(s))
+    out = np.empty(idx.shape)
+    for k in range(idx.shape[1]):
+        turning = np.abs(turned[:, k]) > 1e-9
+        model = np.where(turning, np.sign(turned[:, k]) * (band + np.abs(turned[:, k]) / (1.0 - a)), model)
+        step = corrected(model - dev) - corrected(model)
+        if capped is not None:
+            step = np.where(capped[:, k], 0.0, step)
+        dev = dev + step + kick[idx[:, k]]
+        model = np.where(turning, model - turned[:, k], model)
+        out[:, k] = dev
     return out
 
 
