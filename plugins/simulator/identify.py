@@ -941,13 +941,14 @@ def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np
     The model's error per step is read from its predicted turn (beyond the band by the turn over 1 - a); where
     it does not turn, it is inside the band, where the swarm's error was at the window's start (drawn along the
     recording with the same kicks and a steady command) as the model starts from the detected axis."""
-    band, a = noise.turn_band_rad, math.exp(-period / noise.tau_heading_s)
+    band, g = noise.turn_band_rad, 1.0 - math.exp(-period / noise.tau_heading_s)
 
     def corrected(off: np.ndarray) -> np.ndarray:
-        return np.sign(off) * np.maximum(np.abs(off) - band, 0.0) * (1.0 - a)
+        """The turn an error to the command makes in a step."""
+        return np.sign(off) * np.maximum(np.abs(off) - band, 0.0) * g
 
     off = np.empty(len(kick))
-    o, g = 0.0, 1.0 - a
+    o = 0.0
     for i, k in enumerate(kick.tolist()):
         o -= math.copysign(max(abs(o) - band, 0.0) * g, o) + k
         off[i] = o
@@ -959,7 +960,7 @@ def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np
     out = np.empty(idx.shape)
     for k in range(idx.shape[1]):
         turning = np.abs(turned[:, k]) > 1e-9
-        model = np.where(turning, np.sign(turned[:, k]) * (band + np.abs(turned[:, k]) / (1.0 - a)), model)
+        model = np.where(turning, np.sign(turned[:, k]) * (band + np.abs(turned[:, k]) / g), model)
         step = corrected(model - dev) - corrected(model)
         if capped is not None:
             step = np.where(capped[:, k], 0.0, step)
