@@ -51,13 +51,15 @@ def test_parameters_are_recovered_within_their_tolerances(recoveries):
     assert not failures, "\n".join(failures)
 
 
-def test_the_printed_v_max_error_covers_the_long_run_v_max(recoveries):
-    """A recording gives v_max times its day's mean mobility; the twin's v_max is the long-run one, so its error
-    counts the day's mobility too (the sandwich alone put plant 2000's v_max 3 errors off)."""
+def test_the_printed_speed_curve_errors_cover_the_long_run_curve(recoveries):
+    """A recording gives v_max times its day's mean mobility, and an exponent that took the mobility's drift
+    along where the pitches followed it; the twin's curve is the long-run one, so the errors count both (the
+    sandwich alone put plant 2000's v_max 3 errors off)."""
     for plant, _, r in recoveries:
-        off = abs(r.values["v_max_um_s"] - plant.model.v_max_um_s)
-        assert off <= 2.5 * r.stderr["v_max_um_s"], (
-            f"v_max {r.values['v_max_um_s']:.2f} +- {r.stderr['v_max_um_s']:.2f}, long-run {plant.model.v_max_um_s:.2f}")
+        for name in ("v_max_um_s", "speed_exponent"):
+            truth = plant.truth()[name]
+            assert abs(r.values[name] - truth) <= 2.5 * r.stderr[name], (
+                f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, long-run {truth:.3f}")
 
 
 def test_the_fit_predicts_the_held_out_part_better_than_constant_velocity(recoveries):
