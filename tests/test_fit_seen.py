@@ -90,11 +90,16 @@ def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
     pred, axis = np.zeros((n_win, steps, 2)), np.zeros((n_win, steps))
     rng = np.random.default_rng(5)
     t = np.arange(1, steps + 1) * period
-    ends = np.stack([_window_noise(rng, win, pred, axis, period, _Noise(end_um=8.0, end_tau_s=2.0))
-                     for _ in range(20)])
-    along = np.mean(ends[..., 0] ** 2, axis=(0, 1))
-    assert np.allclose(along, 2 * 64.0 * (1 - np.exp(-t / 2.0)), rtol=0.15)
-    assert np.mean(ends[..., 1] ** 2) < 1e-12
+    # the same where the detected heading reads the ribbon the other way round (h0 = pi), as it does on a
+    # seen ribbon rolling backwards along its axis: the start's offset is along the model's axis and cancels
+    # (taken along h0, it doubled: 4 a^2 at the first step, 17 % of the paper rig's windows)
+    for backwards in (False, True):
+        seen_from = replace(win, h0=np.full(n_win, np.pi)) if backwards else win
+        ends = np.stack([_window_noise(rng, seen_from, pred, axis, period, _Noise(end_um=8.0, end_tau_s=2.0))
+                         for _ in range(20)])
+        along = np.mean(ends[..., 0] ** 2, axis=(0, 1))
+        assert np.allclose(along, 2 * 64.0 * (1 - np.exp(-t / 2.0)), rtol=0.15), (backwards, along[:3])
+        assert np.mean(ends[..., 1] ** 2) < 1e-12
     slips = np.stack([_window_noise(rng, win, pred, axis, period, _Noise(slip_um_s=10.0, slip_tau_s=3.0))
                       for _ in range(20)])
     across = np.mean(slips[..., 1] ** 2, axis=(0, 1))

@@ -929,7 +929,10 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     if noise.end_um > 0:
         e = noise.end_um * _ou_path(rng, n, noise.end_tau_s, period)
         along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
-        start = np.stack([np.cos(win.h0), np.sin(win.h0)], axis=-1)
+        # the start's along the model's own axis: the detected heading may read the ribbon the other way round
+        # (as the model's rolling sense does not), and then the start's offset doubled the share instead of
+        # cancelling it
+        start = along[:, 0]
         out = out + e[idx][..., None] * along - (e[s][:, None] * start)[:, None, :]
     return out
 
