@@ -107,25 +107,31 @@ def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
     assert np.mean(slips[..., 0] ** 2) < 1e-12
 
 
+#: The straight windows of the heading-noise tests below: 400 windows of 20 steps of 0.1 s at 40 um/s, and
+#: the heading noise (rad/sqrt(s)) their known share draws.
+N_WIN, STEPS, PERIOD, SIGMA = 400, 20, 0.1, 0.2
+#: The lateral variance after the last step where the deviation random-walks: (v T)^2 sigma^2 T sum min(i, j).
+WALK = (40.0 * PERIOD) ** 2 * SIGMA ** 2 * PERIOD * STEPS * (STEPS + 1) * (2 * STEPS + 1) / 6
+
+
+def _lateral_at_the_end(noise: _Noise, capped: np.ndarray | None, rng: np.random.Generator) -> float:
+    """The known share's mean squared lateral error after the last step of straight windows at 40 um/s."""
+    win = _straight_windows(N_WIN, STEPS)
+    pred = np.zeros((N_WIN, STEPS, 2))
+    pred[..., 0] = 40.0 * PERIOD * np.arange(1, STEPS + 1)
+    axis = np.zeros((N_WIN, STEPS))
+    draws = np.stack([_window_noise(rng, win, pred, axis, PERIOD, noise, capped) for _ in range(20)])
+    return float(np.mean(draws[:, :, -1, 1] ** 2))
+
+
 def test_the_heading_noise_accumulates_while_the_turn_cap_binds():
     # A capped turn does not answer a heading deviation (the turn is at the cap whatever the deviation), so
-    # the known heading noise's deviation random-walks there: on a straight 40 um/s window the lateral error
-    # after k steps has the variance (v T)^2 sigma^2 T sum_{i,j<=k} min(i, j); relaxing with a 0.2 s lag it
-    # would be a small fraction of that.
-    n_win, steps, period, sigma = 400, 20, 0.1, 0.2
-    win = _straight_windows(n_win, steps)
-    pred = np.zeros((n_win, steps, 2))
-    pred[..., 0] = 40.0 * period * np.arange(1, steps + 1)
-    axis = np.zeros((n_win, steps))
-    noise = _Noise(heading=sigma, tau_heading_s=0.2)
+    # the known heading noise's deviation random-walks there; relaxing with a 0.2 s lag it would be a small
+    # fraction of that.
     rng = np.random.default_rng(6)
-    lateral = {}
-    for label, capped in (("relaxing", None), ("capped", np.ones((n_win, steps), bool))):
-        draws = np.stack([_window_noise(rng, win, pred, axis, period, noise, capped) for _ in range(20)])
-        lateral[label] = float(np.mean(draws[:, :, -1, 1] ** 2))
-    walk = (40.0 * period) ** 2 * sigma ** 2 * period * steps * (steps + 1) * (2 * steps + 1) / 6
-    assert lateral["capped"] == pytest.approx(walk, rel=0.15)
-    assert lateral["relaxing"] < 0.2 * walk
+    noise = _Noise(heading=SIGMA, tau_heading_s=0.2)
+    assert _lateral_at_the_end(noise, np.ones((N_WIN, STEPS), bool), rng) == pytest.approx(WALK, rel=0.15)
+    assert _lateral_at_the_end(noise, None, rng) < 0.2 * WALK
 
 
 def test_the_heading_noise_is_not_corrected_inside_the_stiction_band():
@@ -135,20 +141,11 @@ def test_the_heading_noise_is_not_corrected_inside_the_stiction_band():
     # deviation ever gets leaves the random walk; the paper rig's 0.05 rad lies between it and no band. (On a
     # plant of the fit's model with 0.2 rad/sqrt(s) of heading noise and a 0.05 rad band, the share without
     # the band was 0.65-0.88 of the model's errors at the true parameters, with it 0.72-0.97.)
-    n_win, steps, period, sigma = 400, 20, 0.1, 0.2
-    win = _straight_windows(n_win, steps)
-    pred = np.zeros((n_win, steps, 2))
-    pred[..., 0] = 40.0 * period * np.arange(1, steps + 1)
-    axis = np.zeros((n_win, steps))
     rng = np.random.default_rng(6)
-    lateral = {}
-    for band in (0.0, 0.05, 50.0):
-        noise = _Noise(heading=sigma, tau_heading_s=0.2, turn_band_rad=band)
-        draws = np.stack([_window_noise(rng, win, pred, axis, period, noise) for _ in range(20)])
-        lateral[band] = float(np.mean(draws[:, :, -1, 1] ** 2))
-    walk = (40.0 * period) ** 2 * sigma ** 2 * period * steps * (steps + 1) * (2 * steps + 1) / 6
-    assert lateral[50.0] == pytest.approx(walk, rel=0.15)
-    assert 1.3 * lateral[0.0] < lateral[0.05] < 0.7 * walk, (lateral, walk)
+    lateral = {band: _lateral_at_the_end(_Noise(heading=SIGMA, tau_heading_s=0.2, turn_band_rad=band), None, rng)
+               for band in (0.0, 0.05, 50.0)}
+    assert lateral[50.0] == pytest.approx(WALK, rel=0.15)
+    assert 1.3 * lateral[0.0] < lateral[0.05] < 0.7 * WALK, (lateral, WALK)
 
 
 def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it():
