@@ -18,10 +18,8 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from swarmbus_plugins.simulator.fitter import base_simulator, fit_options, recorded_inputs
 from swarmbus_plugins.simulator.identify import (
-    Commands,
-    Detections,
-    FitOptions,
     _capped,
     _drives,
     _known_noise,
@@ -29,19 +27,11 @@ from swarmbus_plugins.simulator.identify import (
     _windows,
     trajectory,
 )
-from swarmbus_plugins.simulator.node import Simulator, swarm_model
 
 from swarmbus.cli.fit import recorded_arrays
 from swarmbus.config.profile import load_raw
-from swarmbus.contract.params import build_params
 
 COPIES = 8
-
-
-def _sim_params(profile: Path) -> Simulator:
-    nodes = load_raw(profile)["nodes"]
-    sim = next(name for name, spec in nodes.items() if spec.get("plugin") == "simulator")
-    return build_params(Simulator, nodes[sim].get("params", {}), where=f"{profile}: nodes.{sim}.params")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,20 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--horizon", type=float, default=2.0, help="window length (s)")
     args = ap.parse_args(argv)
     nodes = load_raw(args.base)["nodes"]
-    rendered = not any(spec.get("plugin") == "truth" for spec in nodes.values())
-    opt = FitOptions(base=swarm_model(_sim_params(args.base)), rendered=rendered)
-    at = _sim_params(args.at or args.base)
+    opt = fit_options(base_simulator(nodes)[1], nodes, {"horizon_s": args.horizon})
+    at = base_simulator(load_raw(args.at)["nodes"] if args.at else nodes)[1]
     turn_cap = at.max_turn_rate_rad_s if at.max_turn_rate_rad_s > 0 else 8.0
     theta = np.array([at.tau_heading_s, turn_cap, at.v_max_um_s, at.speed_exponent, at.tau_speed_s,
                       at.motion_bias_rad, at.drift_um_s[0], at.drift_um_s[1]])
-    c, s = recorded_arrays(args.run)
-    cmd = Commands(c["t_s"], c["alpha_rad"], c["gamma_rad"], c["enabled"])
-    det = Detections(s["t_s"], s["x_um"], s["y_um"], s["heading_rad"], s["lost"])
+    cmd, det = recorded_inputs(*recorded_arrays(args.run))
     period = float(np.median(np.diff(det.t_s)))
+    win = _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon, args.horizon, 0.5)
     # the model acts half a substep early (see identify.fit): its latency is the delay plus half a substep
-    drives = _drives(cmd, win := _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon,
-                                          args.horizon, 0.5), at.command_latency_s + 0.5 * opt.substep_s,
-                     opt.substep_s)
+    drives = _drives(cmd, win, at.command_latency_s + 0.5 * opt.substep_s, opt.substep_s)
     traj = trajectory(theta, drives, win, opt)
     still = trajectory(np.r_[theta[:2], 1e-9, theta[3:]], drives, win, opt)
     pred, axis = traj[..., :2], traj[..., 2]
@@ -83,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         a, b = split(_window_noise(rng, win, pred - still[..., :2], axis, period, noise, capped))
         known_along += a ** 2 / COPIES
         known_across += b ** 2 / COPIES
-    print(f"{args.run}: {len(win.t0)} windows of {args.horizon:g} s, {'seen' if rendered else 'reference point'}, "
+    print(f"{args.run}: {len(win.t0)} windows of {args.horizon:g} s, {'seen' if opt.rendered else 'reference point'}, "
           f"at {args.at or args.base}; mean squared error (um^2) measured / known")
     print(f"  {'step':>6}  {'along the axis':>20}  {'across it':>20}")
     for k in sorted({0, win.steps // 4, win.steps // 2, 3 * win.steps // 4, win.steps - 1}):

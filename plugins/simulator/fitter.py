@@ -25,23 +25,37 @@ def _node_of(nodes: dict[str, Any], plugins: tuple[str, ...]) -> str | None:
     return next((name for name, spec in nodes.items() if spec.get("plugin") in plugins), None)
 
 
-def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
-                  options: dict[str, Any]) -> FittedPlant:
-    """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
+def base_simulator(base_nodes: dict[str, Any]) -> tuple[str, Simulator]:
+    """The base profile's simulator node: its name and its parameters, defaults included."""
     sim = _node_of(base_nodes, ("simulator",))
     if sim is None:
         raise SwarmbusError("the base profile has no simulator node; the twin is a simulator, so --base must be a "
                             "profile with one (e.g. profiles/rig/paper.toml or profiles/ab/fig8-base.toml).")
-    # the base simulator's model, its defaults included, gives the structure the fit takes as known
-    sim_params = build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params")
-    base = swarm_model(sim_params)
-    # a truth detector reports the reference point itself; any other sees the ribbon, bent and exchanging ends
+    return sim, build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params")
+
+
+def fit_options(sim_params: Simulator, base_nodes: dict[str, Any], options: dict[str, Any]) -> FitOptions:
+    """The fit's options for a base: its simulator's model (``sim_params``) gives the structure the fit takes as
+    known; a truth detector reports the reference point itself, any other sees the ribbon, bent and exchanging
+    ends."""
+    return FitOptions(base=swarm_model(sim_params), rendered=_node_of(base_nodes, ("truth",)) is None,
+                      holdout=float(options.get("holdout", 0.25)), horizon_s=float(options.get("horizon_s", 2.0)))
+
+
+def recorded_inputs(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray]) -> tuple[Commands, Detections]:
+    """The recorded arrays (swarmbus.cli.fit.recorded_arrays) as the fit's inputs."""
+    return (Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
+            Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]))
+
+
+def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
+                  options: dict[str, Any]) -> FittedPlant:
+    """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
+    sim, sim_params = base_simulator(base_nodes)
+    opt = fit_options(sim_params, base_nodes, options)
+    result = fit(*recorded_inputs(commands, swarm), opt)
     det = _node_of(base_nodes, ("truth",))
-    opt = FitOptions(base=base, rendered=det is None, holdout=float(options.get("holdout", 0.25)),
-                     horizon_s=float(options.get("horizon_s", 2.0)))
-    result = fit(Commands(commands["t_s"], commands["alpha_rad"], commands["gamma_rad"], commands["enabled"]),
-                 Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]), opt)
-    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, base.gamma_m_rad, sim_params.substep_s)}
+    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, opt.base.gamma_m_rad, sim_params.substep_s)}
     notes = list(result.notes)
     if opt.rendered:
         notes.append("the detections are taken as a camera's view of the ribbon (the base has no truth "

@@ -937,6 +937,16 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     return out
 
 
+def _predicted_turns(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(W, H) the predicted axis's turn in each step (rad; the first step's as the second's) and where it
+    flipped: a turn of about pi is the head-tail flip, no turn, and is taken less pi."""
+    turned = _wrap(np.diff(axis, axis=1, prepend=2.0 * axis[:, :1] - axis[:, 1:2]))
+    flip = np.abs(turned) > 0.5 * np.pi
+    turned = np.where(flip, _wrap(turned - np.pi), turned)
+    flip[:, 0] = False  # the first step's turn is extrapolated, not a flip the model made
+    return turned, flip
+
+
 def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np.ndarray, period: float,
                       noise: _Noise, capped: np.ndarray | None) -> np.ndarray:
     """(W, H) the heading's deviation from the model's under a stiction band: a heading turns only by its
@@ -955,9 +965,7 @@ def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np
     for i, k in enumerate(kick.tolist()):
         o -= math.copysign(max(abs(o) - band, 0.0) * g, o) + k
         off[i] = o
-    # the predicted turns (a flip, a turn of about pi, is none); the first step's as the second's
-    turned = _wrap(np.diff(axis, axis=1, prepend=2.0 * axis[:, :1] - axis[:, 1:2]))
-    turned = np.where(np.abs(turned) > 0.5 * np.pi, _wrap(turned - np.pi), turned)
+    turned, _ = _predicted_turns(axis)
     model = np.clip(off[s], -band, band)
     dev = np.zeros(len(s))
     out = np.empty(idx.shape)
@@ -993,12 +1001,10 @@ def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.
     b = 1.0 - math.exp(-period / noise.bend_tau_s)
     speed = np.maximum(np.hypot(step[..., 0], step[..., 1]) / period, 5.0)
     limit = 1.5 / noise.length_um
-    # the predicted turns, in the model's rolling sense (a flip, a turn of about pi, negates the curvature: the
-    # same ribbon, its axis read the other way); the first step's as the second's
-    turned = _wrap(np.diff(axis, axis=1, prepend=2.0 * axis[:, :1] - axis[:, 1:2]))
-    flip = np.abs(turned) > 0.5 * np.pi
-    turned = np.where(flip, _wrap(turned - np.pi), turned) / period
-    flip[:, 0] = False
+    # the predicted turns, in the model's rolling sense (a flip negates the curvature: the same ribbon, its
+    # axis read the other way)
+    turned, flip = _predicted_turns(axis)
+    turned = turned / period
     # at the window's start: as on a straight path, less what the predicted turn's bend leaves to the limit
     nominal = noise.bend_follow * turned[:, 0] / speed[:, 0]
     straight = noise.bend_follow * lfilter([b], [1.0, b - 1.0], rate)[s] / speed[:, 0]
