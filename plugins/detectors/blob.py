@@ -72,6 +72,19 @@ class BlobParams:
                                    "camera unplugged or stalled); needs the node's rate_hz > 0; 0 = off", ge=0)
 
 
+def vision_config(p: BlobParams, um_per_px: float) -> VisionConfig:
+    """The detector's thresholds and sizes in the pixels of frames at ``um_per_px``."""
+    px = 1.0 / um_per_px
+    return VisionConfig(
+        swarm_ratio=p.swarm_ratio, swarm_min_area_px=p.swarm_min_area_um2 * px * px,
+        swarm_max_area_px=p.swarm_max_area_um2 * px * px, target_ratio_lo=p.target_ratio_lo,
+        target_ratio_hi=p.target_ratio_hi, ring_ratio_lo=p.ring_ratio_lo, ring_ratio_hi=p.ring_ratio_hi,
+        target_radius_px=p.target_radius_um * px, target_radius_tol=p.target_radius_tol,
+        target_rim_fraction=p.target_rim_fraction, target_min_fill=p.target_min_fill,
+        open_px=int(round(p.open_um * px)) | 1, background_px=p.background_um * px,
+        detect_tracked=p.detect_tracked)
+
+
 class BlobDetector(Plugin):
     """Detects the swarm and the targets in camera frames with OpenCV.
 
@@ -289,15 +302,7 @@ class BlobDetector(Plugin):
             raise SwarmbusError(f"node {self.node.name}: params.origin_um must be [x, y] in um, not {p.origin_um}.")
         self._shape = shape
         self.calibration = cal = Calibration(um_per_px, shape, (p.origin_um[0], p.origin_um[1]), p.flip)
-        px = 1.0 / um_per_px
-        self._config = VisionConfig(
-            swarm_ratio=p.swarm_ratio, swarm_min_area_px=p.swarm_min_area_um2 * px * px,
-            swarm_max_area_px=p.swarm_max_area_um2 * px * px, target_ratio_lo=p.target_ratio_lo,
-            target_ratio_hi=p.target_ratio_hi, ring_ratio_lo=p.ring_ratio_lo, ring_ratio_hi=p.ring_ratio_hi,
-            target_radius_px=p.target_radius_um * px, target_radius_tol=p.target_radius_tol,
-            target_rim_fraction=p.target_rim_fraction, target_min_fill=p.target_min_fill,
-            open_px=int(round(p.open_um * px)) | 1, background_px=p.background_um * px,
-            detect_tracked=p.detect_tracked)
+        self._config = vision_config(p, um_per_px)
         self._exclude = self._wall_mask(cal, world)
         if p.target_bounce and world is not None:
             self.tracker.arena = Arena(world)

@@ -5,7 +5,8 @@ The node glue of :mod:`.identify`: it reads the known structure from the base pr
 heading noise, shape), runs the fit and names what the twin sets: the simulator node's plant parameters and,
 when the base detects with the ``truth`` detector, its noise as the identified jitter. Any other detector
 sees the ribbon (the ``blob`` detector on rendered frames, a camera on a rig): the fit then models the seen
-centre's bend and end exchange, and the jitter, which comes from the picture, is only reported.
+centre's bend (as much of it as the blob detector finds on the base's frames) and end exchange, and the
+jitter, which comes from the picture, is only reported.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from swarmbus_plugins.detectors.blob import BlobDetector, vision_config
 from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, fit, simulator_params
-from swarmbus_plugins.simulator.node import Simulator, swarm_model
+from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
+from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.hookspecs import FittedPlant
@@ -37,8 +40,15 @@ def base_simulator(base_nodes: dict[str, Any]) -> tuple[str, Simulator]:
 def fit_options(sim_params: Simulator, base_nodes: dict[str, Any], options: dict[str, Any]) -> FitOptions:
     """The fit's options for a base: its simulator's model (``sim_params``) gives the structure the fit takes as
     known; a truth detector reports the reference point itself, any other sees the ribbon, bent and exchanging
-    ends."""
-    return FitOptions(base=swarm_model(sim_params), rendered=_node_of(base_nodes, ("truth",)) is None,
+    ends, and a blob detector sees as much of the bend as it finds on the simulator's frames."""
+    rendered = _node_of(base_nodes, ("truth",)) is None
+    blob = _node_of(base_nodes, ("blob",))
+    gain = 1.0
+    if rendered and blob is not None:
+        params = build_params(BlobDetector, base_nodes[blob].get("params", {}), where=f"nodes.{blob}.params")
+        gain = seen_bend_gain(render_options(sim_params), vision_config(params, sim_params.um_per_px),
+                              sim_params.swarm_length_um)
+    return FitOptions(base=swarm_model(sim_params), rendered=rendered, seen_bend_gain=gain,
                       holdout=float(options.get("holdout", 0.25)), horizon_s=float(options.get("horizon_s", 2.0)))
 
 

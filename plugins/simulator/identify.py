@@ -124,6 +124,10 @@ class FitOptions:
     #: length_um, modelled in the prediction) and by the end exchange (along the axis: end_exchange_um,
     #: end_tau_s, a known share of the errors' growth), which the fit must not take for diffusion.
     rendered: bool = False
+    #: How much of the bend's offset the camera sees: the detected centre's move across the axis per kappa
+    #: L^2 / 24, the centre line's mean (1); a wide ribbon's dark area and the pixels show less of it
+    #: (:func:`.seen_bend.seen_bend_gain` measures it on the base's camera: 0.63 on the paper rig's).
+    seen_bend_gain: float = 1.0
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
     stride_s: float = 0.5
@@ -327,11 +331,12 @@ def simulate(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, o
     return trajectory(theta, drives, win, opt)[..., :2]
 
 
-def seen_offset(kappa: np.ndarray, heading: np.ndarray, length_um: float) -> tuple[np.ndarray, np.ndarray]:
+def seen_offset(kappa: np.ndarray, heading: np.ndarray, length_um: float,
+                gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The seen centre's offset (um, x and y) from the reference point of a ribbon of curvature ``kappa`` (1/um,
-    positive bending to the left of ``heading``): the mean of an arc's points through the reference point,
-    kappa L^2 / 24 to the left (to second order in kappa L)."""
-    d = kappa * length_um ** 2 / 24.0
+    positive bending to the left of ``heading``): ``gain`` times the mean of an arc's points through the
+    reference point, kappa L^2 / 24 to the left (to second order in kappa L); see FitOptions.seen_bend_gain."""
+    d = gain * kappa * length_um ** 2 / 24.0
     return -d * np.sin(heading), d * np.cos(heading)
 
 
@@ -467,7 +472,7 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
             in_window = True
             if bend:  # the bend's shadow heading goes on; the reference point is behind the seen centre
                 hs = hd.copy()
-                ox, oy = seen_offset(kappa, hs, opt.base.length_um)
+                ox, oy = seen_offset(kappa, hs, opt.base.length_um, opt.seen_bend_gain)
                 x, y, hd = x0 - ox, y0 - oy, h0.copy()
             else:
                 x, y, hd = x0.copy(), y0.copy(), h0.copy()
@@ -493,7 +498,7 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
             j = k // win.every - 1
             out[:, j, 0], out[:, j, 1], out[:, j, 2] = x, y, hd
             if bend:  # the centre as seen, inside the turn
-                ox, oy = seen_offset(kappa, hs, opt.base.length_um)
+                ox, oy = seen_offset(kappa, hs, opt.base.length_um, opt.seen_bend_gain)
                 out[:, j, 0] += ox
                 out[:, j, 1] += oy
     out = out.reshape(k_sets, w, win.steps, 3)
@@ -844,7 +849,8 @@ class _Noise:
     detection jitter (um) the fit estimates, and what the base knows: the heading noise (rad/sqrt(s), relaxing
     with the heading lag), the lateral slip (um/s bound, correlation time), and for detections of a rendered
     ribbon the seen centre's end exchange (um along the axis, correlation time) and the bend of the heading's
-    corrections (the shape's bend_follow, bend_tau_s, length and the stiction band; 0: no bend)."""
+    corrections (the shape's bend_follow, bend_tau_s, length, the stiction band and the camera's view of the bend,
+    FitOptions.seen_bend_gain; 0: no bend)."""
 
     diffusion: float = 0.0
     jitter: float = 0.0
@@ -858,6 +864,7 @@ class _Noise:
     bend_tau_s: float = 1.0
     length_um: float = 0.0
     turn_band_rad: float = 0.0
+    bend_gain: float = 1.0
 
 
 def _known_noise(opt: FitOptions, tau_heading_s: float, diffusion: float = 0.0, jitter: float = 0.0) -> _Noise:
@@ -866,7 +873,7 @@ def _known_noise(opt: FitOptions, tau_heading_s: float, diffusion: float = 0.0, 
     seen = opt.rendered
     return _Noise(diffusion, jitter, b.heading_noise_rad_sqrt_s, tau_heading_s, b.slip_max_um_s, b.slip_tau_s,
                   b.end_exchange_um if seen else 0.0, b.end_tau_s, b.bend_follow if seen else 0.0, b.bend_tau_s,
-                  b.length_um, b.turn_deadband_rad)
+                  b.length_um, b.turn_deadband_rad, opt.seen_bend_gain)
 
 
 def _ou_path(rng: np.random.Generator, n: int, tau_s: float, period: float) -> np.ndarray:
@@ -1019,8 +1026,8 @@ def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.
                   - np.clip(nominal, -limit, limit))
         kappa = kappa + (target - kappa) * b
         bent[:, k] = kappa
-    ox, oy = seen_offset(bent, axis, noise.length_um)
-    sx, sy = seen_offset(kappa0, axis[:, 0], noise.length_um)
+    ox, oy = seen_offset(bent, axis, noise.length_um, noise.bend_gain)
+    sx, sy = seen_offset(kappa0, axis[:, 0], noise.length_um, noise.bend_gain)
     return np.stack([ox - sx[:, None], oy - sy[:, None]], axis=-1)
 
 

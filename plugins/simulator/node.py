@@ -258,9 +258,7 @@ class Simulator(Plugin):
             raise ValueError(f"simulator.params.drift_um_s must be [vx, vy], not {p.drift_um_s}")
         model = swarm_model(p)
         self.sim = Simulation(world, model, simulation_setup(p), seed=self.node.seed)
-        self.camera = (Camera(world, RenderOptions(p.um_per_px, p.blur_px, p.noise_std, p.illumination,
-                                                   p.swarm_width_um), seed=self.node.seed + 1)
-                       if p.camera_fps > 0 else None)
+        self.camera = Camera(world, render_options(p), seed=self.node.seed + 1) if p.camera_fps > 0 else None
         self._frame_period_ns = int(round(1e9 / p.camera_fps)) if p.camera_fps > 0 else 0
         self._next_frame_ns: int | None = None
         self._started = False
@@ -370,6 +368,11 @@ def simulation_setup(p: SimulatorParams) -> Setup:
                  target_radius_um=p.target_diameter_um / 2.0, target_speed_um_s=p.target_speed_um_s,
                  min_start_distance_um=p.min_start_distance_um, substep_s=p.substep_s,
                  physics_um_per_px=p.physics_um_per_px)
+
+
+def render_options(p: SimulatorParams) -> RenderOptions:
+    """How a simulator's camera draws its frames (also what the fit's view of the bend is measured with)."""
+    return RenderOptions(p.um_per_px, p.blur_px, p.noise_std, p.illumination, p.swarm_width_um)
 
 
 def swarm_model(p: SimulatorParams) -> SwarmModel:
