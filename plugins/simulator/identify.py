@@ -61,9 +61,9 @@ UNLIMITED_TURN_RATE = 6.0
 MOBILITY_NULL_COPIES = 8
 MOBILITY_NULL_SEED = 16
 #: The diffusion's growth regression: synthetic copies of the base's known noise (heading noise, slip, end
-#: exchange: their share of the windows' errors), block-bootstrap replicates for its standard error, the
-#: blocks' length (s), the seed.
-KNOWN_NOISE_COPIES = 8
+#: exchange: their share of the windows' errors; half for the offset, half for the weights), block-bootstrap
+#: replicates for its standard error, the blocks' length (s), the seed.
+KNOWN_NOISE_COPIES = 32
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
@@ -684,11 +684,16 @@ def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     return full[..., :2], full[..., 2], simulate(zero, drives, win, opt)
 
 
-def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, free: int | None = None,
-                iterations: int = 4) -> np.ndarray:
+def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, weight_offset: np.ndarray,
+                free: int | None = None, iterations: int = 4) -> np.ndarray:
     """Non-negative coefficients of ``y ~ offset + x @ c`` for squared errors (column ``free`` may go negative):
     least squares reweighted by the fitted mean's inverse (a squared Gaussian error's std is proportional to its
-    mean), so the many small early errors are not drowned by the few large late ones."""
+    mean), so the many small early errors are not drowned by the few large late ones.
+
+    The mean in the weights takes ``weight_offset``, the known share from draws independent of ``offset``'s:
+    weights that follow the offset's own sampling noise weigh a row whose draws fell low (and so whose excess is
+    large) more than one whose draws fell high, and read the difference as growth (the rendered paper rig at
+    its true parameters: a diffusion of 3.85 um/sqrt(s) for 1.0, 2.14 with independent weights)."""
     w = np.ones(len(y))
     coef = np.zeros(x.shape[1])
     lower = np.zeros(x.shape[1])
@@ -700,27 +705,34 @@ def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, free: int | No
         else:
             coef = lsq_linear(x * w[:, None], (y - offset) * w, bounds=(lower, np.inf), method="bvls").x
         # weighted by the mean the bounded coefficients give (with a negative one, the mean could reach 0)
-        w = 1.0 / np.maximum(x @ np.maximum(coef, 0.0) + offset, 1e-6)
+        w = 1.0 / np.maximum(x @ np.maximum(coef, 0.0) + weight_offset, 1e-6)
     return coef
 
 
 @dataclass(frozen=True)
 class _Growth:
     """The diffusion's growth regression over the windows' used steps: regressors (jitter, diffusion, speed
-    factor, start axis), squared errors, the base's known noise as an offset, each row's bootstrap block and
-    window."""
+    factor, start axis), squared errors, the base's known noise as an offset (and from independent draws for
+    the weights, see :func:`_growth_fit`), each row's bootstrap block and window."""
 
     x: np.ndarray
     y: np.ndarray
     known: np.ndarray
+    known_for_weights: np.ndarray
     block: np.ndarray
     window: np.ndarray
 
-    def offset(self, mobility_var: float | np.ndarray) -> np.ndarray:
+    def offset(self, mobility_var: float | np.ndarray, for_weights: bool = False) -> np.ndarray:
         """The known offset with the mobility's share taken as known: ``mobility_var`` is the variance of the
         speed factor about the windows' scale, one value or one per window (its column is |pred|^2)."""
         var = mobility_var[self.window] if np.ndim(mobility_var) else mobility_var
-        return self.known + var * self.x[:, 2]
+        return (self.known_for_weights if for_weights else self.known) + var * self.x[:, 2]
+
+    def fit(self, mobility_var: float | np.ndarray, rows: np.ndarray | slice = slice(None),
+            free: int | None = None) -> np.ndarray:
+        """:func:`_growth_fit`'s coefficients over ``rows``, the mobility's share taken as known."""
+        return _growth_fit(self.x[rows], self.y[rows], self.offset(mobility_var)[rows],
+                           self.offset(mobility_var, for_weights=True)[rows], free)
 
 
 def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
@@ -748,26 +760,27 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
         use[:, k] &= _inliers(r[:, k], rk)
     if use.sum() < 50:
         return None
-    known = np.zeros(use.shape)
+    known = np.zeros((2, *use.shape))  # half the draws for the offset, half for the weights
     noise = _known_noise(opt, float(theta[0]))
     if noise.heading > 0 or noise.slip_um_s > 0 or noise.end_um > 0:
         rng = np.random.default_rng(DIFFUSION_SEED)
         capped = _capped(axis, win, float(theta[1]), period)
-        for _ in range(KNOWN_NOISE_COPIES):
+        for i in range(KNOWN_NOISE_COPIES):
             draw = _window_noise(rng, win, pred, axis, period, noise, capped)
-            known += np.sum(draw ** 2, axis=-1) / KNOWN_NOISE_COPIES
+            known[i % 2] += np.sum(draw ** 2, axis=-1) / (KNOWN_NOISE_COPIES // 2)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
     block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
-    return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[use], block, which)
+    return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[0][use],
+                   known[1][use], block, which)
 
 
 def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
     """The position diffusion (um/sqrt(s)) of the growth regression, the mobility's share (see
     :meth:`_Growth.offset`) taken as known."""
-    return math.sqrt(float(_growth_fit(growth.x, growth.y, growth.offset(mobility_var))[1]))
+    return math.sqrt(float(growth.fit(mobility_var)[1]))
 
 
 def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusion: float) -> float:
@@ -779,13 +792,12 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     if n_blocks < 5:
         return math.inf
     rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
-    off = growth.offset(mobility_var)
     q2 = diffusion ** 2
     rng = np.random.default_rng(DIFFUSION_SEED)
     draws = []
     for _ in range(DIFFUSION_BOOTSTRAP):
         pick = np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)])
-        draws.append(_growth_fit(growth.x[pick], growth.y[pick], off[pick], free=1)[1])
+        draws.append(growth.fit(mobility_var, pick, free=1)[1])
     se2 = float(np.std(draws, ddof=1))
     return 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
 
