@@ -93,9 +93,13 @@ def test_the_known_noise_draws_have_the_end_exchange_and_slip_they_are_given():
     # the same where the detected heading reads the ribbon the other way round (h0 = pi), as it does on a
     # seen ribbon rolling backwards along its axis: the start's offset is along the model's axis and cancels
     # (taken along h0, it doubled: 4 a^2 at the first step, 17 % of the paper rig's windows)
-    for backwards in (False, True):
+    # and where the model's rolling sense flips mid-window (its axis + pi from the 8th step on): a flip reads
+    # the same ribbon the other way and does not move its ends (taken along the flipped axis, 4 a^2 after it)
+    flipped = axis.copy()
+    flipped[:, 7:] = np.pi
+    for backwards, model_axis in ((False, axis), (True, axis), (False, flipped)):
         seen_from = replace(win, h0=np.full(n_win, np.pi)) if backwards else win
-        ends = np.stack([_window_noise(rng, seen_from, pred, axis, period, _Noise(end_um=8.0, end_tau_s=2.0))
+        ends = np.stack([_window_noise(rng, seen_from, pred, model_axis, period, _Noise(end_um=8.0, end_tau_s=2.0))
                          for _ in range(20)])
         along = np.mean(ends[..., 0] ** 2, axis=(0, 1))
         assert np.allclose(along, 2 * 64.0 * (1 - np.exp(-t / 2.0)), rtol=0.15), (backwards, along[:3])

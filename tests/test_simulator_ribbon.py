@@ -146,6 +146,25 @@ def test_a_reversal_of_the_rolling_sense_keeps_the_bent_ribbon_where_it_lies():
     assert np.hypot(*(after - before)) < 2.0  # it moved ~1 um in 0.02 s; a jump would be 2 x ~10 um
 
 
+def test_a_reversal_of_the_rolling_sense_keeps_the_ribbons_ends_where_they_are():
+    # The end exchange shifts the visible ribbon toward its heading; a flip turns the heading round, so the
+    # shift changes sign with it and the picture does not jump by twice the shift (it did, at every flip: the
+    # paper rig's rendered identification run has 35 flips in 300 s, with jumps of 11 um at the median).
+    sim = open_sim(replace(QUIET, bend_follow=0.0, end_exchange_um=8.0, end_tau_s=1000.0))
+    drive_for(sim, 0.0, 1.0, 3.0)
+    sim.swarm.end_z = 1.5  # a 12 um shift
+
+    def seen() -> np.ndarray:
+        s = sim.swarm
+        pose = Swarm(stamp_ns=0, x_um=s.x_um, y_um=s.y_um, heading_rad=s.heading_rad, length_um=sim.length_um)
+        return ribbon_centreline(pose, sim.shape, 200).mean(axis=0)
+
+    before = seen()
+    drive_for(sim, math.pi, 1.0, 0.02)
+    assert abs(math.remainder(sim.swarm.heading_rad - math.pi, 2 * math.pi)) < 0.05  # it reversed
+    assert np.hypot(*(seen() - before)) < 2.0
+
+
 def test_length_fluctuates_with_its_std_and_stretches_with_the_pitch():
     model = replace(QUIET, length_std=0.05, length_tau_s=5.0)
     lengths = []

@@ -947,12 +947,13 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
         out = out + np.cumsum(slip[idx - 1][..., None] * across * period, axis=1)
     if noise.end_um > 0:
         e = noise.end_um * _ou_path(rng, n, noise.end_tau_s, period)
-        along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
-        # the start's along the model's own axis: the detected heading may read the ribbon the other way round
-        # (as the model's rolling sense does not), and then the start's offset doubled the share instead of
+        # along the ribbon's body: the model's axis, read the other way after each flip of its rolling sense (a
+        # flip does not move the ribbon's ends); the start's along the model's own axis too: the detected heading
+        # may read the ribbon the other way round, and then the start's offset doubled the share instead of
         # cancelling it
-        start = along[:, 0]
-        out = out + e[idx][..., None] * along - (e[s][:, None] * start)[:, None, :]
+        _, flip = _predicted_turns(axis)
+        body = np.stack([np.cos(axis), np.sin(axis)], axis=-1) * np.where(np.cumsum(flip, axis=1) % 2, -1.0, 1.0)[..., None]
+        out = out + e[idx][..., None] * body - (e[s][:, None] * body[:, 0])[:, None, :]
     return out
 
 

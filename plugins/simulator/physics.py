@@ -356,7 +356,8 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     the motion turned by the bias off the axis, the lateral slip and the gradient pull added to the drift;
     the mobility is capped by its ceiling and a ribbon off the field's plane loses speed (alignment loss).
     A head-tail symmetric ribbon commanded more than pi/2 (+ the flip margin) off its direction of motion
-    reverses its rolling sense (heading + pi, speed and bend negated, so its velocity and shape are continuous)
+    reverses its rolling sense (heading + pi, speed, bend and end shift negated, so its velocity and shape are
+    continuous)
     and turns the rest; the bend follows the commanded turn rate over the speed.
     A move that would bring the centre within the contact radius of a wall slides along the wall (its
     component into the wall removed) or, if that is blocked too, does not happen; both count as contact.
@@ -373,8 +374,10 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
         if model.head_tail_symmetric and abs(off) > 0.5 * math.pi + model.flip_margin_rad:
             swarm.heading_rad = _wrap(swarm.heading_rad + math.pi)
             swarm.speed_um_s = -swarm.speed_um_s
-            # the same ribbon, its axis read the other way: its bend, to the left of the heading, changes sign
+            # the same ribbon, its axis read the other way: its bend, to the left of the heading, and its ends'
+            # shift toward the heading change sign (kept, the picture jumped by twice the shift at every flip)
             swarm.curvature_per_um = -swarm.curvature_per_um
+            swarm.end_z = -swarm.end_z
             off = _wrap(off - math.pi)
         if model.alignment_speed_loss > 0:
             v_cmd *= 1.0 - model.alignment_speed_loss * (1.0 - max(math.cos(off), 0.0))
