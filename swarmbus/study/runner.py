@@ -621,8 +621,24 @@ def compare_variants(profiles: Sequence[Path]) -> list[Variant]:
     return [Variant(lab, p) for lab, p in zip(labels, profiles, strict=True)]
 
 
+def _end_with_parent() -> None:
+    """Have the kernel stop this task host (SIGTERM: it stops its nodes) when the study that started it dies: a
+    study terminated from outside (a scheduler, ``kill``) cannot end its runs itself, and they ran on for the
+    rest of their duration. Linux only (prctl PR_SET_PDEATHSIG); elsewhere the run ends when it is done."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    parent = os.getppid()
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the study died before the request took effect
+        sys.exit(1)
+
+
 def main() -> None:
     """Entry point of a task's host process: the job as JSON on stdin."""
+    _end_with_parent()
     job = json.loads(sys.stdin.read())
     try:
         _run_in_this_process(job)
