@@ -693,7 +693,7 @@ def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, weight_offset:
     The mean in the weights takes ``weight_offset``, the known share from draws independent of ``offset``'s:
     weights that follow the offset's own sampling noise weigh a row whose draws fell low (and so whose excess is
     large) more than one whose draws fell high, and read the difference as growth (the rendered paper rig at
-    its true parameters: a diffusion of 3.85 um/sqrt(s) for 1.0, 2.14 with independent weights)."""
+    its true parameters: a diffusion of 3.85 um/sqrt(s) for 1.0; 2.6-2.9 with weights from independent draws)."""
     w = np.ones(len(y))
     coef = np.zeros(x.shape[1])
     lower = np.zeros(x.shape[1])
