@@ -92,9 +92,13 @@ def fit_time(minutes: float, n_fresh: int) -> None:
         folder = Path(tmp)
         print("hand-made:")
         hand = [one("paper-rig", paper_plant(), 1, minutes, folder)]
-        print(f"fresh (seeds 3000..{3000 + n_fresh - 1}):")
-        fresh = [one(f"plant-{s}", draw_plant(s), s, minutes, folder) for s in range(3000, 3000 + n_fresh)]
+        fresh = []
+        if n_fresh:
+            print(f"fresh (seeds 3000..{3000 + n_fresh - 1}):")
+            fresh = [one(f"plant-{s}", draw_plant(s), s, minutes, folder) for s in range(3000, 3000 + n_fresh)]
     for label, rows in (("hand-made", hand), ("fresh", fresh)):
+        if not rows:
+            continue
         walls, cpus = np.array([w for w, _ in rows]), np.array([c for _, c in rows])
         print(f"{label}: fit time of a {minutes:g}-minute recording: median {np.median(walls):.1f} s, max "
               f"{walls.max():.1f} s wall; median {np.median(cpus):.1f} s, max {cpus.max():.1f} s CPU (target < 60 s; "
