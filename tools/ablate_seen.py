@@ -32,6 +32,7 @@ from swarmbus_plugins.simulator.identify import (
     _period,
     _predicted,
     _windows,
+    model_theta,
 )
 from swarmbus_plugins.simulator.node import command_effect_ns, render_options, simulation_setup, swarm_model
 from swarmbus_plugins.simulator.physics import FIELD_OFF, Drive, Simulation, SwarmModel
@@ -95,9 +96,7 @@ def replay(plant: Path, commands: list, model: SwarmModel, centre_line_gain: flo
 
 def noise_at_truth(commands: Arrays, swarm: Arrays, opt: FitOptions, latency_s: float) -> tuple[float, float]:
     """The diffusion (um/sqrt(s)) and mobility std the fit's growth regression reads at the plant's parameters."""
-    m = opt.base
-    theta = np.array([m.tau_heading_s, m.max_turn_rate_rad_s or 8.0, m.v_max_um_s, m.speed_exponent, m.tau_speed_s,
-                      m.motion_bias_rad, m.drift_um_s[0], m.drift_um_s[1]])
+    theta = model_theta(opt.base)
     cmd, det = recorded_inputs(commands, swarm)
     t0, t1 = float(det.t_s[0]), float(det.t_s[-1])
     win = _windows(cmd, det, opt, t0, t0 + (1.0 - opt.holdout) * (t1 - t0), opt.horizon_s, opt.stride_s)

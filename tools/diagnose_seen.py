@@ -23,10 +23,13 @@ from swarmbus_plugins.simulator.identify import (
     _capped,
     _drives,
     _known_noise,
+    _period,
     _window_noise,
     _windows,
+    model_theta,
     trajectory,
 )
+from swarmbus_plugins.simulator.node import swarm_model
 
 from swarmbus.cli.fit import recorded_arrays
 from swarmbus.config.profile import load_raw
@@ -44,11 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     nodes = load_raw(args.base)["nodes"]
     opt = fit_options(base_simulator(nodes)[1], nodes, {"horizon_s": args.horizon})
     at = base_simulator(load_raw(args.at)["nodes"] if args.at else nodes)[1]
-    turn_cap = at.max_turn_rate_rad_s if at.max_turn_rate_rad_s > 0 else 8.0
-    theta = np.array([at.tau_heading_s, turn_cap, at.v_max_um_s, at.speed_exponent, at.tau_speed_s,
-                      at.motion_bias_rad, at.drift_um_s[0], at.drift_um_s[1]])
+    theta = model_theta(swarm_model(at))
     cmd, det = recorded_inputs(*recorded_arrays(args.run))
-    period = float(np.median(np.diff(det.t_s)))
+    period = _period(det)
     win = _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon, args.horizon, 0.5)
     # the model acts half a substep early (see identify.fit): its latency is the delay plus half a substep
     drives = _drives(cmd, win, at.command_latency_s + 0.5 * opt.substep_s, opt.substep_s)
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
 
     along, across = split(win.obs - pred)
     noise = _known_noise(opt, at.tau_heading_s, diffusion=at.noise_um_sqrt_s)
-    capped = _capped(axis, win, turn_cap, period)
+    capped = _capped(axis, win, float(theta[1]), period)
     rng = np.random.default_rng(1)
     known_along, known_across = np.zeros(along.shape), np.zeros(along.shape)
     for _ in range(COPIES):

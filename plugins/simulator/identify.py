@@ -236,6 +236,14 @@ def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
                             + f". {RECORD_INSTEAD[0].upper()}{RECORD_INSTEAD[1:]}.")
 
 
+def model_theta(model: SwarmModel) -> np.ndarray:
+    """A swarm model's values of the parameters fitted by least squares, in NAMES' order (an unlimited turn
+    rate, 0, at its upper bound): the point at which the diagnostic tools evaluate the fit's model."""
+    turn = model.max_turn_rate_rad_s if model.max_turn_rate_rad_s > 0 else float(UPPER[1])
+    return np.array([model.tau_heading_s, turn, model.v_max_um_s, model.speed_exponent, model.tau_speed_s,
+                     model.motion_bias_rad, model.drift_um_s[0], model.drift_um_s[1]])
+
+
 def _period(det: Detections) -> float:
     dt = np.diff(det.t_s)
     dt = dt[dt > 0]
