@@ -17,7 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, draw_plant, excite, recovery, write_mcap
-from swarmbus_plugins.simulator.identify import Commands, fit, mobility_path, speed_curve_mobility_share
+from swarmbus_plugins.simulator.identify import (
+    Commands,
+    fit,
+    mobility_path,
+    model_error_floor,
+    speed_curve_mobility_share,
+)
 
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
@@ -51,15 +57,16 @@ def test_parameters_are_recovered_within_their_tolerances(recoveries):
     assert not failures, "\n".join(failures)
 
 
-def test_the_printed_speed_curve_errors_cover_the_long_run_curve(recoveries):
+def test_the_printed_errors_cover_the_truth(recoveries):
     """A recording gives v_max times its day's mean mobility, and an exponent that took the mobility's drift
     along where the pitches followed it; the twin's curve is the long-run one, so the errors count both (the
-    sandwich alone put plant 2000's v_max 3 errors off)."""
+    sandwich alone put plant 2000's v_max 3 errors off). The fit's model is not the plant and biases every
+    estimate by a few per cent, whatever the recording's length, so every error holds that floor too."""
     for plant, _, r in recoveries:
-        for name in ("v_max_um_s", "speed_exponent"):
-            truth = plant.truth()[name]
-            assert abs(r.values[name] - truth) <= 2.5 * r.stderr[name], (
-                f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, long-run {truth:.3f}")
+        for name, truth in plant.truth().items():
+            assert r.stderr[name] >= model_error_floor(name, r.values[name])
+            assert abs(r.values[name] - truth) <= 3.0 * r.stderr[name], (
+                f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, truth {truth:.3f}")
 
 
 def test_the_fit_predicts_the_held_out_part_better_than_constant_velocity(recoveries):

@@ -54,7 +54,12 @@ from support.plants import (  # noqa: E402
     write_mcap,
 )
 from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
-from swarmbus_plugins.simulator.identify import FitResult, fit, simulator_params  # noqa: E402
+from swarmbus_plugins.simulator.identify import (  # noqa: E402
+    FitResult,
+    fit,
+    model_error_floor,
+    simulator_params,
+)
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
@@ -107,13 +112,18 @@ def fit_time(minutes: float, n_fresh: int) -> None:
 
 def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]) -> None:
     """How well the printed standard errors cover the truth: per parameter, the median of |z| = |fit - truth| /
-    error (a normal's: 0.67) and the share of |z| > 2 (0.05). v_max against the long-run v_max, as the twin uses it;
-    heading lag and turn cap trade against each other where the cap binds (their series response is what is
-    identified), so theirs run high."""
-    print(f"  {label}, printed errors: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
+    error (a normal's: 0.67) and the share of |z| > 2 (0.05), for the printed errors and for the noise's share
+    alone (without the model error's floor, identify.MODEL_ERROR_FLOOR). v_max against the long-run v_max, as
+    the twin uses it."""
+    print(f"  {label}: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
+    print(f"    {'parameter':<22} {'printed errors':>14}   {'noise share alone':>17}")
     for name in fits[0][1].stderr:
-        z = np.array([abs(r.values[name] - truth[name]) / max(r.stderr[name], 1e-12) for truth, r in fits])
-        print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}")
+        err = np.array([abs(r.values[name] - truth[name]) for truth, r in fits])
+        se = np.array([max(r.stderr[name], 1e-12) for _, r in fits])
+        floor = np.array([model_error_floor(name, r.values[name]) for _, r in fits])
+        noise = np.sqrt(np.maximum(se ** 2 - floor ** 2, 1e-24))
+        z, zn = err / se, err / noise
+        print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}      {np.median(zn):5.2f} / {np.mean(zn > 2):4.2f}")
 
 
 def recovery_table(label: str, seeds: range, recording_s: float) -> bool:

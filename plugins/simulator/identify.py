@@ -81,6 +81,28 @@ FLIP_SLACK_RAD = 0.05
 #: the jitter (else the model's own sense does, see :func:`trajectory`).
 SENSE_Z = 2.0
 
+#: The fit's model error: the floor of each printed standard error, added in quadrature to the noise's share,
+#: as a fraction of the value (True) or in the parameter's unit (False). The fit's model is not the plant (a
+#: 0.02-s substep for the plant's 0.01 s, the flips' timing, the mobility's path), which biases each estimate by
+#: a few per cent of either sign from plant to plant, whatever the recording's length; no sandwich sees it.
+#: Measured on the development plants, 1000-1019 (150 s) and 2000-2003, 7000-7007 (5 min): per length, the
+#: floor that brings the median |fit - truth| / error to a normal's 0.67 and its 90th percentile to 1.64; the
+#: larger of the two lengths' (docs/twin.md, section 5). A real swarm's misfit is at least this. The diffusion's
+#: and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
+#: already cover their truth, and their tolerances are counted in them.
+MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
+    "tau_heading_s": (0.04, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.03, True),
+    "speed_exponent": (0.05, False), "tau_speed_s": (0.055, True), "motion_bias_rad": (0.007, False),
+    "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
+    "detection_jitter_um": (0.035, True)}
+
+
+def model_error_floor(name: str, value: float) -> float:
+    """The floor of ``name``'s standard error at ``value`` (0 for a parameter without one)."""
+    floor, relative = MODEL_ERROR_FLOOR.get(name, (0.0, False))
+    return floor * abs(value) if relative else floor
+
+
 #: What to record instead, named in every excitation error.
 RECORD_INSTEAD = ("record an identification run instead: `swarmbus up profiles/rig/identify.toml` drives steps "
                   "and sweeps of alpha_d and gamma_v for a few minutes")
@@ -1329,7 +1351,8 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     se = _sandwich(jac, resid * wts, fitted, opt.burn_in_s + opt.horizon_s)
     values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
-    notes = []
+    notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
+             "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
@@ -1353,6 +1376,8 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s)
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
+    for name in MODEL_ERROR_FLOOR:
+        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name]))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
 
