@@ -27,7 +27,8 @@ disjoint set of seeds: how far the plant lands from itself is the statistic's ow
 the plant there is the check replicated (a miss on one seed set alone is within that noise).
 
 Both modes end with the printed standard errors' calibration over their fits: per parameter the median
-|fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05).
+|fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
+the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR).
 """
 
 from __future__ import annotations
