@@ -12,9 +12,13 @@ import numpy as np
 import pytest
 from support.plants import Plant, excite
 from swarmbus_plugins.simulator.identify import (
+    SEEN_SHARE_DOUBT,
     FitOptions,
     _capped,
+    _diffusion,
+    _diffusion_error,
     _drives,
+    _Growth,
     _known_noise,
     _Noise,
     _window_noise,
@@ -180,3 +184,24 @@ def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it(
     ratio = {k: float(np.mean(v[late]) / np.mean(measured[late])) for k, v in known.items()}
     assert 0.7 < ratio["with the bend"] < 1.4, ratio
     assert ratio["without"] < 0.45, ratio
+
+
+@pytest.mark.parametrize("off", [0.8, 1.2])
+def test_a_seen_ribbons_diffusion_error_counts_a_known_share_off_by_its_doubt(off):
+    """A seen ribbon's known share (its end exchange here, 8 um) is a guess at the lab's ribbon. Off by 20 %,
+    it moves the diffusion (1 um/sqrt(s), 2 um^2 per axis over 2 s beside a share of 81 um^2) by more than the
+    errors' own noise shows; the printed error counts that, so the truth stays within 2 of it (without the
+    doubt: beyond 3, the error a few hundredths of the diffusion's swing)."""
+    windows, steps, period = 300, 20, 0.1
+    k = np.tile(np.arange(1, steps + 1), windows)
+    t = k * period
+    share = 2 * 64.0 * (1 - np.exp(-t / 2.0))
+    x = np.stack([np.full(len(k), 4.0), 2.0 * t, (40.0 * t) ** 2, np.zeros(len(k))], axis=1)
+    window = np.repeat(np.arange(windows), steps)
+    rng = np.random.default_rng(0)
+    y = (4 * 2.0 ** 2 + 2 * 1.0 ** 2 * t + off * share) * (1 + 0.1 * rng.standard_normal(len(t)))
+    for doubt, within in ((SEEN_SHARE_DOUBT, True), (0.0, False)):
+        growth = _Growth(x, y, share, share, window // 4, window, doubt)
+        q = _diffusion(growth, 0.0)
+        se = _diffusion_error(growth, 0.0, q)
+        assert (abs(q - 1.0) <= 2.0 * se) is within and (within or abs(q - 1.0) > 3.0 * se), (doubt, q, se)

@@ -67,6 +67,12 @@ KNOWN_NOISE_COPIES = 32
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
+#: How far off (as a fraction) the base's known share may be where the detections are of a ribbon as a camera
+#: sees it: its shape (end exchange, bend) and heading noise are a guess at the lab's ribbon. Measured at the
+#: truth with tools/diagnose_seen.py across the axis (where the speed's variation does not enter), the drawn
+#: share missed the recorded errors by -22 % to +5 % on the paper rig and three perturbed rigs (docs/twin.md,
+#: section 5); the diffusion's error counts the diffusion this moves.
+SEEN_SHARE_DOUBT = 0.2
 #: At most this many rounds of the diffusion given the mobility and the mobility given the diffusion, which
 #: run only where the first round's mobility std is at least this many of its standard errors.
 NOISE_ROUNDS = 12
@@ -751,6 +757,12 @@ class _Growth:
     known_for_weights: np.ndarray
     block: np.ndarray
     window: np.ndarray
+    #: How far off (a fraction) the known share may be (SEEN_SHARE_DOUBT for a seen ribbon, else 0).
+    known_doubt: float = 0.0
+
+    def scaled(self, factor: float) -> _Growth:
+        """The regression with the known share scaled by ``factor``."""
+        return replace(self, known=self.known * factor, known_for_weights=self.known_for_weights * factor)
 
     def offset(self, mobility_var: float | np.ndarray, for_weights: bool = False) -> np.ndarray:
         """The known offset with the mobility's share taken as known: ``mobility_var`` is the variance of the
@@ -804,7 +816,7 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
     block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
     return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[0][use],
-                   known[1][use], block, which)
+                   known[1][use], block, which, SEEN_SHARE_DOUBT if opt.rendered else 0.0)
 
 
 def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
@@ -817,7 +829,9 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     """The standard error of ``diffusion``, :func:`_diffusion`'s at ``mobility_var``: a block bootstrap over the
     windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors), of the squared diffusion
     unbounded; the error is half its one-sigma interval mapped through the square root: se / 2q where q is well
-    above the interval, sqrt(se) / 2 at 0 (not 0, as replicates bounded at 0 gave)."""
+    above the interval, sqrt(se) / 2 at 0 (not 0, as replicates bounded at 0 gave). Where the known share is a
+    guess (``known_doubt``: a seen ribbon), half the diffusion's swing as the share moves by that fraction either
+    way is added in quadrature: the diffusion is known no better than the share it is read beside."""
     n_blocks = int(growth.block.max()) + 1
     if n_blocks < 5:
         return math.inf
@@ -829,7 +843,12 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
         pick = np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)])
         draws.append(growth.fit(mobility_var, pick, free=1)[1])
     se2 = float(np.std(draws, ddof=1))
-    return 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
+    noise = 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
+    if growth.known_doubt <= 0 or not np.any(growth.known > 0):
+        return noise
+    # a seen ribbon's known share is a guess: half the diffusion's swing over the share's doubt
+    low, high = (_diffusion(growth.scaled(1.0 + d), mobility_var) for d in (-growth.known_doubt, growth.known_doubt))
+    return math.hypot(noise, 0.5 * abs(low - high))
 
 
 def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
