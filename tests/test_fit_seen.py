@@ -200,8 +200,9 @@ def test_a_seen_ribbons_diffusion_error_counts_a_known_share_off_by_its_doubt(of
     window = np.repeat(np.arange(windows), steps)
     rng = np.random.default_rng(0)
     y = (4 * 2.0 ** 2 + 2 * 1.0 ** 2 * t + off * share) * (1 + 0.1 * rng.standard_normal(len(t)))
-    for doubt, within in ((SEEN_SHARE_DOUBT, True), (0.0, False)):
+    z = {}
+    for doubt in (SEEN_SHARE_DOUBT, 0.0):
         growth = _Growth(x, y, share, share, window // 4, window, doubt)
         q = _diffusion(growth, 0.0)
-        se = _diffusion_error(growth, 0.0, q)
-        assert (abs(q - 1.0) <= 2.0 * se) is within and (within or abs(q - 1.0) > 3.0 * se), (doubt, q, se)
+        z[doubt] = abs(q - 1.0) / _diffusion_error(growth, 0.0, q)
+    assert z[SEEN_SHARE_DOUBT] <= 2.0 and z[0.0] > 3.0, z
