@@ -44,9 +44,11 @@ def test_version_prints_the_installed_version() -> None:
 
 
 def test_shell_completion_script_and_completions() -> None:
-    # the shell named: detecting it from the parent processes depends on how the test itself was started
-    script = subprocess.run([SWARMBUS, "--show-completion", "bash"], capture_output=True, text=True, timeout=60,
-                            env=cli_env())
+    # typer finds the shell among the parent processes, as a user's shell is: run from bash, not from however the
+    # test itself was started (under setsid no shell is an ancestor, and the script is refused); "; exit" keeps
+    # bash from exec'ing a lone command, which would take bash out of the process tree
+    script = subprocess.run(["bash", "-c", f"'{SWARMBUS}' --show-completion; exit $?"], capture_output=True, text=True,
+                            timeout=60, env=cli_env())
     assert script.returncode == 0, script.stderr
     assert "complete -o default -F _swarmbus_completion swarmbus" in script.stdout
     env = {"_SWARMBUS_COMPLETE": "complete_bash", "COMP_WORDS": "swarmbus re", "COMP_CWORD": "1"}
