@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, draw_plant, excite, recovery, write_mcap
+from swarmbus_plugins.simulator.fitter import base_simulator
 from swarmbus_plugins.simulator.identify import (
     Commands,
     fit,
@@ -24,6 +25,8 @@ from swarmbus_plugins.simulator.identify import (
     model_error_floor,
     speed_curve_mobility_share,
 )
+from swarmbus_plugins.simulator.node import swarm_model
+from swarmbus_plugins.simulator.twin import combined_mobility
 
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
@@ -241,8 +244,13 @@ def test_fit_on_a_coil_rigs_recording_writes_a_twin_profile_that_extends_the_bas
     assert "command_latency_s" in done.stdout and "held-out prediction RMS" in done.stdout
     twin = load_raw(out)
     params = twin["nodes"]["sim"]["params"]
-    assert params["v_max_um_s"] == pytest.approx(plant.model.v_max_um_s * rec.mobility[: int(0.75 * len(rec.mobility))].mean(),
-                                                 rel=0.15)
+    # the base's mobility map and ceiling slow the twin: its v_max is set so that its speed scale is the swarm's
+    _, base = base_simulator(load_raw(ROOT / "profiles/ab/paper-fig8-sm.toml")["nodes"])
+    twin_mean = combined_mobility(params["mobility_std"], swarm_model(base))[0]
+    assert twin_mean < 0.95
+    assert params["v_max_um_s"] * twin_mean == pytest.approx(
+        plant.model.v_max_um_s * rec.mobility[: int(0.75 * len(rec.mobility))].mean(), rel=0.15)
+    assert "the base's mobility map (0.25) and its ceiling (1)" in out.read_text()
     assert twin["nodes"]["controller"]["plugin"] == "sm"  # extends the base
     assert params["n_targets"] == 3  # the base's own simulator params stay
 

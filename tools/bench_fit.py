@@ -3,6 +3,7 @@
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
     .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
+    .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
     .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
 
 Plants are drawn uniformly within tests/support/plants.RANGES with fixed seeds, each mode's fresh seeds
@@ -26,7 +27,13 @@ percentile are compared (target: within 20 %). With ``--noise-floor`` plant and 
 disjoint set of seeds: how far the plant lands from itself is the statistic's own noise, and the twin against
 the plant there is the check replicated (a miss on one seed set alone is within that noise).
 
-Both modes end with the printed standard errors' calibration over their fits: per parameter the median
+``--paper-variants N``: the predictive check on N variants of the paper rig (tools/paper_rig_variant.py, seeds
+300 + K..; development seeds 200-203), each with the rig's whole structure (mobility map and ceiling, slip,
+flows, alignment loss), detected at its reference point and fitted on the nominal rig as its base. Beside the
+twin it prints the twin that took the fitted mobility as it was (the map and ceiling counted twice), and the
+long-run speed scale of plant and twins (v_max times the whole mobility factor's mean).
+
+The recovery and predictive modes end with the printed standard errors' calibration over their fits: per parameter the median
 |fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
 the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR).
 """
@@ -37,6 +44,7 @@ import argparse
 import sys
 import tempfile
 import time
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -44,6 +52,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from paper_rig_variant import variant  # noqa: E402
 from support.plants import (  # noqa: E402
     TOLERANCES,
     Plant,
@@ -55,20 +64,20 @@ from support.plants import (  # noqa: E402
     write_mcap,
 )
 from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
-from swarmbus_plugins.simulator.identify import (  # noqa: E402
-    FitResult,
-    fit,
-    model_error_floor,
-    simulator_params,
-)
+from swarmbus_plugins.simulator.identify import FitOptions, FitResult, fit, model_error_floor  # noqa: E402
+from swarmbus_plugins.simulator.node import Simulator, swarm_model  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
+from swarmbus_plugins.simulator.twin import combined_mobility, simulator_params  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
+from swarmbus.contract.params import build_params  # noqa: E402
 
 # the recordings detect the reference point with white jitter, as the truth detector does
 BASE_NODES = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}}, "detector": {"plugin": "truth"}}
 RECOVERY_FRESH, RECOVERY_DEV = 6000, range(1000, 1020)
 PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
+VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
+PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
 
 
 def paper_plant() -> Plant:
@@ -173,7 +182,7 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
         rec = excite(plant, seed, minutes * 60.0)
         r = fit(rec.commands, rec.detections)
         fits.append((plant.truth(), r))
-        twin = twin_plant(r.values, simulator_params(r, 1.0), plant)
+        twin = twin_plant(r.values, simulator_params(r, plant.model), plant)
         (rm, rp), (tm, tp) = error_stats(plant, runs), error_stats(twin, runs)
         floor = ""
         if noise_floor:
@@ -192,14 +201,57 @@ def predictive_table(label: str, seeds: range, n_seeds: int, minutes: float, noi
     return within
 
 
+def paper_rig_plant(seed: int | None) -> Plant:
+    """The paper rig's plant (profiles/rig/paper.toml, its whole structure: mobility map and ceiling, slip,
+    flows, alignment loss) or, with a seed, its variant (tools/paper_rig_variant.py, every value within
+    +-30 %); detected at its reference point with 2 um of jitter."""
+    params = {**tomllib.loads(PAPER.read_text())["nodes"]["sim"]["params"],
+              **(variant(seed, 0.3) if seed is not None else {})}
+    p = build_params(Simulator, params, where=str(PAPER))
+    return Plant(swarm_model(p), p.command_latency_s, 2.0)
+
+
+def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) -> int:
+    """The predictive check on paper-rig variants, each fitted on the nominal paper rig as its base (the lab's
+    guess of the structure), with the twin's mobility mapped through the base's map and ceiling (twin.py) and,
+    for comparison, as fitted (the map and ceiling counted twice); returns how many mapped twins are within."""
+    runs = range(1, 1 + n_seeds)
+    base = paper_rig_plant(None)
+    print(f"{label}: variants {seeds.start}-{seeds.stop - 1} of the paper rig, base the nominal rig; "
+          f"{minutes:g}-minute identification recordings; SM on the Fig. 7 circle, {n_seeds} seeds x 80 s (target: "
+          f"twin within 20 % on mean and p95)", flush=True)
+    print(f"  {'plant':>5} {'mean: plant -> twin (as fitted)':>38} {'p95: plant -> twin (as fitted)':>40}  both  "
+          f"long-run speed scale: plant, twin (as fitted)")
+    within = 0
+    for seed in seeds:
+        plant = paper_rig_plant(seed)
+        rec = excite(plant, seed, minutes * 60.0)
+        r = fit(rec.commands, rec.detections, FitOptions(base=base.model))
+        mapped = twin_plant(r.values, simulator_params(r, base.model), base)
+        as_fitted = twin_plant(r.values, simulator_params(r, replace(base.model, mobility_patch_std=0.0,
+                                                                     mobility_ceiling=0.0)), base)
+        (rm, rp), (tm, tp), (fm, fp) = (error_stats(x, runs) for x in (plant, mapped, as_fitted))
+        ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
+        within += ok
+        scale = [x.model.v_max_um_s * combined_mobility(x.model.mobility_std, x.model)[0]
+                 for x in (plant, mapped, as_fitted)]
+        print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
+              f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "
+              f"{scale[0]:.1f}, {scale[1]:.1f} ({scale[2]:.1f}) um/s", flush=True)
+    print(f"{label}: {within} of {len(seeds)} twins within 20 % on both", flush=True)
+    return within
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=5.0, help="recording length (min) for the fit time")
     ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
+    ap.add_argument("--paper-variants", type=int, default=0,
+                    help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
     ap.add_argument("--skip", type=int, default=0,
-                    help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K..)")
+                    help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K.., variants 300 + K..)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",
@@ -220,7 +272,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.predictive and not args.dev_only:
         fresh = range(PREDICTIVE_FRESH + args.skip, PREDICTIVE_FRESH + args.skip + args.predictive)
         predictive_table("predictive, fresh plants", fresh, args.seeds, 5.0, args.noise_floor)
-    if not (args.recovery or args.predictive):
+    if args.paper_variants and dev:
+        paper_variant_table("paper-rig variants, development", VARIANTS_DEV, args.seeds, 5.0)
+    if args.paper_variants and not args.dev_only:
+        fresh = range(VARIANTS_FRESH + args.skip, VARIANTS_FRESH + args.skip + args.paper_variants)
+        paper_variant_table("paper-rig variants, fresh", fresh, args.seeds, 5.0)
+    if not (args.recovery or args.predictive or args.paper_variants):
         fit_time(args.minutes, args.fresh)
     return status
 

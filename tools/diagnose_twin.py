@@ -34,7 +34,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from support.plants import Plant, draw_plant, error_stats, excite, twin_plant  # noqa: E402
-from swarmbus_plugins.simulator.identify import FitResult, fit, simulator_params  # noqa: E402
+from swarmbus_plugins.simulator.identify import FitResult, fit  # noqa: E402
+from swarmbus_plugins.simulator.twin import simulator_params  # noqa: E402
 
 #: The ablation's groups: a label and the flat parameter names (as Plant.truth() names them) set together.
 GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -84,7 +85,7 @@ def fitted_twin(seed: int, minutes: float, cache: Path | None) -> tuple[Plant, P
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(saved, indent=1))
     # the twin's parameters from the fitted values by the current simulator_params (not cached: it may change)
-    params = simulator_params(FitResult(saved["values"], saved["stderr"], {}, 0), 1.0)
+    params = simulator_params(FitResult(saved["values"], saved["stderr"], {}, 0), plant.model)
     twin = twin_plant(saved["values"], params, plant)
     return plant, twin, saved
 

@@ -2,11 +2,11 @@
 
 The node glue of :mod:`.identify`: it reads the known structure from the base profile's simulator node
 (gamma_m, head-tail symmetry, the mobility's correlation time, and the effects the twin inherits: flows, slip,
-heading noise, shape), runs the fit and names what the twin sets: the simulator node's plant parameters and,
-when the base detects with the ``truth`` detector, its noise as the identified jitter. Any other detector
-sees the ribbon (the ``blob`` detector on rendered frames, a camera on a rig): the fit then models the seen
-centre's bend (as much of it as the blob detector finds on the base's frames) and end exchange, and the
-jitter, which comes from the picture, is only reported.
+heading noise, shape, the mobility map and ceiling), runs the fit and names what the twin sets: the simulator
+node's plant parameters (:mod:`.twin`) and, when the base detects with the ``truth`` detector, its noise as the
+identified jitter. Any other detector sees the ribbon (the ``blob`` detector on rendered frames, a camera on a
+rig): the fit then models the seen centre's bend (as much of it as the blob detector finds on the base's
+frames) and end exchange, and the jitter, which comes from the picture, is only reported.
 """
 
 from __future__ import annotations
@@ -15,9 +15,16 @@ from typing import Any
 
 import numpy as np
 from swarmbus_plugins.detectors.blob import BlobDetector, vision_config
-from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, fit, simulator_params
+from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, FitResult, fit
 from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
+from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
+from swarmbus_plugins.simulator.twin import (
+    combined_mobility,
+    has_mobility_structure,
+    simulator_params,
+    twin_mobility_stderr,
+)
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.hookspecs import FittedPlant
@@ -58,6 +65,21 @@ def recorded_inputs(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray
             Detections(swarm["t_s"], swarm["x_um"], swarm["y_um"], swarm["heading_rad"], swarm["lost"]))
 
 
+def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) -> str:
+    """What the twin made of the fitted speed scale and mobility std under the base's mobility map and ceiling."""
+    v = result.values
+    note = (f"the fitted v_max ({v['v_max_um_s']:.1f} um/s) and mobility std ({v['mobility_std']:.3f}) are the "
+            f"swarm's whole mobility, which the twin makes of its time factor, the base's mobility map "
+            f"({base.mobility_patch_std:g}) and its ceiling ({base.mobility_ceiling:g}): so the twin's v_max_um_s is "
+            f"{params['v_max_um_s']:.1f} and its mobility_std {params['mobility_std']:.3f}")
+    map_alone = combined_mobility(0.0, base)[1]
+    if params["mobility_std"] == 0.0 and map_alone > v["mobility_std"]:
+        return (f"{note}; the map alone spreads the speed by {map_alone:.3f}, more than the recording showed, so the "
+                f"twin's spread is wider (lower the base's mobility_patch_std if the substrate is more uniform; "
+                f"docs/twin.md, section 3)")
+    return f"{note}, which give the fitted mean and spread (docs/twin.md, section 3)"
+
+
 def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
                   options: dict[str, Any]) -> FittedPlant:
     """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
@@ -65,8 +87,13 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     opt = fit_options(sim_params, base_nodes, options)
     result = fit(*recorded_inputs(commands, swarm), opt)
     det = _node_of(base_nodes, ("truth",))
-    nodes: dict[str, dict[str, Any]] = {sim: simulator_params(result, opt.base.gamma_m_rad, sim_params.substep_s)}
+    params = simulator_params(result, opt.base, sim_params.substep_s)
+    nodes: dict[str, dict[str, Any]] = {sim: params}
     notes = list(result.notes)
+    twin_stderr: dict[str, float] = {}
+    if has_mobility_structure(opt.base):
+        twin_stderr = twin_mobility_stderr(result, opt.base)
+        notes.append(_mobility_note(result, opt.base, params))
     if opt.rendered:
         notes.append("the detections are taken as a camera's view of the ribbon (the base has no truth "
                      "detector): its bend and end exchange are modelled as the base's shape has them")
@@ -75,4 +102,4 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     elif _node_of(base_nodes, ("blob",)) is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
                      f"not set: the base's blob detector gets its jitter from the rendered frames")
-    return FittedPlant(result.values, result.stderr, result.prediction, nodes, notes)
+    return FittedPlant(result.values, result.stderr, result.prediction, nodes, notes, twin_stderr)

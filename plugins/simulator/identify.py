@@ -1399,34 +1399,3 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name]))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
-
-
-def twin_latency(delay_s: float, substep_s: float = 0.01) -> float:
-    """The simulator's ``command_latency_s`` whose commands act after ``delay_s`` (s, from stamp to action).
-
-    The simulator starts a command at the first substep from stamp + latency on and moves each substep with the
-    state at its end (acting half a substep early), so a latency on its grid acts after latency - substep / 2;
-    the nearest grid point. The fitted value as it was came out one substep late on every plant checked
-    (2000-2002, 5012, 5013): a sim plant's delay is rounded up once by its own simulator and was so again by
-    the twin's."""
-    return max(0.0, round(round((delay_s + 0.5 * substep_s) / substep_s) * substep_s, 6))
-
-
-def simulator_params(result: FitResult, gamma_m_rad: float, substep_s: float = 0.01) -> dict[str, object]:
-    """The simulator parameters (``[nodes.<sim>.params]``) the fit sets, for a simulator integrating in
-    ``substep_s`` (its ``substep_s`` parameter)."""
-    v = result.values
-    turn = v["max_turn_rate_rad_s"]
-    return {
-        "command_latency_s": twin_latency(v["command_latency_s"], substep_s),
-        "tau_heading_s": round(v["tau_heading_s"], 4),
-        "max_turn_rate_rad_s": 0.0 if turn >= UNLIMITED_TURN_RATE else round(turn, 4),
-        "v_max_um_s": round(v["v_max_um_s"], 3),
-        "gamma_m_rad": gamma_m_rad,
-        "speed_exponent": round(v["speed_exponent"], 4),
-        "tau_speed_s": round(v["tau_speed_s"], 4),
-        "motion_bias_rad": round(v["motion_bias_rad"], 5),
-        "drift_um_s": [round(v["drift_x_um_s"], 4), round(v["drift_y_um_s"], 4)],
-        "noise_um_sqrt_s": round(v["noise_um_sqrt_s"], 4),
-        "mobility_std": round(min(v["mobility_std"], 1.0), 4),
-    }

@@ -129,6 +129,12 @@ class SwarmModel:
         """The factor on v_max for the mobility process's unit value ``z`` (at least 0.1)."""
         return max(0.1, 1.0 + self.mobility_std * z) if self.mobility_std > 0 else 1.0
 
+    def whole_mobility(self, z: float, space_factor: float = 1.0) -> float:
+        """The factor on v_max: the mobility process's at ``z`` times the mobility map's ``space_factor``,
+        capped at the ceiling."""
+        factor = self.mobility(z) * space_factor
+        return min(factor, self.mobility_ceiling) if self.mobility_ceiling > 0 else factor
+
     @property
     def varies(self) -> bool:
         """True when a random plant variation (mobility or slip) is on, which draws from its own stream."""
@@ -365,10 +371,7 @@ def step_swarm(swarm: SwarmState, drive: Drive, model: SwarmModel, walls: Walls,
     turn = 0.0
     if drive.enabled:
         v_cmd, factor = model.commanded_speed(drive.gamma_v_rad)
-        mobility = model.mobility(swarm.mobility_z) * space_factor
-        if model.mobility_ceiling > 0:
-            mobility = min(mobility, model.mobility_ceiling)
-        v_cmd *= mobility
+        v_cmd *= model.whole_mobility(swarm.mobility_z, space_factor)
         swarm.gamma_v_rad = drive.gamma_v_rad
         off = _wrap(drive.alpha_d_rad - swarm.heading_rad)
         if model.head_tail_symmetric and abs(off) > 0.5 * math.pi + model.flip_margin_rad:

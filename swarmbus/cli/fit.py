@@ -96,7 +96,7 @@ def twin_text(run: Path, base: Path, out: Path, fitted: FittedPlant, command: st
     for node, params in fitted.nodes.items():
         lines.append(f"[nodes.{node}.params]")
         for k, v in params.items():
-            se = fitted.stderr.get(k)
+            se = fitted.twin_stderr.get(k, fitted.stderr.get(k))
             lines.append(f"{k} = {_toml_value(v)}" + (f"  # +- {se:.3g}" if se is not None else ""))
         lines.append("")
     return "\n".join(lines)

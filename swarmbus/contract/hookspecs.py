@@ -65,7 +65,9 @@ class FittedPlant:
     ``values`` and ``stderr`` hold each identified parameter with its standard error (units in the names);
     ``prediction`` the prediction errors on the held-out part of the recording (``*_rms_um``, and
     ``horizon_s``); ``nodes`` the parameter tables the twin sets, ``{node name: {param: value}}``, written as
-    ``[nodes.<name>.params]`` into the twin profile that extends the base; ``notes`` sentences for the user.
+    ``[nodes.<name>.params]`` into the twin profile that extends the base; ``notes`` sentences for the user;
+    ``twin_stderr`` the standard errors of those twin parameters that are not an identified value as it is
+    (one mapped from the values, written beside it instead of the value's own error).
     """
 
     values: dict[str, float]
@@ -73,6 +75,7 @@ class FittedPlant:
     prediction: dict[str, float]
     nodes: dict[str, dict[str, Any]]
     notes: list[str] = field(default_factory=list)
+    twin_stderr: dict[str, float] = field(default_factory=dict)
 
 
 @hookspec
