@@ -26,7 +26,7 @@ from swarmbus_plugins.simulator.identify import (
     speed_curve_mobility_share,
 )
 from swarmbus_plugins.simulator.node import swarm_model
-from swarmbus_plugins.simulator.twin import combined_mobility
+from swarmbus_plugins.simulator.twin import whole_mobility_law
 
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
@@ -246,7 +246,7 @@ def test_fit_on_a_coil_rigs_recording_writes_a_twin_profile_that_extends_the_bas
     params = twin["nodes"]["sim"]["params"]
     # the base's mobility map and ceiling slow the twin: its v_max is set so that its speed scale is the swarm's
     _, base = base_simulator(load_raw(ROOT / "profiles/ab/paper-fig8-sm.toml")["nodes"])
-    twin_mean = combined_mobility(params["mobility_std"], swarm_model(base))[0]
+    twin_mean = whole_mobility_law(params["mobility_std"], swarm_model(base))[0]
     assert twin_mean < 0.95
     assert params["v_max_um_s"] * twin_mean == pytest.approx(
         plant.model.v_max_um_s * rec.mobility[: int(0.75 * len(rec.mobility))].mean(), rel=0.15)

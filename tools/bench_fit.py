@@ -67,7 +67,7 @@ from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
 from swarmbus_plugins.simulator.identify import FitOptions, FitResult, fit, model_error_floor  # noqa: E402
 from swarmbus_plugins.simulator.node import Simulator, swarm_model  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
-from swarmbus_plugins.simulator.twin import combined_mobility, simulator_params  # noqa: E402
+from swarmbus_plugins.simulator.twin import simulator_params, whole_mobility_law  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
 from swarmbus.contract.params import build_params  # noqa: E402
@@ -233,7 +233,7 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
         (rm, rp), (tm, tp), (fm, fp) = (error_stats(x, runs) for x in (plant, mapped, as_fitted))
         ok = abs(tm / rm - 1) <= 0.2 and abs(tp / rp - 1) <= 0.2
         within += ok
-        scale = [x.model.v_max_um_s * combined_mobility(x.model.mobility_std, x.model)[0]
+        scale = [x.model.v_max_um_s * whole_mobility_law(x.model.mobility_std, x.model)[0]
                  for x in (plant, mapped, as_fitted)]
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
               f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "

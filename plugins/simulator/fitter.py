@@ -20,10 +20,10 @@ from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_mod
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
 from swarmbus_plugins.simulator.twin import (
-    combined_mobility,
     has_mobility_structure,
     simulator_params,
     twin_mobility_stderr,
+    whole_mobility_law,
 )
 
 from swarmbus.contract.errors import SwarmbusError
@@ -72,7 +72,7 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
             f"swarm's whole mobility, which the twin makes of its time factor, the base's mobility map "
             f"({base.mobility_patch_std:g}) and its ceiling ({base.mobility_ceiling:g}): so the twin's v_max_um_s is "
             f"{params['v_max_um_s']:.1f} and its mobility_std {params['mobility_std']:.3f}")
-    map_alone = combined_mobility(0.0, base)[1]
+    map_alone = whole_mobility_law(0.0, base)[1]
     if params["mobility_std"] == 0.0 and map_alone > v["mobility_std"]:
         return (f"{note}; the map alone spreads the speed by {map_alone:.3f}, more than the recording showed, so the "
                 f"twin's spread is wider (lower the base's mobility_patch_std if the substrate is more uniform; "

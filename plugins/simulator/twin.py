@@ -7,7 +7,7 @@ The simulator multiplies its time factor (``mobility_std``) by the base's spatia
 (``mobility_patch_std``) and caps the product at ``mobility_ceiling``. Both are inherited by the twin, so
 taking the fitted values as they are would count the map and the ceiling twice: on paper-rig plants the
 twin's mean speed came out 14 % slow (docs/twin.md, section 3). :func:`twin_mobility` picks the twin's time
-std and v_max so that its combined factor has the fitted spread and mean.
+std and v_max so that its whole factor has the fitted spread and mean.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from swarmbus_plugins.simulator.physics import SwarmModel
 #: The twin's time mobility std is at most this (as the simulator's factor is floored at 0.1, a larger std
 #: hardly spreads it further).
 MAX_TIME_STD = 1.0
-#: Normal quantiles per factor on which the combined factor's law is integrated: deterministic, and within
+#: Normal quantiles per factor on which the whole factor's law is integrated: deterministic, and within
 #: 1e-3 of a million-draw Monte Carlo for the paper rig's mobility.
 _QUANTILES = norm.ppf((np.arange(400) + 0.5) / 400)
 
@@ -44,7 +44,7 @@ def has_mobility_structure(base: SwarmModel) -> bool:
     return base.mobility_patch_std > 0 or base.mobility_ceiling > 0
 
 
-def combined_mobility(time_std: float, base: SwarmModel) -> tuple[float, float]:
+def whole_mobility_law(time_std: float, base: SwarmModel) -> tuple[float, float]:
     """The mean and relative std of the simulator's whole mobility factor: a time factor of std ``time_std``
     times the base's spatial map, each floored at 0.1 as the simulator floors them, capped at its ceiling. Both
     factors are taken as normal (the map is a sum of eight plane waves, close to normal)."""
@@ -63,13 +63,13 @@ def twin_mobility(spread: float, base: SwarmModel) -> tuple[float, float]:
     the factor more than ``spread``, the time std is 0; it is at most MAX_TIME_STD."""
     if not has_mobility_structure(base):
         return min(spread, MAX_TIME_STD), 1.0
-    if spread <= combined_mobility(0.0, base)[1]:
+    if spread <= whole_mobility_law(0.0, base)[1]:
         time_std = 0.0
-    elif spread >= combined_mobility(MAX_TIME_STD, base)[1]:
+    elif spread >= whole_mobility_law(MAX_TIME_STD, base)[1]:
         time_std = MAX_TIME_STD
     else:
-        time_std = brentq(lambda s: combined_mobility(s, base)[1] - spread, 0.0, MAX_TIME_STD, xtol=1e-5)
-    return time_std, combined_mobility(time_std, base)[0]
+        time_std = brentq(lambda s: whole_mobility_law(s, base)[1] - spread, 0.0, MAX_TIME_STD, xtol=1e-5)
+    return time_std, whole_mobility_law(time_std, base)[0]
 
 
 def twin_mobility_stderr(result: FitResult, base: SwarmModel) -> dict[str, float]:
