@@ -20,6 +20,7 @@ from support.plants import Plant, draw_plant, excite, recovery, write_mcap
 from swarmbus_plugins.simulator.fitter import base_simulator
 from swarmbus_plugins.simulator.identify import (
     Commands,
+    FitOptions,
     fit,
     mobility_path,
     model_error_floor,
@@ -91,6 +92,21 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
     q, se = r.values["noise_um_sqrt_s"], r.stderr["noise_um_sqrt_s"]
     assert q <= 3 * se
     assert 0.1 <= se <= 2.0, f"diffusion {q:.2f} +- {se:.2f} um/sqrt(s)"
+    # a diffusion of 0 beside the base's true known noise is no sign that the base over-states it
+    assert not [n for n in r.notes if "known noise" in n]
+
+
+@pytest.mark.timeout(300)
+def test_a_base_that_over_states_the_known_noise_is_told_so_and_a_true_one_is_not(recoveries):
+    """The twin inherits the base's known noise; a guess larger than the swarm's makes a twin noisier than the
+    swarm (paper-rig variants 307 and 311: +47-56 % on the distance error), so the fit says so."""
+    plant, rec, r = recoveries[0]
+    assert not [n for n in r.notes if "known noise" in n]
+    loud = replace(plant.model, heading_noise_rad_sqrt_s=0.3, slip_max_um_s=10.0)
+    over = fit(rec.commands, rec.detections, FitOptions(base=loud))
+    note = next(n for n in over.notes if "known noise" in n)
+    assert "heading_noise_rad_sqrt_s = 0.3, slip_max_um_s = 10)" in note and "lower them in the base" in note
+    assert over.values["noise_um_sqrt_s"] == 0.0
 
 
 @pytest.mark.timeout(300)

@@ -43,7 +43,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import least_squares, lsq_linear, nnls
+from scipy.optimize import brentq, least_squares, lsq_linear, nnls
 from scipy.signal import lfilter
 from swarmbus_plugins.simulator.physics import SwarmModel
 
@@ -73,6 +73,9 @@ DIFFUSION_SEED = 17
 #: share missed the recorded errors by -22 % to +5 % on the paper rig and three perturbed rigs (docs/twin.md,
 #: section 5); the diffusion's error counts the diffusion this moves.
 SEEN_SHARE_DOUBT = 0.2
+#: The fit notes that the base's known noise over-states the recording's where the diffusion's unbounded square
+#: is more than this many of its errors below 0 (:func:`known_noise_excess`).
+KNOWN_NOISE_EXCESS_Z = 2.0
 #: At most this many rounds of the diffusion given the mobility and the mobility given the diffusion, which
 #: run only where the first round's mobility std is at least this many of its standard errors.
 NOISE_ROUNDS = 12
@@ -825,6 +828,28 @@ def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
     return math.sqrt(float(growth.fit(mobility_var)[1]))
 
 
+def _unbounded_squares(growth: _Growth, mobility_var: float | np.ndarray) -> np.ndarray | None:
+    """A block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors)
+    of the squared diffusion without its bound (None: fewer than 5 blocks)."""
+    n_blocks = int(growth.block.max()) + 1
+    if n_blocks < 5:
+        return None
+    rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
+    rng = np.random.default_rng(DIFFUSION_SEED)
+    return np.array([growth.fit(mobility_var, np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)]),
+                                free=1)[1] for _ in range(DIFFUSION_BOOTSTRAP)])
+
+
+def known_noise_excess(growth: _Growth, mobility_var: float | np.ndarray) -> tuple[float, float] | None:
+    """The squared diffusion (um^2/s) the growth regression reads without its bound, and its bootstrap error
+    (None: too few blocks). Well below 0, the base's known noise alone grows the errors more than the recording's
+    grow: it over-states the swarm's noise, and the twin, which inherits it, is noisier than the swarm."""
+    draws = _unbounded_squares(growth, mobility_var)
+    if draws is None:
+        return None
+    return float(growth.fit(mobility_var, free=1)[1]), float(np.std(draws, ddof=1))
+
+
 def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusion: float) -> float:
     """The standard error of ``diffusion``, :func:`_diffusion`'s at ``mobility_var``: a block bootstrap over the
     windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors), of the squared diffusion
@@ -832,16 +857,10 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     above the interval, sqrt(se) / 2 at 0 (not 0, as replicates bounded at 0 gave). Where the known share is a
     guess (``known_doubt``: a seen ribbon), half the diffusion's swing as the share moves by that fraction either
     way is added in quadrature: the diffusion is known no better than the share it is read beside."""
-    n_blocks = int(growth.block.max()) + 1
-    if n_blocks < 5:
+    draws = _unbounded_squares(growth, mobility_var)
+    if draws is None:
         return math.inf
-    rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
     q2 = diffusion ** 2
-    rng = np.random.default_rng(DIFFUSION_SEED)
-    draws = []
-    for _ in range(DIFFUSION_BOOTSTRAP):
-        pick = np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)])
-        draws.append(growth.fit(mobility_var, pick, free=1)[1])
     se2 = float(np.std(draws, ddof=1))
     noise = 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
     if growth.known_doubt <= 0 or not np.any(growth.known > 0):
@@ -853,8 +872,9 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
 
 def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
                             predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
-                            jitter: float) -> tuple[float, float, float, float]:
-    """The diffusion and the mobility std with their errors, each taking the other's share as known.
+                            jitter: float) -> tuple[float, float, float, float, float]:
+    """The diffusion and the mobility std with their errors, each taking the other's share as known, and the
+    mobility's variance the last diffusion took as known.
 
     The mobility's error grows with the displacement as the errors of a fit that is off do, so the growth
     regression's own speed-factor column took only part of it (two thirds of the realised mobility variance on
@@ -866,19 +886,19 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
     the regression's own column takes it, as before (on development plants 1002 and 1009, 4.7 um of jitter and
     little mobility, the loop drove the diffusion from 1.5 and 0.8 to 0, true 1.9 and 1.0)."""
     if growth is None:
-        return 0.0, math.inf, *_mobility(theta, win, opt, predicted, 0.0, jitter)
+        return 0.0, math.inf, *_mobility(theta, win, opt, predicted, 0.0, jitter), 0.0
     mob = 0.0
     for i in range(NOISE_ROUNDS):
         diff = _diffusion(growth, mob ** 2)
         new, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
         if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
-            return diff, _diffusion_error(growth, 0.0, diff), new, se_mob
+            return diff, _diffusion_error(growth, 0.0, diff), new, se_mob, 0.0
         settled = abs(new - mob) < 1e-3
         mob = new
         if settled:
             break
     diff = _diffusion(growth, mob ** 2)
-    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_mob
+    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_mob, mob ** 2
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -1261,6 +1281,30 @@ def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptio
     return out
 
 
+def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions) -> list[str]:
+    """A note when the base's known noise over-states the recording's (:func:`known_noise_excess` more than
+    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's values that make it."""
+    excess = known_noise_excess(growth, mobility_var) if growth is not None and np.any(growth.known > 0) else None
+    if excess is None or excess[0] >= -KNOWN_NOISE_EXCESS_Z * excess[1]:
+        return []
+    b = opt.base
+    named = [f"{k} = {v:g}" for k, v in (("heading_noise_rad_sqrt_s", b.heading_noise_rad_sqrt_s),
+                                         ("slip_max_um_s", b.slip_max_um_s),
+                                         ("end_exchange_um", b.end_exchange_um if opt.rendered else 0.0)) if v > 0]
+    # the share's variance grows as the square of these amplitudes: the largest common factor on them that
+    # leaves no excess
+    def square(factor: float) -> float:
+        return float(growth.scaled(factor ** 2).fit(mobility_var, free=1)[1])
+
+    factor = brentq(square, 0.0, 1.0, xtol=1e-3) if square(0.0) > 0 else 0.0
+    return [f"the base's known noise ({', '.join(named)}) alone grows the prediction errors more than the "
+            f"recording's grow (the diffusion's square, unbounded, reads {excess[0]:+.2f} +- {excess[1]:.2f} "
+            f"um^2/s), so the diffusion reads 0 and the twin, which inherits that noise, will be noisier than the "
+            f"swarm: if those values are guesses, lower them in the base and fit again (the errors' growth allows "
+            f"them at most {factor:.2f} of the base's, all together; which of them is off it cannot tell; "
+            f"docs/twin.md, section 3)"]
+
+
 def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitResult:
     """Identify the plant; raises :class:`SwarmbusError` when the recording cannot (see :func:`check_inputs`)."""
     order = np.argsort(cmd.t_s, kind="stable")
@@ -1316,13 +1360,18 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
     plain = replace(win, doubtful=None)
 
+    # the growth regression the diffusion was last read from, and the mobility's variance it took as known
+    last: dict[str, tuple[_Growth | None, float | np.ndarray]] = {}
+
     def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float]:
         """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors
         (with every flip at its threshold: the twin draws its own heading noise, and picking each doubtful
         window's best outcome would take part of the diffusion for the flips' timing)."""
         predicted = _predicted(theta, drives, plain, opt)
         growth = _growth(theta, drives, plain, opt, period, predicted)
-        return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
+        *found, mobility_var = _diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter)
+        last["growth"] = (growth, mobility_var)
+        return (predicted, *found)
 
     mid = win.t0 + 0.5 * opt.horizon_s
 
@@ -1363,6 +1412,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
             diff = _diffusion(growth, smoothed[1])
             se_diff = _diffusion_error(growth, smoothed[1], diff)
             mob, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
+            last["growth"] = (growth, smoothed[1])
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
@@ -1372,6 +1422,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
+    notes += _known_noise_notes(*last["growth"], opt)
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
