@@ -73,11 +73,13 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
             f"({base.mobility_patch_std:g}) and its ceiling ({base.mobility_ceiling:g}): so the twin's v_max_um_s is "
             f"{params['v_max_um_s']:.1f} and its mobility_std {params['mobility_std']:.3f}")
     map_alone = whole_mobility_law(0.0, base)[1]
-    if params["mobility_std"] == 0.0 and map_alone > v["mobility_std"]:
-        return (f"{note}; the map alone spreads the speed by {map_alone:.3f}, more than the recording showed, so the "
-                f"twin's spread is wider (lower the base's mobility_patch_std if the substrate is more uniform; "
-                f"docs/twin.md, section 3)")
-    return f"{note}, which give the fitted mean and spread (docs/twin.md, section 3)"
+    if params["mobility_std"] > 0.0 or map_alone <= v["mobility_std"]:
+        return f"{note}, which give the fitted mean and spread (docs/twin.md, section 3)"
+    note = (f"{note}; the map alone spreads the speed by {map_alone:.3f}, more than this recording showed "
+            f"({v['mobility_std']:.3f} +- {result.stderr['mobility_std']:.2g}), so the twin's spread is the map's")
+    if map_alone > v["mobility_std"] + 2.0 * result.stderr["mobility_std"]:
+        note += " (more than 2 errors above it: if the substrate is more uniform, lower the base's mobility_patch_std)"
+    return f"{note} (docs/twin.md, section 3)"
 
 
 def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
