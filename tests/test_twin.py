@@ -56,7 +56,7 @@ def test_a_spread_the_bases_map_alone_exceeds_gives_a_twin_without_time_mobility
     assert mean == pytest.approx(_whole_mobility(replace(PAPER_LIKE, mobility_std=0.0)).mean(), rel=0.01)
 
 
-def test_the_twins_mapped_errors_keep_the_speed_scales_relative_error_and_grow_with_the_spreads():
+def test_the_errors_written_beside_the_twins_mapped_values_are_mapped_with_them():
     fitted = _fitted(30.0, 0.25)
     se = twin_mobility_stderr(fitted, PAPER_LIKE)
     params = simulator_params(fitted, PAPER_LIKE)
