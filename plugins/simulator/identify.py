@@ -1283,7 +1283,8 @@ def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptio
 
 def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions) -> list[str]:
     """A note when the base's known noise over-states the recording's (:func:`known_noise_excess` more than
-    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's values that make it."""
+    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's values that make it. Only for a diffusion read as 0:
+    a square well below 0 unbounded is 0 with its bound."""
     excess = known_noise_excess(growth, mobility_var) if growth is not None and np.any(growth.known > 0) else None
     if excess is None or excess[0] >= -KNOWN_NOISE_EXCESS_Z * excess[1]:
         return []
@@ -1360,18 +1361,17 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
     plain = replace(win, doubtful=None)
 
-    # the growth regression the diffusion was last read from, and the mobility's variance it took as known
-    last: dict[str, tuple[_Growth | None, float | np.ndarray]] = {}
+    Read = tuple[_Growth | None, float | np.ndarray]
 
-    def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float]:
+    def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float, Read]:
         """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors
         (with every flip at its threshold: the twin draws its own heading noise, and picking each doubtful
-        window's best outcome would take part of the diffusion for the flips' timing)."""
+        window's best outcome would take part of the diffusion for the flips' timing), and the growth
+        regression the diffusion was read from with the mobility's variance it took as known."""
         predicted = _predicted(theta, drives, plain, opt)
         growth = _growth(theta, drives, plain, opt, period, predicted)
         *found, mobility_var = _diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter)
-        last["growth"] = (growth, mobility_var)
-        return (predicted, *found)
+        return (predicted, *found, (growth, mobility_var))
 
     mid = win.t0 + 0.5 * opt.horizon_s
 
@@ -1386,7 +1386,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
                              factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use],
                              leave_out_s)
 
-    predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
+    predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives)
     fitted = win
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
@@ -1398,7 +1398,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         fitted = replace(win, scale=smoothed[0])
         theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
         drives = _drives(cmd, win, latency, opt.substep_s)
-        predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
+        predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives)
     # the diffusion once more, from the windows with the mobility's path taken as known and only the path's own
     # variance as the mobility's share: one mobility std for every window took the recording's own drift of the
     # mobility partly for diffusion (plant 2001: 3.32 um/sqrt(s) for 2.60). Each window's path leaves out the
@@ -1412,7 +1412,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
             diff = _diffusion(growth, smoothed[1])
             se_diff = _diffusion_error(growth, smoothed[1], diff)
             mob, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
-            last["growth"] = (growth, smoothed[1])
+            read = (growth, smoothed[1])
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
@@ -1422,7 +1422,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    notes += _known_noise_notes(*last["growth"], opt)
+    notes += _known_noise_notes(*read, opt) if diff == 0.0 else []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
