@@ -97,16 +97,35 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
 
 
 @pytest.mark.timeout(300)
-def test_a_base_that_over_states_the_known_noise_is_told_so_and_a_true_one_is_not(recoveries):
-    """The twin inherits the base's known noise; a guess larger than the swarm's makes a twin noisier than the
-    swarm (paper-rig variants 307 and 311: +47-56 % on the distance error), so the fit says so."""
+def test_a_base_that_over_states_the_heading_noise_and_slip_gets_the_swarms_in_the_twin(recoveries):
+    """A base's heading noise and slip are a guess at the lab's ribbon; taken as known and too large, they made
+    the twin noisier than the swarm (paper-rig variants 307 and 311: +47-56 % on the distance error). The fit
+    reads both from the recording, whatever the base says: the heading noise from the detected axis, the slip's
+    bound from the errors across it (the base that names a slip gives only its correlation time)."""
     plant, rec, r = recoveries[0]
-    assert not [n for n in r.notes if "known noise" in n]
     loud = replace(plant.model, heading_noise_rad_sqrt_s=0.3, slip_max_um_s=10.0)
     over = fit(rec.commands, rec.detections, FitOptions(base=loud))
-    note = next(n for n in over.notes if "known noise" in n)
-    assert "heading_noise_rad_sqrt_s = 0.3, slip_max_um_s = 10)" in note and "lower them in the base" in note
-    assert over.values["noise_um_sqrt_s"] == 0.0
+    v, se = over.values, over.stderr
+    truth = plant.model.heading_noise_rad_sqrt_s
+    assert abs(v["heading_noise_rad_sqrt_s"] - truth) <= 3 * se["heading_noise_rad_sqrt_s"] + 0.01
+    assert v["heading_noise_rad_sqrt_s"] == pytest.approx(r.values["heading_noise_rad_sqrt_s"], rel=0.05)
+    assert v["slip_max_um_s"] <= 3 * se["slip_max_um_s"] and se["slip_max_um_s"] < 2.0  # the plant has none
+    assert "slip_max_um_s" not in r.values  # a base without slip gets none
+    assert abs(v["noise_um_sqrt_s"] - plant.model.noise_um_sqrt_s) <= 3 * se["noise_um_sqrt_s"]
+    assert not [n for n in over.notes if "known noise" in n]  # nothing left that the base guessed
+
+
+@pytest.mark.timeout(300)
+def test_the_slip_bound_is_read_from_the_errors_across_the_axis():
+    """The paper rig's slip (10 um/s, correlation time 3 s) is a guess at the lab's ribbon. On the paper rig with
+    half that slip, fitted on the nominal rig as its base, the bound read is the swarm's: the errors across the
+    axis grow by the slip, those along it do not, and the isotropic diffusion is pinned along it."""
+    _, params = base_simulator(load_raw(ROOT / "profiles/ab/paper-fig8-sm.toml")["nodes"])
+    rig = swarm_model(params)
+    rec = excite(Plant(replace(rig, slip_max_um_s=5.0), params.command_latency_s, 2.0), 11, RECORDING_S)
+    r = fit(rec.commands, rec.detections, FitOptions(base=rig))
+    slip, se = r.values["slip_max_um_s"], r.stderr["slip_max_um_s"]
+    assert abs(slip - 5.0) <= 3 * se and se < 1.5, f"slip {slip:.2f} +- {se:.2f} um/s"
 
 
 @pytest.mark.timeout(300)
@@ -267,6 +286,9 @@ def test_fit_on_a_coil_rigs_recording_writes_a_twin_profile_that_extends_the_bas
     assert params["v_max_um_s"] * twin_mean == pytest.approx(
         plant.model.v_max_um_s * rec.mobility[: int(0.75 * len(rec.mobility))].mean(), rel=0.15)
     assert "the base's mobility map (0.25) and its ceiling (1)" in out.read_text()
+    # the base's heading noise (0.2 rad/sqrt(s)) is its guess: the twin has the swarm's
+    assert params["heading_noise_rad_sqrt_s"] == pytest.approx(plant.model.heading_noise_rad_sqrt_s, rel=0.25)
+    assert "heading_noise_rad_sqrt_s = " in out.read_text() and "slip_max_um_s = " in out.read_text()
     assert twin["nodes"]["controller"]["plugin"] == "sm"  # extends the base
     assert params["n_targets"] == 3  # the base's own simulator params stay
 

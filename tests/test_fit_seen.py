@@ -24,6 +24,7 @@ from swarmbus_plugins.simulator.identify import (
     _window_noise,
     _Windows,
     _windows,
+    fit,
     seen_offset,
     trajectory,
 )
@@ -184,6 +185,24 @@ def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it(
     ratio = {k: float(np.mean(v[late]) / np.mean(measured[late])) for k, v in known.items()}
     assert 0.7 < ratio["with the bend"] < 1.4, ratio
     assert ratio["without"] < 0.45, ratio
+
+
+@pytest.mark.timeout(300)
+def test_a_base_that_over_states_a_seen_ribbons_end_exchange_is_told_so_and_a_true_one_is_not():
+    # The end exchange of a seen ribbon is the base's guess the fit cannot read apart from the diffusion; a guess
+    # larger than the swarm's makes the diffusion read 0 and the twin noisier than the swarm, so the fit says so,
+    # naming the guess. The heading noise it fits (an exchange-free ribbon, 0.1 rad/sqrt(s)) stands beside it.
+    model = replace(SwarmModel(), length_um=196.0, tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0,
+                    tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.1, end_exchange_um=0.0)
+    rec = excite(Plant(model, 0.2, 1.0), 7, 120.0, seen=True)
+    notes = {}
+    for guess in (0.0, 25.0):
+        r = fit(rec.commands, rec.detections, FitOptions(base=replace(model, end_exchange_um=guess), rendered=True))
+        notes[guess] = [n for n in r.notes if "known noise" in n]
+        assert 0.05 < r.values["heading_noise_rad_sqrt_s"] < 0.15
+    assert not notes[0.0]
+    assert len(notes[25.0]) == 1 and "guess end_exchange_um = 25" in notes[25.0][0]
+    assert "lower it in the base" in notes[25.0][0]
 
 
 @pytest.mark.parametrize("off", [0.8, 1.2])

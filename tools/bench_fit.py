@@ -221,7 +221,7 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
           f"{minutes:g}-minute identification recordings; SM on the Fig. 7 circle, {n_seeds} seeds x 80 s (target: "
           f"twin within 20 % on mean and p95)", flush=True)
     print(f"  {'plant':>5} {'mean: plant -> twin (as fitted)':>38} {'p95: plant -> twin (as fitted)':>40}  both  "
-          f"long-run speed scale: plant, twin (as fitted)")
+          f"long-run speed scale: plant, twin (as fitted); heading noise, slip: plant -> fit")
     within = 0
     for seed in seeds:
         plant = paper_rig_plant(seed)
@@ -237,7 +237,9 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
                  for x in (plant, mapped, as_fitted)]
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
               f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "
-              f"{scale[0]:.1f}, {scale[1]:.1f} ({scale[2]:.1f}) um/s", flush=True)
+              f"{scale[0]:.1f}, {scale[1]:.1f} ({scale[2]:.1f}) um/s; "
+              f"{plant.model.heading_noise_rad_sqrt_s:.3f} -> {r.values['heading_noise_rad_sqrt_s']:.3f}, "
+              f"{plant.model.slip_max_um_s:.2f} -> {r.values['slip_max_um_s']:.2f}", flush=True)
     print(f"{label}: {within} of {len(seeds)} twins within 20 % on both", flush=True)
     return within
 

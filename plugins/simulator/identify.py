@@ -5,9 +5,10 @@ feels it: a command stamped t acts from t + latency; the heading turns toward al
 (``tau_heading_s``) capped at ``max_turn_rate_rad_s``, head-tail symmetric (a command more than pi/2 off the
 motion reverses the rolling sense); the speed follows v_max * (|gamma| / gamma_m) ** speed_exponent with a
 lag ``tau_speed_s``; the motion is turned by ``motion_bias_rad`` off the axis and a uniform drift is added.
-What the base profile's simulator has beside (flows, alignment loss, stiction band, the seen ribbon's bend,
-slip, end exchange, heading noise) is known structure: the twin inherits it, so the fit models it as the base
-says instead of absorbing it into the fitted parameters (docs/twin.md, section 3).
+What the base profile's simulator has beside (flows, alignment loss, stiction band, the seen ribbon's bend and
+end exchange, the slip's correlation time) is known structure: the twin inherits it, so the fit models it as
+the base says instead of absorbing it into the fitted parameters (docs/twin.md, section 3). The heading noise
+and, where the base has a slip, its bound are a guess the recording can check, so the fit reads them.
 
 The estimation is multiple shooting: from every few detections a short window (``horizon_s``) of the model
 is run from the detected position and axis through the delayed commands, and the predicted positions are
@@ -35,11 +36,16 @@ an error). The mobility's std is the spread of a per-window speed factor beyond 
 spread the same factors have on synthetic copies of the windows with the fitted noise and no mobility
 variation (a parametric bootstrap with a fixed seed). Where those factors measure a mobility clearly, the
 growth regression takes it as known, and the diffusion and the mobility are estimated in turn until they agree.
+The heading noise comes from the growth of the detected axis's errors beside the axis's own jitter (minus the
+lag-1 autocovariance of its one-step errors), the slip's bound from the growth of the position errors across the
+predicted axis beside that along it (see :func:`_heading_noise`, :func:`_slip`); both are read before the
+diffusion, whose known share then holds them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -60,7 +66,7 @@ UNLIMITED_TURN_RATE = 6.0
 #: recording gives the same fit).
 MOBILITY_NULL_COPIES = 8
 MOBILITY_NULL_SEED = 16
-#: The diffusion's growth regression: synthetic copies of the base's known noise (heading noise, slip, end
+#: The diffusion's growth regression: synthetic copies of the known noise (heading noise, slip, end
 #: exchange: their share of the windows' errors; half for the offset, half for the weights), block-bootstrap
 #: replicates for its standard error, the blocks' length (s), the seed.
 KNOWN_NOISE_COPIES = 32
@@ -103,7 +109,7 @@ MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "tau_heading_s": (0.04, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.03, True),
     "speed_exponent": (0.05, False), "tau_speed_s": (0.055, True), "motion_bias_rad": (0.007, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
-    "detection_jitter_um": (0.035, True)}
+    "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
 
 def model_error_floor(name: str, value: float) -> float:
@@ -146,8 +152,9 @@ class FitOptions:
     #: gamma_decay_rad above it), the head-tail symmetry (head_tail_symmetric, flip_margin_rad) and the mobility
     #: factor's correlation time (mobility_tau_s: how many independent values of it a recording holds, for the
     #: mobility std's error), and the effects the twin inherits: the flows (swirl_um_s, gradient_pull_um_s),
-    #: the alignment loss and stiction band, the shape (bend, end exchange), the slip and the heading noise.
-    #: The fitted parameters' values in it are not used.
+    #: the alignment loss and stiction band, the shape (bend, end exchange), the slip's correlation time.
+    #: The fitted parameters' values in it are not used, nor its heading noise and slip bound (fitted; the
+    #: slip only where the base has one).
     base: SwarmModel = field(default_factory=SwarmModel)
     #: The detections are of a ribbon as a camera sees it (the blob detector on frames, or a real rig), not of
     #: the swarm's reference point: the base's shape then moves the seen centre, by the bend (a turning ribbon
@@ -687,30 +694,52 @@ def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, steps: in
 
 
 def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
-            t_to: float) -> tuple[float, float]:
-    """The detection jitter (um per axis) and its standard error: minus the lag-1 autocovariance of the one-step
-    prediction errors of consecutive detections (white jitter n gives one-step errors n_{k+1} - n_k, whose lag-1
-    covariance is -jitter^2; the diffusion adds to the lag 0 only)."""
+            t_to: float) -> tuple[float, float, float]:
+    """The detection jitter (um per axis) and its standard error, and the detected axis's jitter (rad; nan
+    where no axis is detected): minus the lag-1 autocovariance of the one-step prediction errors of consecutive
+    detections (white jitter n gives one-step errors n_{k+1} - c n_k, whose lag-1 covariance is -c jitter^2,
+    c = 1 for a position and the model's answer to its start for the axis; the diffusion and the heading noise
+    add to the lag 0 only)."""
     win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
     if len(win.t0) < 10:
-        return 0.0, math.inf
-    pred = simulate(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
-    d = (win.obs[:, 0] - pred[:, 0])  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
+        return 0.0, math.inf, math.nan
+    drives = _drives(cmd, win, latency, opt.substep_s)
+    traj = trajectory(theta, drives, win, opt)[:, 0]
+    d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
     ok = win.mask[:, 0]
     gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
     if not ok.any():
-        return 0.0, math.inf
+        return 0.0, math.inf, math.nan
     ok = ok & _inliers(d, d[ok])
     c1 = ok[:-1] & ok[1:] & gap
     if c1.sum() < 10:
-        return 0.0, math.inf
+        return 0.0, math.inf, math.nan
     z = d - d[ok].mean(axis=0)
     c0 = float(np.mean(z[:-1][c1] ** 2))
     lag1 = float(np.mean(z[:-1][c1] * z[1:][c1]))
     j = math.sqrt(max(0.0, -lag1))
     # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n)
     se_j2 = c0 * math.sqrt(1.0 / (int(c1.sum()) * 2))
-    return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
+    return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2))), _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
+
+
+def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+                 axis: np.ndarray, gap: np.ndarray) -> float:
+    """The detected axis's jitter (rad) from one-step windows' axis errors (see :func:`_jitter`)."""
+    if win.axis is None:
+        return math.nan
+    turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
+    answer = float(np.median((np.remainder(turned - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi) / 0.01))
+    d = np.remainder(win.axis[:, 0] - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    ok = ~np.isnan(d)
+    if ok.sum() < 10 or answer <= 0:
+        return math.nan
+    ok &= _inliers(np.nan_to_num(d)[:, None], d[ok][:, None])
+    c1 = ok[:-1] & ok[1:] & gap
+    if c1.sum() < 10:
+        return math.nan
+    z = np.nan_to_num(d - np.mean(d[ok]))
+    return math.sqrt(max(0.0, -float(np.mean(z[:-1][c1] * z[1:][c1])) / answer))
 
 
 def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
@@ -795,14 +824,7 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     r = win.obs - traj
-    use = win.mask.copy()
-    # robust to wall contacts and glitches: per step, drop errors beyond 5 robust standard deviations
-    for k in range(win.steps):
-        rk = r[:, k][use[:, k]]
-        if len(rk) < 10:
-            use[:, k] = False
-            continue
-        use[:, k] &= _inliers(r[:, k], rk)
+    use = _used_errors(r, win.mask)
     if use.sum() < 50:
         return None
     known = np.zeros((2, *use.shape))  # half the draws for the offset, half for the weights
@@ -817,9 +839,72 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
-    block = np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[which]
     return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[0][use],
-                   known[1][use], block, which, SEEN_SHARE_DOUBT if opt.rendered else 0.0)
+                   known[1][use], _blocks(win, use), which, SEEN_SHARE_DOUBT if opt.rendered else 0.0)
+
+
+def _used_errors(r: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(W, H) the detected errors ``r`` (W, H, D) used, robust to wall contacts and glitches: per step, those
+    within 5 robust standard deviations (none at a step with fewer than 10)."""
+    use = mask.copy()
+    for k in range(r.shape[1]):
+        rk = r[:, k][use[:, k]]
+        if len(rk) < 10:
+            use[:, k] = False
+            continue
+        use[:, k] &= _inliers(r[:, k], rk)
+    return use
+
+
+def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
+          predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[float, float] | None:
+    """The lateral slip's bound (um/s) and its standard error, for a base that has a slip (its correlation time
+    taken as known), read from how the windows' errors grow across the predicted axis beside along it (None: too
+    few errors).
+
+    The growth regression of :func:`_growth`, each error split into its components along and across the axis:
+    the jitter (2 j^2 each), the diffusion (q^2 k T each) and the model errors are in both, a speed factor off 1
+    (the mobility) in the predicted displacement's, an error of the start axis across it, and so is the slip,
+    whose share (simulated at the base's bound, as the known noise is, and scaling as its square) gets a free
+    coefficient here; the heading noise and the end exchange stay known. The isotropic diffusion, pinned along
+    the axis, is what tells the slip from it across. The error is a block bootstrap over the windows."""
+    traj, axis, still = predicted
+    pred = traj - still
+    r = win.obs - traj
+    use = _used_errors(r, win.mask)
+    if use.sum() < 50:
+        return None
+    along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
+    across = np.stack([-np.sin(axis), np.cos(axis)], axis=-1)
+
+    def split(v: np.ndarray) -> np.ndarray:
+        """(W, H, 2) the components of ``v`` along and across the predicted axis."""
+        return np.stack([np.sum(v * along, axis=-1), np.sum(v * across, axis=-1)], axis=-1)
+
+    b = opt.base
+    noise = _known_noise(opt, float(theta[0]))
+    fixed, reference = replace(noise, slip_um_s=0.0), _Noise(slip_um_s=b.slip_max_um_s, slip_tau_s=b.slip_tau_s)
+    rng = np.random.default_rng(DIFFUSION_SEED)
+    capped = _capped(axis, win, float(theta[1]), period)
+    known, slipped = np.zeros((2, *use.shape, 2)), np.zeros((*use.shape, 2))
+    for i in range(KNOWN_NOISE_COPIES):
+        if fixed.heading > 0 or fixed.end_um > 0:
+            known[i % 2] += split(_window_noise(rng, win, pred, axis, period, fixed, capped)) ** 2 / (
+                KNOWN_NOISE_COPIES // 2)
+        slipped += split(_window_noise(rng, win, pred, axis, period, reference)) ** 2 / KNOWN_NOISE_COPIES
+    turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
+    k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :, None], (*use.shape, 2))
+    cols = (np.full(k.shape, 2.0), k * period, split(pred) ** 2, split((turned - traj) / 0.01) ** 2,
+            slipped / b.slip_max_um_s ** 2)
+    rows = np.broadcast_to(use[..., None], k.shape)
+    x = np.stack([c[rows] for c in cols], axis=1)
+    y, offset, weight_offset = split(r)[rows] ** 2, known[0][rows], known[1][rows]
+
+    def read(sel: np.ndarray | slice = slice(None)) -> float:
+        return math.sqrt(float(_growth_fit(x[sel], y[sel], offset[sel], weight_offset[sel])[4]))
+
+    draws = _block_draws(_blocks(win, rows), read)
+    return read(), math.inf if draws is None else float(np.std(draws, ddof=1))
 
 
 def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
@@ -828,16 +913,29 @@ def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
     return math.sqrt(float(growth.fit(mobility_var)[1]))
 
 
-def _unbounded_squares(growth: _Growth, mobility_var: float | np.ndarray) -> np.ndarray | None:
-    """A block bootstrap over the windows (blocks of ``DIFFUSION_BLOCK_S``, as overlapping windows share errors)
-    of the squared diffusion without its bound (None: fewer than 5 blocks)."""
-    n_blocks = int(growth.block.max()) + 1
+def _blocks(win: _Windows, use: np.ndarray) -> np.ndarray:
+    """The bootstrap block (``DIFFUSION_BLOCK_S`` of window starts) of each used row of ``use`` ((W, H) or
+    (W, H, C), rows in its order)."""
+    window = np.broadcast_to(np.arange(len(win.t0)).reshape(-1, *([1] * (use.ndim - 1))), use.shape)[use]
+    return np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[window]
+
+
+def _block_draws(block: np.ndarray, read: Callable[[np.ndarray], float]) -> np.ndarray | None:
+    """``read`` of DIFFUSION_BOOTSTRAP block-bootstrap resamples of the rows (overlapping windows share errors,
+    so whole blocks of windows are drawn; a fixed seed), None with fewer than 5 blocks."""
+    n_blocks = int(block.max()) + 1
     if n_blocks < 5:
         return None
-    rows = [np.flatnonzero(growth.block == b) for b in range(n_blocks)]
+    rows = [np.flatnonzero(block == b) for b in range(n_blocks)]
     rng = np.random.default_rng(DIFFUSION_SEED)
-    return np.array([growth.fit(mobility_var, np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)]),
-                                free=1)[1] for _ in range(DIFFUSION_BOOTSTRAP)])
+    return np.array([read(np.concatenate([rows[b] for b in rng.integers(n_blocks, size=n_blocks)]))
+                     for _ in range(DIFFUSION_BOOTSTRAP)])
+
+
+def _unbounded_squares(growth: _Growth, mobility_var: float | np.ndarray) -> np.ndarray | None:
+    """A block bootstrap over the windows of the squared diffusion without its bound (None: fewer than 5
+    blocks)."""
+    return _block_draws(growth.block, lambda rows: float(growth.fit(mobility_var, rows, free=1)[1]))
 
 
 def known_noise_excess(growth: _Growth, mobility_var: float | np.ndarray) -> tuple[float, float] | None:
@@ -994,17 +1092,7 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
     if noise.heading > 0:
         kick = noise.heading * math.sqrt(period) * rng.standard_normal(n)
-        if noise.turn_band_rad > 0:
-            dev = _banded_deviation(kick, s, idx, axis, period, noise, capped)
-        else:
-            a = np.full(idx.shape, math.exp(-period / noise.tau_heading_s))
-            if capped is not None:
-                a[capped] = 1.0
-            # the deviation from the window's start heading (the model starts from the detected axis)
-            dev = np.empty(idx.shape)
-            dev[:, 0] = kick[idx[:, 0]]
-            for k in range(1, win.steps):
-                dev[:, k] = a[:, k] * dev[:, k - 1] + kick[idx[:, k]]
+        dev = _heading_deviation(kick, s, idx, axis, period, noise, capped)
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
         turned = np.stack([-step[..., 1], step[..., 0]], axis=-1) * dev[..., None]
         out = out + np.cumsum(turned, axis=1)
@@ -1034,6 +1122,27 @@ def _predicted_turns(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     turned = np.where(flip, _wrap(turned - np.pi), turned)
     flip[:, 0] = False  # the first step's turn is extrapolated, not a flip the model made
     return turned, flip
+
+
+def _heading_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np.ndarray, period: float,
+                       noise: _Noise, capped: np.ndarray | None) -> np.ndarray:
+    """(W, H) the heading's deviation from the model's that the heading noise's ``kick`` (drawn along the
+    detection grid) makes since each window's start (the model starts from the detected axis): relaxing with
+    the heading lag, except where the turn cap binds (``capped``: the turn does not answer the deviation, which
+    then accumulates) or, under a stiction band, inside the band (:func:`_banded_deviation`)."""
+    if noise.turn_band_rad > 0:
+        return _banded_deviation(kick, s, idx, axis, period, noise, capped)
+    relax = math.exp(-period / noise.tau_heading_s)
+    a = np.full(idx.shape, relax)
+    # a relaxing step's kick is the exact Ornstein-Uhlenbeck one: the noise of the step relaxes within it too
+    gain = np.full(idx.shape, math.sqrt(noise.tau_heading_s * (1.0 - relax ** 2) / (2.0 * period)))
+    if capped is not None:
+        a[capped], gain[capped] = 1.0, 1.0
+    dev = np.empty(idx.shape)
+    dev[:, 0] = gain[:, 0] * kick[idx[:, 0]]
+    for k in range(1, idx.shape[1]):
+        dev[:, k] = a[:, k] * dev[:, k - 1] + gain[:, k] * kick[idx[:, k]]
+    return dev
 
 
 def _banded_deviation(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, axis: np.ndarray, period: float,
@@ -1113,6 +1222,60 @@ def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.
     return np.stack([ox - sx[:, None], oy - sy[:, None]], axis=-1)
 
 
+def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+                   period: float, axis: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
+    """The heading noise (rad/sqrt(s)) and its standard error, read from how the detected axis's errors to the
+    windows' predicted ``axis`` grow with the step (None: no axis detected, or too few errors).
+
+    Per window and step, the squared axis error (mod pi) has the mean a^2 (1 + s_k^2) (the axis's detection
+    jitter ``axis_jitter`` at the step, and at the start carried by the model's answer s_k to its start axis)
+    + sigma^2 d_k (the deviation a unit heading noise makes since the start: relaxing with the heading lag,
+    accumulating where the turn cap binds, uncorrected inside a stiction band; simulated as in the known noise's
+    share, where under a band it grows nonlinearly, so d_k is drawn at the estimate and the estimate redone).
+    The jitter is held at its lag-1 value (:func:`_jitter`): free, it took a share of the growth (plant 2002 at
+    0.2 rad/sqrt(s): 0.16). sigma^2 is regressed as the diffusion's growth is (:func:`_growth_fit`), without the
+    windows whose flips the model decides near their threshold; its error is a block bootstrap over the windows."""
+    if win.axis is None or not math.isfinite(axis_jitter):
+        return None
+    d = np.remainder(win.axis - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    use = win.mask & ~np.isnan(d)
+    if win.doubtful is not None:
+        use[win.doubtful] = False
+    d = np.nan_to_num(d)
+    use = _used_errors(d[..., None], use)
+    if use.sum() < 50:
+        return None
+    turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[..., 2]
+    start = (np.remainder(turned - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi) / 0.01
+    jitter = axis_jitter ** 2 * (1.0 + start[use] ** 2)
+    s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
+    idx = s[:, None] + np.arange(1, win.steps + 1)[None, :]
+    n = int(s[-1]) + win.steps + 1
+    capped = _capped(axis, win, float(theta[1]), period)
+    y = (d ** 2)[use]
+
+    def unit_growth(sigma: float) -> np.ndarray:
+        """(rows, 1) the deviation's squared growth per unit variance, drawn at heading noise ``sigma``."""
+        noise = _Noise(heading=sigma, tau_heading_s=float(theta[0]), turn_band_rad=opt.base.turn_deadband_rad)
+        rng = np.random.default_rng(DIFFUSION_SEED)
+        grown = np.zeros(use.shape)
+        for _ in range(KNOWN_NOISE_COPIES):
+            kick = sigma * math.sqrt(period) * rng.standard_normal(n)
+            grown += _heading_deviation(kick, s, idx, axis, period, noise, capped) ** 2 / KNOWN_NOISE_COPIES
+        return (grown / sigma ** 2)[use][:, None]
+
+    def read(x: np.ndarray, rows: np.ndarray | slice = slice(None)) -> float:
+        return math.sqrt(float(_growth_fit(x[rows], y[rows], jitter[rows], jitter[rows])[0]))
+
+    sigma = max(opt.base.heading_noise_rad_sqrt_s, 0.05)
+    for _ in range(3 if opt.base.turn_deadband_rad > 0 else 1):
+        x = unit_growth(sigma)
+        found = read(x)
+        sigma = max(found, 1e-3)
+    draws = _block_draws(_blocks(win, use), lambda rows: read(x, rows))
+    return found, math.inf if draws is None else float(np.std(draws, ddof=1))
+
+
 def _mobility_values(win: _Windows, opt: FitOptions) -> float:
     """How many independent values of the mobility factor the fitted windows span (at least 1): one per two
     correlation times (``mobility_tau_s``)."""
@@ -1138,10 +1301,10 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple
 
     The null spread (what the factors' spread would be with no mobility variation) is a parametric bootstrap:
     ``MOBILITY_NULL_COPIES`` synthetic copies of the windows' observations, the fitted model's own predictions
-    plus the fitted diffusion, detection jitter and the base's heading noise, drawn with a fixed seed, their
-    factors estimated the very same way. Inside a window the diffusion accumulates, so its residuals are
-    correlated; an analytic variance that treats them as white takes the excess for mobility. ``predicted`` is
-    :func:`_predicted`'s at the fitted latency."""
+    plus the fitted diffusion, detection jitter and the known noise (heading noise, slip, end exchange), drawn
+    with a fixed seed, their factors estimated the very same way. Inside a window the diffusion accumulates, so
+    its residuals are correlated; an analytic variance that treats them as white takes the excess for mobility.
+    ``predicted`` is :func:`_predicted`'s at the fitted latency."""
     base, axis, still = predicted
     pred = base - still
     m = win.mask[..., None]
@@ -1281,28 +1444,31 @@ def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptio
     return out
 
 
-def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions) -> list[str]:
-    """A note when the base's known noise over-states the recording's (:func:`known_noise_excess` more than
-    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's values that make it. Only for a diffusion read as 0:
-    a square well below 0 unbounded is 0 with its bound."""
+def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions,
+                       fitted: list[str]) -> list[str]:
+    """A note when the known noise over-states the recording's (:func:`known_noise_excess` more than
+    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's guesses in it (a seen ribbon's end exchange) beside
+    the ``fitted`` values; none without a guess, which the lab could lower. Only for a diffusion read as 0: a
+    square well below 0 unbounded is 0 with its bound."""
+    b = opt.base
+    guessed = [f"end_exchange_um = {b.end_exchange_um:g}"] if opt.rendered and b.end_exchange_um > 0 else []
+    if not guessed:
+        return []
     excess = known_noise_excess(growth, mobility_var) if growth is not None and np.any(growth.known > 0) else None
     if excess is None or excess[0] >= -KNOWN_NOISE_EXCESS_Z * excess[1]:
         return []
-    b = opt.base
-    named = [f"{k} = {v:g}" for k, v in (("heading_noise_rad_sqrt_s", b.heading_noise_rad_sqrt_s),
-                                         ("slip_max_um_s", b.slip_max_um_s),
-                                         ("end_exchange_um", b.end_exchange_um if opt.rendered else 0.0)) if v > 0]
-    # the share's variance grows as the square of these amplitudes: the largest common factor on them that
-    # leaves no excess
+
+    # the share's variance grows as the square of the noise's amplitudes: the largest common factor on them
+    # that leaves no excess
     def square(factor: float) -> float:
         return float(growth.scaled(factor ** 2).fit(mobility_var, free=1)[1])
 
     factor = brentq(square, 0.0, 1.0, xtol=1e-3) if square(0.0) > 0 else 0.0
-    return [f"the base's known noise ({', '.join(named)}) alone grows the prediction errors more than the "
-            f"recording's grow (the diffusion's square, unbounded, reads {excess[0]:+.2f} +- {excess[1]:.2f} "
-            f"um^2/s), so the diffusion reads 0 and the twin, which inherits that noise, will be noisier than the "
-            f"swarm: if those values are guesses, lower them in the base and fit again (the errors' growth allows "
-            f"them at most {factor:.2f} of the base's, all together; which of them is off it cannot tell; "
+    return [f"the known noise (the base's guess {', '.join(guessed)}, beside the fitted {', '.join(fitted)}) alone "
+            f"grows the prediction errors more than the recording's grow (the diffusion's square, unbounded, reads "
+            f"{excess[0]:+.2f} +- {excess[1]:.2f} um^2/s), so the diffusion reads 0 and the twin, which inherits "
+            f"that noise, will be noisier than the swarm: if the guess is too large, lower it in the base and fit "
+            f"again (the errors' growth allows the known noise at most {factor:.2f} of its share's amplitude; "
             f"docs/twin.md, section 3)"]
 
 
@@ -1355,11 +1521,21 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # profile's separate refits stop short of their minima and so jump between neighbouring points)
     theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
     drives = _drives(cmd, win, latency, opt.substep_s)
-    jitter, se_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
+    jitter, se_jitter, axis_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
     period = _period(det)
+    plain = replace(win, doubtful=None)
+    # the noise the base guesses where the recording measures it: the heading noise from the detected axis, the
+    # slip's bound from the errors across it; the known share, the mobility's null and the twin draw these
+    heading = _heading_noise(theta, drives, win, opt, period, trajectory(theta, drives, win, opt)[..., 2],
+                             axis_jitter)
+    if heading is not None:
+        opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
+    slip = _slip(theta, drives, plain, opt, period, _predicted(theta, drives, plain, opt)) \
+        if opt.base.slip_max_um_s > 0 else None
+    if slip is not None:
+        opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
 
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
-    plain = replace(win, doubtful=None)
 
     Read = tuple[_Growth | None, float | np.ndarray]
 
@@ -1422,7 +1598,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    notes += _known_noise_notes(*read, opt) if diff == 0.0 else []
+    fitted = [f"{name} = {found[0]:.3g}" for name, found in (("heading_noise_rad_sqrt_s", heading),
+                                                              ("slip_max_um_s", slip)) if found is not None]
+    notes += _known_noise_notes(*read, opt, fitted) if diff == 0.0 else []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
@@ -1438,6 +1616,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
     stderr["mobility_std"] = se_mob
+    for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip)):
+        if found is not None:
+            values[name], stderr[name] = found
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
@@ -1446,7 +1627,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s)
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
-    for name in MODEL_ERROR_FLOOR:
+    for name in MODEL_ERROR_FLOOR.keys() & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name]))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)

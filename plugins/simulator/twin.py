@@ -99,5 +99,7 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
         "motion_bias_rad": round(v["motion_bias_rad"], 5),
         "drift_um_s": [round(v["drift_x_um_s"], 4), round(v["drift_y_um_s"], 4)],
         "noise_um_sqrt_s": round(v["noise_um_sqrt_s"], 4),
+        "heading_noise_rad_sqrt_s": round(v.get("heading_noise_rad_sqrt_s", base.heading_noise_rad_sqrt_s), 4),
+        "slip_max_um_s": round(v.get("slip_max_um_s", base.slip_max_um_s), 4),
         "mobility_std": round(time_std, 4),
     }

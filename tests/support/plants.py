@@ -35,6 +35,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "noise_um_sqrt_s": (0.5, 4.0),
     "detection_jitter_um": (0.5, 5.0),
     "mobility_std": (0.0, 0.2),
+    "heading_noise_rad_sqrt_s": (0.02, 0.3),
 }
 
 ARENA = World("identify-open", (4000.0, 4000.0))
@@ -55,7 +56,8 @@ class Plant:
                 "speed_exponent": m.speed_exponent, "tau_speed_s": m.tau_speed_s,
                 "motion_bias_rad": m.motion_bias_rad, "drift_x_um_s": m.drift_um_s[0],
                 "drift_y_um_s": m.drift_um_s[1], "noise_um_sqrt_s": m.noise_um_sqrt_s,
-                "detection_jitter_um": self.jitter_um, "mobility_std": m.mobility_std}
+                "detection_jitter_um": self.jitter_um, "mobility_std": m.mobility_std,
+                "heading_noise_rad_sqrt_s": m.heading_noise_rad_sqrt_s}
 
 
 def draw_plant(seed: int) -> Plant:
@@ -65,7 +67,7 @@ def draw_plant(seed: int) -> Plant:
     model = SwarmModel(tau_heading_s=v["tau_heading_s"], max_turn_rate_rad_s=v["max_turn_rate_rad_s"],
                        v_max_um_s=v["v_max_um_s"], speed_exponent=v["speed_exponent"], tau_speed_s=v["tau_speed_s"],
                        motion_bias_rad=v["motion_bias_rad"], drift_um_s=(v["drift_x_um_s"], v["drift_y_um_s"]),
-                       noise_um_sqrt_s=v["noise_um_sqrt_s"], heading_noise_rad_sqrt_s=0.05,
+                       noise_um_sqrt_s=v["noise_um_sqrt_s"], heading_noise_rad_sqrt_s=v["heading_noise_rad_sqrt_s"],
                        mobility_std=v["mobility_std"], mobility_tau_s=20.0)
     return Plant(model, v["command_latency_s"], v["detection_jitter_um"])
 
@@ -157,7 +159,9 @@ def twin_plant(values: dict[str, float], params: dict[str, object], base: Plant)
                     max_turn_rate_rad_s=float(params["max_turn_rate_rad_s"]), v_max_um_s=float(params["v_max_um_s"]),
                     speed_exponent=float(params["speed_exponent"]), tau_speed_s=float(params["tau_speed_s"]),
                     motion_bias_rad=float(params["motion_bias_rad"]), drift_um_s=(float(drift[0]), float(drift[1])),
-                    noise_um_sqrt_s=float(params["noise_um_sqrt_s"]), mobility_std=float(params["mobility_std"]))
+                    noise_um_sqrt_s=float(params["noise_um_sqrt_s"]), mobility_std=float(params["mobility_std"]),
+                    heading_noise_rad_sqrt_s=float(params["heading_noise_rad_sqrt_s"]),
+                    slip_max_um_s=float(params["slip_max_um_s"]))
     return Plant(model, float(params["command_latency_s"]), float(values["detection_jitter_um"]))
 
 
@@ -235,6 +239,8 @@ TOLERANCES: dict[str, Check] = {
                                                              3 * se["noise_um_sqrt_s"] + 0.5),
     "mobility_std (3 stderr + 0.02)": lambda t, f, se, m: (abs(f["mobility_std"] - t["mobility_std"]),
                                                            3 * se["mobility_std"] + 0.02),
+    "heading_noise_rad_sqrt_s (3 stderr + 0.01)": lambda t, f, se, m: (
+        abs(f["heading_noise_rad_sqrt_s"] - t["heading_noise_rad_sqrt_s"]), 3 * se["heading_noise_rad_sqrt_s"] + 0.01),
 }
 
 
