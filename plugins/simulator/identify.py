@@ -211,6 +211,11 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _axis_difference(a: np.ndarray) -> np.ndarray:
+    """An angle between two axes (defined mod pi), in [-pi/2, pi/2)."""
+    return np.remainder(a + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+
+
 @dataclass
 class _Windows:
     """Window starts on the regular detection grid, with what the simulation of each needs."""
@@ -561,7 +566,7 @@ def _stacked(traj: np.ndarray, win: _Windows, opt: FitOptions) -> np.ndarray:
         r[..., 2] = 0.0
     else:
         seen = ~np.isnan(win.axis)
-        d = np.remainder(traj[..., 2] - np.nan_to_num(win.axis) + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+        d = _axis_difference(traj[..., 2] - np.nan_to_num(win.axis))
         r[..., 2] = np.where(seen, d, 0.0) * weight
     return r
 
@@ -642,7 +647,7 @@ def _axis_weight(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     if win.axis is None or not pos.size:
         return 0.0
     seen = ~np.isnan(win.axis)
-    ax = np.abs(np.remainder(traj[..., 2] - np.nan_to_num(win.axis) + 0.5 * np.pi, np.pi) - 0.5 * np.pi)[seen]
+    ax = np.abs(_axis_difference(traj[..., 2] - np.nan_to_num(win.axis)))[seen]
     if not ax.size:
         return 0.0
     return float(np.clip(np.median(pos) / max(float(np.median(ax)), 1e-6), 5.0, 500.0))
@@ -729,8 +734,8 @@ def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     if win.axis is None:
         return math.nan
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
-    answer = float(np.median((np.remainder(turned - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi) / 0.01))
-    d = np.remainder(win.axis[:, 0] - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    answer = float(np.median(_axis_difference(turned - axis) / 0.01))
+    d = _axis_difference(win.axis[:, 0] - axis)
     ok = ~np.isnan(d)
     if ok.sum() < 10 or answer <= 0:
         return math.nan
@@ -1070,7 +1075,7 @@ def _capped(axis: np.ndarray, win: _Windows, max_turn_rate: float, period: float
     """(W, H): where the predicted axis turned at the turn cap over the whole step (mod pi, so a flip is no
     turn)."""
     turned = np.diff(np.concatenate([win.h0[:, None], axis], axis=1), axis=1)
-    return np.abs(np.remainder(turned + 0.5 * np.pi, np.pi) - 0.5 * np.pi) >= 0.9 * max_turn_rate * period
+    return np.abs(_axis_difference(turned)) >= 0.9 * max_turn_rate * period
 
 
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axis: np.ndarray, period: float,
@@ -1237,7 +1242,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     windows whose flips the model decides near their threshold; its error is a block bootstrap over the windows."""
     if win.axis is None or not math.isfinite(axis_jitter):
         return None
-    d = np.remainder(win.axis - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    d = _axis_difference(win.axis - axis)
     use = win.mask & ~np.isnan(d)
     if win.doubtful is not None:
         use[win.doubtful] = False
@@ -1246,7 +1251,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     if use.sum() < 50:
         return None
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[..., 2]
-    start = (np.remainder(turned - axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi) / 0.01
+    start = _axis_difference(turned - axis) / 0.01
     jitter = axis_jitter ** 2 * (1.0 + start[use] ** 2)
     s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     idx = s[:, None] + np.arange(1, win.steps + 1)[None, :]
@@ -1534,6 +1539,8 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         if opt.base.slip_max_um_s > 0 else None
     if slip is not None:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
+    measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
+                if found is not None}
 
     Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -1598,8 +1605,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    fitted = [f"{name} = {found[0]:.3g}" for name, found in (("heading_noise_rad_sqrt_s", heading),
-                                                              ("slip_max_um_s", slip)) if found is not None]
+    fitted = [f"{name} = {found[0]:.3g}" for name, found in measured.items()]
     notes += _known_noise_notes(*read, opt, fitted) if diff == 0.0 else []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
@@ -1616,9 +1622,8 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
     stderr["mobility_std"] = se_mob
-    for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip)):
-        if found is not None:
-            values[name], stderr[name] = found
+    for name, (value, error) in measured.items():
+        values[name], stderr[name] = value, error
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
