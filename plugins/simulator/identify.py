@@ -711,21 +711,29 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     drives = _drives(cmd, win, latency, opt.substep_s)
     traj = trajectory(theta, drives, win, opt)[:, 0]
     d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
-    ok = win.mask[:, 0]
     gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
-    if not ok.any():
+    covariances = _lag_covariances(d, win.mask[:, 0], gap)
+    if covariances is None:
         return 0.0, math.inf, math.nan
-    ok = ok & _inliers(d, d[ok])
-    c1 = ok[:-1] & ok[1:] & gap
-    if c1.sum() < 10:
-        return 0.0, math.inf, math.nan
-    z = d - d[ok].mean(axis=0)
-    c0 = float(np.mean(z[:-1][c1] ** 2))
-    lag1 = float(np.mean(z[:-1][c1] * z[1:][c1]))
+    c0, lag1, pairs = covariances
     j = math.sqrt(max(0.0, -lag1))
     # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n)
-    se_j2 = c0 * math.sqrt(1.0 / (int(c1.sum()) * 2))
+    se_j2 = c0 * math.sqrt(1.0 / (pairs * 2))
     return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2))), _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
+
+
+def _lag_covariances(d: np.ndarray, ok: np.ndarray, gap: np.ndarray) -> tuple[float, float, int] | None:
+    """The lag-0 and lag-1 autocovariances of consecutive one-step errors ``d`` (W, D; detected where ``ok``,
+    consecutive where ``gap``), without wall contacts and glitches (:func:`_inliers`), and how many pairs they
+    hold (None: fewer than 10)."""
+    if not ok.any():
+        return None
+    ok = ok & _inliers(d, d[ok])
+    pair = ok[:-1] & ok[1:] & gap
+    if pair.sum() < 10:
+        return None
+    z = d - d[ok].mean(axis=0)
+    return float(np.mean(z[:-1][pair] ** 2)), float(np.mean(z[:-1][pair] * z[1:][pair])), int(pair.sum())
 
 
 def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
@@ -736,15 +744,10 @@ def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
     answer = float(np.median(_axis_difference(turned - axis) / 0.01))
     d = _axis_difference(win.axis[:, 0] - axis)
-    ok = ~np.isnan(d)
-    if ok.sum() < 10 or answer <= 0:
+    covariances = _lag_covariances(np.nan_to_num(d)[:, None], ~np.isnan(d), gap) if answer > 0 else None
+    if covariances is None:
         return math.nan
-    ok &= _inliers(np.nan_to_num(d)[:, None], d[ok][:, None])
-    c1 = ok[:-1] & ok[1:] & gap
-    if c1.sum() < 10:
-        return math.nan
-    z = np.nan_to_num(d - np.mean(d[ok]))
-    return math.sqrt(max(0.0, -float(np.mean(z[:-1][c1] * z[1:][c1])) / answer))
+    return math.sqrt(max(0.0, -covariances[1] / answer))
 
 
 def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
@@ -1450,10 +1453,10 @@ def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptio
 
 
 def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions,
-                       fitted: list[str]) -> list[str]:
+                       measured: dict[str, tuple[float, float]]) -> list[str]:
     """A note when the known noise over-states the recording's (:func:`known_noise_excess` more than
     KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's guesses in it (a seen ribbon's end exchange) beside
-    the ``fitted`` values; none without a guess, which the lab could lower. Only for a diffusion read as 0: a
+    the values the fit ``measured`` (value, error); none without a guess, which the lab could lower. Only for a diffusion read as 0: a
     square well below 0 unbounded is 0 with its bound."""
     b = opt.base
     guessed = [f"end_exchange_um = {b.end_exchange_um:g}"] if opt.rendered and b.end_exchange_um > 0 else []
@@ -1469,7 +1472,9 @@ def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray,
         return float(growth.scaled(factor ** 2).fit(mobility_var, free=1)[1])
 
     factor = brentq(square, 0.0, 1.0, xtol=1e-3) if square(0.0) > 0 else 0.0
-    return [f"the known noise (the base's guess {', '.join(guessed)}, beside the fitted {', '.join(fitted)}) alone "
+    values = ", ".join(f"{name} = {value:.3g}" for name, (value, _) in measured.items())
+    beside = f", beside the fitted {values}" if values else ""
+    return [f"the known noise (the base's guess {', '.join(guessed)}{beside}) alone "
             f"grows the prediction errors more than the recording's grow (the diffusion's square, unbounded, reads "
             f"{excess[0]:+.2f} +- {excess[1]:.2f} um^2/s), so the diffusion reads 0 and the twin, which inherits "
             f"that noise, will be noisier than the swarm: if the guess is too large, lower it in the base and fit "
@@ -1605,8 +1610,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    fitted = [f"{name} = {found[0]:.3g}" for name, found in measured.items()]
-    notes += _known_noise_notes(*read, opt, fitted) if diff == 0.0 else []
+    notes += _known_noise_notes(*read, opt, measured) if diff == 0.0 else []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
