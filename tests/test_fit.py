@@ -24,6 +24,7 @@ from swarmbus_plugins.simulator.identify import (
     fit,
     mobility_path,
     model_error_floor,
+    position_jitter,
     speed_curve_mobility_share,
 )
 from swarmbus_plugins.simulator.node import swarm_model
@@ -126,6 +127,28 @@ def test_the_slip_bound_is_read_from_the_errors_across_the_axis():
     r = fit(rec.commands, rec.detections, FitOptions(base=rig))
     slip, se = r.values["slip_max_um_s"], r.stderr["slip_max_um_s"]
     assert abs(slip - 5.0) <= 3 * se and se < 1.5, f"slip {slip:.2f} +- {se:.2f} um/s"
+
+
+@pytest.mark.parametrize("slow_um", [0.0, 1.0])
+def test_the_jitter_is_read_beside_a_share_of_the_errors_that_drifts_over_seconds(slow_um):
+    """One-step errors of 1 um of white jitter (n_{k+1} - n_k), 2 um/sqrt(s) of diffusion at 10 Hz and, as a
+    mobility off the model makes it, an along-track error drifting over 20 s: the jitter must read within 6 %
+    either way. Read from the lag-1 covariance alone, the 1-um drift (a share like plant 6273's) took it to 0.72 um."""
+    rng = np.random.default_rng(3)
+    n, period = 3000, 0.1
+    jitter = rng.standard_normal((n + 1, 2))
+    a = np.exp(-period / 20.0)
+    slow = np.zeros(n)
+    for k in range(1, n):
+        slow[k] = a * slow[k - 1] + np.sqrt(1 - a * a) * rng.standard_normal()
+    heading = np.cumsum(0.05 * rng.standard_normal(n))
+    d = np.diff(jitter, axis=0) + 2.0 * np.sqrt(period) * rng.standard_normal((n, 2))
+    d += slow_um * slow[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    gap = np.ones(n - 1, bool)
+    gap[1000] = False
+    j, se = position_jitter(d, np.ones(n, bool), gap)
+    assert j == pytest.approx(1.0, rel=0.06)
+    assert 0.005 < se < 0.06
 
 
 @pytest.mark.timeout(300)

@@ -73,6 +73,11 @@ KNOWN_NOISE_COPIES = 32
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
+#: The lags (detection periods) whose mean autocovariance of the one-step position errors stands for the
+#: errors' slow share at lag 1 (:func:`position_jitter`). An even count: the sample autocovariances of
+#: differenced jitter alternate in sign from lag to lag, and a pair of lags cancels most of that. Chosen on
+#: plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst 8.9 %; lag 1 alone 4.6 %, 41 %).
+SLOW_LAGS = range(2, 6)
 #: How far off (as a fraction) the base's known share may be where the detections are of a ribbon as a camera
 #: sees it: its shape (end exchange, bend) and heading noise are a guess at the lab's ribbon. Measured at the
 #: truth with tools/diagnose_seen.py across the axis (where the speed's variation does not enter), the drawn
@@ -700,11 +705,9 @@ def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, steps: in
 
 def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
             t_to: float) -> tuple[float, float, float]:
-    """The detection jitter (um per axis) and its standard error, and the detected axis's jitter (rad; nan
-    where no axis is detected): minus the lag-1 autocovariance of the one-step prediction errors of consecutive
-    detections (white jitter n gives one-step errors n_{k+1} - c n_k, whose lag-1 covariance is -c jitter^2,
-    c = 1 for a position and the model's answer to its start for the axis; the diffusion and the heading noise
-    add to the lag 0 only)."""
+    """The detection jitter (um per axis) and its standard error (:func:`position_jitter`), and the detected
+    axis's jitter (rad; nan where no axis is detected), from the one-step prediction errors of consecutive
+    detections."""
     win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
     if len(win.t0) < 10:
         return 0.0, math.inf, math.nan
@@ -712,33 +715,50 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     traj = trajectory(theta, drives, win, opt)[:, 0]
     d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
     gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
-    covariances = _lag_covariances(d, win.mask[:, 0], gap)
+    j, se_j = position_jitter(d, win.mask[:, 0], gap)
+    return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
+
+
+def position_jitter(d: np.ndarray, ok: np.ndarray, gap: np.ndarray) -> tuple[float, float]:
+    """The detection jitter (um per axis) and its standard error from one-step position errors ``d`` (W, 2;
+    detected where ``ok``, consecutive where ``gap``; 0 and inf with too few). White jitter n gives one-step
+    errors n_{k+1} - n_k, whose lag-1 covariance is -jitter^2; the diffusion adds to the lag 0 only. A share
+    of the errors that drifts over seconds (a mobility or a speed off the model's) adds to every lag alike, so
+    the lag 1 is read against the mean of SLOW_LAGS: taken alone, it read 0.41 um for 0.69 on plant 6273
+    (mobility std 0.17)."""
+    covariances = _lag_covariances(d, ok, gap, SLOW_LAGS[-1])
     if covariances is None:
-        return 0.0, math.inf, math.nan
-    c0, lag1, pairs = covariances
-    j = math.sqrt(max(0.0, -lag1))
-    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n)
-    se_j2 = c0 * math.sqrt(1.0 / (pairs * 2))
-    return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2))), _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
+        return 0.0, math.inf
+    c0, lags, pairs = covariances
+    j = math.sqrt(max(0.0, float(np.mean(lags[SLOW_LAGS[0] - 1:])) - lags[0]))
+    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n); the slow lags' mean adds a quarter
+    se_j2 = c0 * math.sqrt(1.25 / (pairs * 2))
+    return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
 
-def _lag_covariances(d: np.ndarray, ok: np.ndarray, gap: np.ndarray) -> tuple[float, float, int] | None:
-    """The lag-0 and lag-1 autocovariances of consecutive one-step errors ``d`` (W, D; detected where ``ok``,
-    consecutive where ``gap``), without wall contacts and glitches (:func:`_inliers`), and how many pairs they
-    hold (None: fewer than 10)."""
+def _lag_covariances(d: np.ndarray, ok: np.ndarray, gap: np.ndarray,
+                     lags: int = 1) -> tuple[float, np.ndarray, int] | None:
+    """The lag-0 and the lag-1..``lags`` autocovariances of consecutive one-step errors ``d`` (W, D; detected
+    where ``ok``, consecutive where ``gap``), without wall contacts and glitches (:func:`_inliers`), and how many
+    pairs lag 1 holds (None: fewer than 10 at some lag)."""
     if not ok.any():
         return None
     ok = ok & _inliers(d, d[ok])
-    pair = ok[:-1] & ok[1:] & gap
-    if pair.sum() < 10:
-        return None
     z = d - d[ok].mean(axis=0)
-    return float(np.mean(z[:-1][pair] ** 2)), float(np.mean(z[:-1][pair] * z[1:][pair])), int(pair.sum())
+    pairs, covariances = [], []
+    for lag in range(1, lags + 1):
+        pair = ok[:-lag] & ok[lag:] & np.lib.stride_tricks.sliding_window_view(gap, lag).all(axis=1)
+        if pair.sum() < 10:
+            return None
+        pairs.append(pair)
+        covariances.append(float(np.mean(z[:-lag][pair] * z[lag:][pair])))
+    return float(np.mean(z[:-1][pairs[0]] ** 2)), np.array(covariances), int(pairs[0].sum())
 
 
 def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
                  axis: np.ndarray, gap: np.ndarray) -> float:
-    """The detected axis's jitter (rad) from one-step windows' axis errors (see :func:`_jitter`)."""
+    """The detected axis's jitter (rad) from one-step windows' axis errors: white axis jitter a gives errors
+    a_{k+1} - c a_k, c the model's answer to its start axis, whose lag-1 covariance is -c a^2."""
     if win.axis is None:
         return math.nan
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
@@ -747,7 +767,7 @@ def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     covariances = _lag_covariances(np.nan_to_num(d)[:, None], ~np.isnan(d), gap) if answer > 0 else None
     if covariances is None:
         return math.nan
-    return math.sqrt(max(0.0, -covariances[1] / answer))
+    return math.sqrt(max(0.0, -covariances[1][0] / answer))
 
 
 def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
