@@ -66,10 +66,11 @@ def test_the_printed_errors_cover_the_truth(recoveries):
     """A recording gives v_max times its day's mean mobility, and an exponent that took the mobility's drift
     along where the pitches followed it; the twin's curve is the long-run one, so the errors count both (the
     sandwich alone put plant 2000's v_max 3 errors off). The fit's model is not the plant and biases every
-    estimate by a few per cent, whatever the recording's length, so every error holds that floor too."""
+    estimate by a few per cent, whatever the recording's length, so every error holds that floor too (and the
+    turn cap the heading noise's share)."""
     for plant, _, r in recoveries:
         for name, truth in plant.truth().items():
-            assert r.stderr[name] >= model_error_floor(name, r.values[name])
+            assert r.stderr[name] >= model_error_floor(name, r.values[name], r.values["heading_noise_rad_sqrt_s"])
             assert abs(r.values[name] - truth) <= 3.0 * r.stderr[name], (
                 f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, truth {truth:.3f}")
 

@@ -35,7 +35,8 @@ long-run speed scale of plant and twins (v_max times the whole mobility factor's
 
 The recovery and predictive modes end with the printed standard errors' calibration over their fits: per parameter the median
 |fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
-the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR).
+the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR and
+HEADING_NOISE_SHARE).
 """
 
 from __future__ import annotations
@@ -123,14 +124,15 @@ def fit_time(minutes: float, n_fresh: int) -> None:
 def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]) -> None:
     """How well the printed standard errors cover the truth: per parameter, the median of |z| = |fit - truth| /
     error (a normal's: 0.67) and the share of |z| > 2 (0.05), for the printed errors and for the noise's share
-    alone (without the model error's floor, identify.MODEL_ERROR_FLOOR). v_max against the long-run v_max, as
-    the twin uses it."""
+    alone (without the model error's floor, identify.MODEL_ERROR_FLOOR and HEADING_NOISE_SHARE). v_max against
+    the long-run v_max, as the twin uses it."""
     print(f"  {label}: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
     print(f"    {'parameter':<22} {'printed errors':>14}   {'noise share alone':>17}")
     for name in fits[0][1].stderr:
         err = np.array([abs(r.values[name] - truth[name]) for truth, r in fits])
         se = np.array([max(r.stderr[name], 1e-12) for _, r in fits])
-        floor = np.array([model_error_floor(name, r.values[name]) for _, r in fits])
+        floor = np.array([model_error_floor(name, r.values[name], r.values.get("heading_noise_rad_sqrt_s", 0.0))
+                          for _, r in fits])
         noise = np.sqrt(np.maximum(se ** 2 - floor ** 2, 1e-24))
         z, zn = err / se, err / noise
         print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}      {np.median(zn):5.2f} / {np.mean(zn > 2):4.2f}")

@@ -117,10 +117,20 @@ MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
 
-def model_error_floor(name: str, value: float) -> float:
-    """The floor of ``name``'s standard error at ``value`` (0 for a parameter without one)."""
+#: The heading noise's share of a parameter's model error: a fraction of the value per rad/sqrt(s) of the fitted
+#: heading noise, in quadrature with MODEL_ERROR_FLOOR. The fit's model turns without noise, and a noisy heading
+#: ends a capped turn early or late by more than the sandwich over the recording's few turns sees. On
+#: development plants 1000-1019 the turn cap's error grew from 1.1 % (heading noise below 0.15 rad/sqrt(s)) to
+#: 6.1 % (above); 0.3 brings their median |z| to 0.66 (docs/twin.md, section 5).
+HEADING_NOISE_SHARE: dict[str, float] = {"max_turn_rate_rad_s": 0.3}
+
+
+def model_error_floor(name: str, value: float, heading_noise: float = 0.0) -> float:
+    """The floor of ``name``'s standard error at ``value`` beside a fitted ``heading_noise`` (rad/sqrt(s); 0
+    for a parameter without one)."""
     floor, relative = MODEL_ERROR_FLOOR.get(name, (0.0, False))
-    return floor * abs(value) if relative else floor
+    share = HEADING_NOISE_SHARE.get(name, 0.0) * heading_noise * abs(value)
+    return math.hypot(floor * abs(value) if relative else floor, share)
 
 
 #: What to record instead, named in every excitation error.
@@ -1656,7 +1666,8 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s)
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
+    heading_noise = values.get("heading_noise_rad_sqrt_s", 0.0)
     for name in MODEL_ERROR_FLOOR.keys() & stderr.keys():
-        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name]))
+        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name], heading_noise))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
