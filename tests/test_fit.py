@@ -21,6 +21,7 @@ from swarmbus_plugins.simulator.fitter import base_simulator
 from swarmbus_plugins.simulator.identify import (
     Commands,
     FitOptions,
+    bound_notes,
     fit,
     mobility_path,
     model_error_floor,
@@ -128,6 +129,15 @@ def test_the_slip_bound_is_read_from_the_errors_across_the_axis():
     r = fit(rec.commands, rec.detections, FitOptions(base=rig))
     slip, se = r.values["slip_max_um_s"], r.stderr["slip_max_um_s"]
     assert abs(slip - 5.0) <= 3 * se and se < 1.5, f"slip {slip:.2f} +- {se:.2f} um/s"
+
+
+def test_a_heading_lag_at_its_bound_is_told_with_the_heading_noise_read_beside_it():
+    """Where the turn cap explains every turn (plant 6326), the heading lag goes to its bound and the heading
+    noise is read with it (1.05 rad/sqrt(s) for 0.30): the fit says so; with a measured lag it says nothing."""
+    told = bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.02, "heading_noise_rad_sqrt_s": 1.05})
+    assert len(told) == 1 and "heading lag reached its bound" in told[0] and "1.05 rad/sqrt(s)" in told[0]
+    assert bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.35, "heading_noise_rad_sqrt_s": 0.3}) == []
+    assert "unlimited" in bound_notes({"max_turn_rate_rad_s": 6.0, "tau_heading_s": 0.4})[0]
 
 
 @pytest.mark.parametrize("slow_um", [0.0, 1.0])

@@ -1512,6 +1512,25 @@ def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray,
             f"docs/twin.md, section 3)"]
 
 
+def bound_notes(values: dict[str, float]) -> list[str]:
+    """Notes on the heading's lags that a recording cannot tell apart: a turn rate at the unlimited value
+    (the heading lag alone explains the turns) or a heading lag at its bound (the turn cap alone does; the
+    heading noise, which relaxes with that lag, is then read with it: plant 6326 gave 1.05 rad/sqrt(s) at
+    0.02 s for 0.30 at 0.35 s, about the same wander about the command)."""
+    notes = []
+    if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
+        notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
+                     f"explains the turns, so the twin's turn rate is unlimited (0)")
+    if values["tau_heading_s"] <= 1.5 * LOWER[0]:
+        noise = values.get("heading_noise_rad_sqrt_s")
+        read = "" if noise is None else (
+            f"; the heading noise ({noise:.2f} rad/sqrt(s)) relaxes with that lag and is read with it, so the "
+            f"two give the heading's wander about the command that the recording shows, not each one's value")
+        notes.append(f"the heading lag reached its bound ({values['tau_heading_s']:.2f} s): the turn cap alone "
+                     f"explains the turns, so the lag is not measured{read} (docs/twin.md, section 5)")
+    return notes
+
+
 def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitResult:
     """Identify the plant; raises :class:`SwarmbusError` when the recording cannot (see :func:`check_inputs`)."""
     order = np.argsort(cmd.t_s, kind="stable")
@@ -1641,9 +1660,6 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
     notes += _known_noise_notes(*read, opt, measured) if diff == 0.0 else []
-    if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
-        notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
-                     f"explains the turns, so the twin's turn rate is unlimited (0)")
     # the model moves each substep with the heading and speed at its end, so it acts half a substep early: its
     # latency is the delay from stamp to action plus half its substep (the 0.01-s plant matched best 0.005 s
     # late by the 0.02-s model on plants 2001, 5012); reported is the delay itself (simulator_params maps it onto
@@ -1658,6 +1674,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["mobility_std"] = se_mob
     for name, (value, error) in measured.items():
         values[name], stderr[name] = value, error
+    notes += bound_notes(values)
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
