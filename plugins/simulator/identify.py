@@ -1585,12 +1585,13 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     plain = replace(win, doubtful=None)
     # the noise the base guesses where the recording measures it: the heading noise from the detected axis, the
     # slip's bound from the errors across it; the known share, the mobility's null and the twin draw these
-    heading = _heading_noise(theta, drives, win, opt, period, trajectory(theta, drives, win, opt)[..., 2],
-                             axis_jitter)
+    # (the predictions do not depend on either, so the first noise() below takes them too; a doubtful window's
+    # best outcome differs from its threshold's, but the heading noise leaves doubtful windows out)
+    first = _predicted(theta, drives, plain, opt)
+    heading = _heading_noise(theta, drives, win, opt, period, first[1], axis_jitter)
     if heading is not None:
         opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
-    slip = _slip(theta, drives, plain, opt, period, _predicted(theta, drives, plain, opt)) \
-        if opt.base.slip_max_um_s > 0 else None
+    slip = _slip(theta, drives, plain, opt, period, first) if opt.base.slip_max_um_s > 0 else None
     if slip is not None:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
     measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
@@ -1600,12 +1601,15 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
 
     Read = tuple[_Growth | None, float | np.ndarray]
 
-    def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...]) -> tuple[Predicted, float, float, float, float, Read]:
-        """The windows' predictions at ``theta``, and the diffusion and mobility std they leave, with errors
-        (with every flip at its threshold: the twin draws its own heading noise, and picking each doubtful
-        window's best outcome would take part of the diffusion for the flips' timing), and the growth
-        regression the diffusion was read from with the mobility's variance it took as known."""
-        predicted = _predicted(theta, drives, plain, opt)
+    def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...],
+              predicted: Predicted | None = None) -> tuple[Predicted, float, float, float, float, Read]:
+        """The windows' predictions at ``theta`` (``predicted`` where already made), and the diffusion and
+        mobility std they leave, with errors (with every flip at its threshold: the twin draws its own heading
+        noise, and picking each doubtful window's best outcome would take part of the diffusion for the flips'
+        timing), and the growth regression the diffusion was read from with the mobility's variance it took as
+        known."""
+        if predicted is None:
+            predicted = _predicted(theta, drives, plain, opt)
         growth = _growth(theta, drives, plain, opt, period, predicted)
         *found, mobility_var = _diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter)
         return (predicted, *found, (growth, mobility_var))
@@ -1623,7 +1627,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
                              factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use],
                              leave_out_s)
 
-    predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives)
+    predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives, first)
     fitted = win
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
