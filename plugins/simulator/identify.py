@@ -1688,7 +1688,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
     heading_noise = values.get("heading_noise_rad_sqrt_s", 0.0)
-    for name in MODEL_ERROR_FLOOR.keys() & stderr.keys():
+    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys()) & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name], heading_noise))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
