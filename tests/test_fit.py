@@ -21,10 +21,12 @@ from swarmbus_plugins.simulator.fitter import base_simulator
 from swarmbus_plugins.simulator.identify import (
     Commands,
     FitOptions,
+    _jitter,
     bound_notes,
     fit,
     mobility_path,
     model_error_floor,
+    model_theta,
     position_jitter,
     speed_curve_mobility_share,
 )
@@ -131,11 +133,11 @@ def test_the_slip_bound_is_read_from_the_errors_across_the_axis():
     assert abs(slip - 5.0) <= 3 * se and se < 1.5, f"slip {slip:.2f} +- {se:.2f} um/s"
 
 
-def test_a_heading_lag_at_its_bound_is_told_with_the_heading_noise_read_beside_it():
-    """Where the turn cap explains every turn (plant 6326), the heading lag goes to its bound and the heading
-    noise is read with it (1.05 rad/sqrt(s) for 0.30): the fit says so; with a measured lag it says nothing."""
-    told = bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.02, "heading_noise_rad_sqrt_s": 1.05})
-    assert len(told) == 1 and "heading lag reached its bound" in told[0] and "1.05 rad/sqrt(s)" in told[0]
+def test_a_heading_lag_at_its_bound_is_told():
+    """Where the turn cap explains every turn (plant 6326), the heading lag goes to its bound and is not
+    measured: the fit says so; with a measured lag it says nothing."""
+    told = bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.02, "heading_noise_rad_sqrt_s": 0.32})
+    assert len(told) == 1 and "heading lag reached its bound (0.02 s)" in told[0]
     assert bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.35, "heading_noise_rad_sqrt_s": 0.3}) == []
     assert "unlimited" in bound_notes({"max_turn_rate_rad_s": 6.0, "tau_heading_s": 0.4})[0]
 
@@ -160,6 +162,20 @@ def test_the_jitter_is_read_beside_a_share_of_the_errors_that_drifts_over_second
     j, se = position_jitter(d, np.ones(n, bool), gap)
     assert j == pytest.approx(1.0, rel=0.06)
     assert 0.005 < se < 0.06
+
+
+def test_the_jitter_leaves_out_the_detections_after_a_flip_decided_near_its_threshold():
+    """Plant 6326 (0.53 um of jitter beside 0.30 rad/sqrt(s) of heading noise and a 0.39 rad/s turn cap): its
+    heading noise decides flips near their threshold at other moments than the model, whose speed, reversed
+    through 0 by a flip, is then off for a few detections. With those detections, the jitter read at the true
+    parameters was 14.5 % low, beyond the recovery's 12 %."""
+    plant = draw_plant(6326)
+    rec = excite(plant, 6326, RECORDING_S)
+    opt = FitOptions()
+    theta = model_theta(plant.model)
+    jitter, se, _ = _jitter(theta, rec.commands, rec.detections, opt, plant.latency_s + 0.5 * opt.substep_s,
+                            0.0, (1.0 - opt.holdout) * RECORDING_S)
+    assert jitter == pytest.approx(plant.jitter_um, rel=0.12), (jitter, se)
 
 
 @pytest.mark.timeout(300)

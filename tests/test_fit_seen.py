@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from support.plants import Plant, excite
+from support.plants import ARENA, Plant, excite
 from swarmbus_plugins.simulator.identify import (
     SEEN_SHARE_DOUBT,
     FitOptions,
@@ -19,16 +19,18 @@ from swarmbus_plugins.simulator.identify import (
     _diffusion_error,
     _drives,
     _Growth,
+    _heading_shares,
     _known_noise,
     _Noise,
     _window_noise,
     _Windows,
     _windows,
     fit,
+    model_theta,
     seen_offset,
     trajectory,
 )
-from swarmbus_plugins.simulator.physics import RibbonShape, SwarmModel
+from swarmbus_plugins.simulator.physics import Drive, RibbonShape, Setup, Simulation, SwarmModel
 from swarmbus_plugins.simulator.render import ribbon_centreline
 
 from swarmbus.contract.messages import Swarm
@@ -155,6 +157,38 @@ def test_the_heading_noise_is_not_corrected_inside_the_stiction_band():
                for band in (0.0, 0.05, 50.0)}
     assert lateral[50.0] == pytest.approx(WALK, rel=0.15)
     assert 1.3 * lateral[0.0] < lateral[0.05] < 0.7 * WALK, (lateral, WALK)
+
+
+def test_the_heading_noise_is_answered_no_faster_than_the_turn_cap_allows():
+    # The heading answers its noise's deviation as it answers a command: with the lag, but no faster than the
+    # turn cap. Where the cap is small beside the noise, it and not the lag bounds the deviation (plant 6326:
+    # the lag at its bound and a 0.35 rad/s cap; a deviation relaxing with the lag alone read the heading noise
+    # 3.5 times too high). The draws of the heading noise's share follow the simulator's heading and lateral
+    # position on a steady command, and with an unlimited turn rate the axis's is the 0.3-s lag's
+    # Ornstein-Uhlenbeck variance.
+    model = replace(SwarmModel(), tau_heading_s=0.02, max_turn_rate_rad_s=0.1, tau_speed_s=0.02,
+                    noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.3, mobility_std=0.0)
+    setup = Setup(start_um=(2000.0, 2000.0), start_heading_rad=0.0, n_targets=0, physics_um_per_px=20.0)
+    seen = []
+    for seed in range(300):
+        sim = Simulation(ARENA, model, setup, seed=seed)
+        sim.schedule(0, Drive(0.0, 0.5, True))
+        sim.advance(2_000_000_000)
+        seen.append((math.remainder(sim.swarm.heading_rad, math.pi), sim.swarm.y_um - 2000.0))
+    simulated, lateral = np.mean(np.square(seen), axis=0)
+    win = _straight_windows(100, 20)
+    n = win.steps * win.every
+    drives = (np.zeros((100, n)), np.full((100, n), 0.5), np.ones((100, n), bool), np.ones((100, n)))
+    opt = FitOptions(base=model)
+    theta = model_theta(model)
+    shares = _heading_shares(theta, drives, win, opt, 0.3)[:, :, -1]
+    drawn = float(np.mean(shares[..., 2] ** 2))
+    assert drawn == pytest.approx(simulated, rel=0.25)
+    assert float(np.mean(shares[..., 1] ** 2)) == pytest.approx(lateral, rel=0.25)
+    unlimited = np.r_[0.3, 8.0, theta[2:]]
+    relaxed = float(np.mean(_heading_shares(unlimited, drives, win, opt, 0.3)[:, :, -1, 2] ** 2))
+    assert relaxed == pytest.approx(0.3 ** 2 * 0.3 / 2 * (1 - math.exp(-2 * 2.0 / 0.3)), rel=0.2)
+    assert relaxed < 0.2 * drawn
 
 
 def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it():

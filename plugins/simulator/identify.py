@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq, least_squares, lsq_linear, nnls
@@ -70,6 +71,8 @@ MOBILITY_NULL_SEED = 16
 #: exchange: their share of the windows' errors; half for the offset, half for the weights), block-bootstrap
 #: replicates for its standard error, the blocks' length (s), the seed.
 KNOWN_NOISE_COPIES = 32
+#: Rounds of the heading noise's read, each drawing its growth at the last estimate (the cap makes it nonlinear).
+HEADING_NOISE_ROUNDS = 3
 DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
@@ -97,6 +100,9 @@ MOBILITY_PATH_ROUNDS = 2
 LATENCY_REACH = 2
 #: How far (rad) off its threshold a flip decision is held in doubt (see :func:`trajectory`).
 FLIP_SLACK_RAD = 0.05
+#: The detection jitter leaves out the one-step windows after a flip the model decided this near (rad) its
+#: threshold within three speed lags (see :func:`_jitter`).
+JITTER_FLIP_SLACK_RAD = 0.15
 #: A window's detected motion over its first 0.5 s sets its rolling sense when it is beyond this many stds of
 #: the jitter (else the model's own sense does, see :func:`trajectory`).
 SENSE_Z = 2.0
@@ -432,9 +438,13 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
 
 
 def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                near: np.ndarray | None = None) -> np.ndarray:
+                near: np.ndarray | None = None, kick: np.ndarray | None = None, near_from: int | None = None,
+                slack: float = FLIP_SLACK_RAD) -> np.ndarray:
     """:func:`trajectory` with every window's flip threshold as it is; with ``near`` ((W,) bool), marks the
-    windows in which a flip decision comes within FLIP_SLACK_RAD of the threshold."""
+    windows in which a flip decision comes within ``slack`` of the threshold (from the substep ``near_from`` on,
+    by default the window's start); with ``kick`` (rows, N), adds it to the heading in each substep of the
+    window with the field on, as the simulator adds its heading noise (the turn cap then bounds the heading's
+    answer to it too)."""
     th = np.atleast_2d(np.asarray(theta, float))
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
@@ -499,8 +509,8 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
                 k_v: np.ndarray, dt: float | np.ndarray) -> None:
         """One (partial) substep of length dt toward direction a: flip, capped turn, speed lag, motion, bend."""
         nonlocal x, y, hd, v, hs, kappa
-        if near is not None and in_window:
-            near[:] |= field_on & (np.abs(np.abs(_wrap(a - hd)) - flip_at) < FLIP_SLACK_RAD)
+        if near is not None and marking:
+            near[:] |= field_on & (np.abs(np.abs(_wrap(a - hd)) - flip_at) < slack)
         hd, off, flip = flipped(hd, a, field_on)
         if flip is not None:
             v = np.where(flip, -v, v)
@@ -527,6 +537,7 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
     full_cap = rate * h
     flow: tuple[np.ndarray | float, np.ndarray | float] = (0.0, 0.0)
     for i in range(alpha.shape[1]):
+        marking = i >= (win.burn if near_from is None else near_from)
         if i == win.burn:
             # the window starts: position and axis as detected; the rolling sense (the axis is mod pi) that of
             # the detected motion where it stands out of the jitter (the model's speed then turned to it), else
@@ -548,6 +559,12 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
             sx, sy = opt.base.swirl(x, y)
             gx, gy = opt.base.gradient(x, y)
             flow = (sx + gx, sy + gy)
+        # the heading noise's kick, half before the substep's turn and half after: its deviation then relaxes
+        # with the lag as the continuous law does (stationary sigma^2 tau / 2 within 1 % at h / tau = 0.1, where
+        # the whole kick after the turn, as the simulator adds it in its shorter substeps, gave 10 % more)
+        half = np.where(on[:, i], 0.5 * kick[:, i], 0.0) if kick is not None and in_window else None
+        if half is not None:
+            hd = hd + half
         if i in split:
             # a command switches inside this substep: the previous command until the switch, the new one after
             f = frac[:, i]
@@ -559,6 +576,8 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
                     rate * after, 1.0 - np.exp(-after / tau_v), after)
         else:
             advance(alpha[:, i], on[:, i], gain[:, i], v_cmd[:, i], full_cap, kv, h)
+        if half is not None:
+            hd = hd + half
         k = i + 1 - win.burn
         if k > 0 and k % win.every == 0:
             j = k // win.every - 1
@@ -717,7 +736,16 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
             t_to: float) -> tuple[float, float, float]:
     """The detection jitter (um per axis) and its standard error (:func:`position_jitter`), and the detected
     axis's jitter (rad; nan where no axis is detected), from the one-step prediction errors of consecutive
-    detections."""
+    detections.
+
+    The position jitter leaves out the windows after a flip the model decided near its threshold (within
+    JITTER_FLIP_SLACK_RAD, in the three speed lags before the window or in it): a flip reverses the speed
+    through 0 with the speed lag, so where the swarm flipped at another moment than the model (its heading noise
+    decides a flip near the threshold) the model's speed is off for a few detections, a share of the errors
+    that decays over a lag or two and that the slow lags cannot tell from jitter (plant 6302, 0.53 um of jitter
+    beside 0.28 rad/sqrt(s) of heading noise and a 0.34 rad/s turn cap: -14.6 %, leaving out 12 % of the
+    windows -10.5 %; 6326, alike: -14.4 %, now -4.3 %; on 24 other plants the mean absolute error stayed at
+    2.1-2.2 %)."""
     win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
     if len(win.t0) < 10:
         return 0.0, math.inf, math.nan
@@ -725,7 +753,11 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     traj = trajectory(theta, drives, win, opt)[:, 0]
     d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
     gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
-    j, se_j = position_jitter(d, win.mask[:, 0], gap)
+    near = np.zeros(len(win.t0), bool)
+    if opt.base.head_tail_symmetric:
+        back = int(round(3.0 * float(theta[4]) / opt.substep_s))
+        _trajectory(theta, drives, win, opt, near, near_from=max(0, win.burn - back), slack=JITTER_FLIP_SLACK_RAD)
+    j, se_j = position_jitter(d, win.mask[:, 0] & ~near, gap)
     return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
 
 
@@ -780,14 +812,31 @@ def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     return math.sqrt(max(0.0, -covariances[1][0] / answer))
 
 
-def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
-               opt: FitOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The windows' predicted positions (W, H, 2) and axis (W, H), and the positions the drift alone makes
-    (v_max ~ 0): what the diffusion's and the mobility's estimates both start from."""
+class _Prediction(NamedTuple):
+    """The windows' predictions at one theta: what the diffusion's and the mobility's estimates start from."""
+
+    traj: np.ndarray  # (W, H, 2) positions
+    axis: np.ndarray  # (W, H)
+    still: np.ndarray  # (W, H, 2) the positions the drift alone makes (v_max ~ 0)
+    #: (KNOWN_NOISE_COPIES, W, H, 2) draws of what the base's heading noise adds to the positions
+    #: (:func:`_heading_shares`); None without one, or for a seen ribbon, whose share :func:`_window_noise` draws
+    heading: np.ndarray | None
+
+    def heading_draw(self, i: int) -> np.ndarray | None:
+        """The ``i``-th draw of the heading noise's share (None: :func:`_window_noise` draws it)."""
+        return None if self.heading is None else self.heading[i]
+
+
+def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> _Prediction:
+    """The windows' predictions at ``theta`` (windows without doubtful flips)."""
     full = trajectory(theta, drives, win, opt)
     zero = theta.copy()
     zero[2] = 1e-9
-    return full[..., :2], full[..., 2], simulate(zero, drives, win, opt)
+    sigma = opt.base.heading_noise_rad_sqrt_s
+    heading = None
+    if sigma > 0 and not (opt.rendered and opt.base.bend_follow > 0):
+        heading = _heading_shares(theta, drives, win, opt, sigma)[..., :2]
+    return _Prediction(full[..., :2], full[..., 2], simulate(zero, drives, win, opt), heading)
 
 
 def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, weight_offset: np.ndarray,
@@ -848,7 +897,7 @@ class _Growth:
 
 
 def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
-            predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> _Growth | None:
+            predicted: _Prediction) -> _Growth | None:
     """How the windows' errors grow with the step k = 1..H, as a regression (None: too few errors).
 
     Per window and step, the squared position error (both axes) has the mean 4 j^2 (the detection jitter at
@@ -858,7 +907,7 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
     jitter dominates a step, and the growth without the heading noise took it for diffusion. ``predicted`` is
     :func:`_predicted`'s."""
-    traj, axis, still = predicted
+    traj, axis, still, _ = predicted
     pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     r = win.obs - traj
@@ -871,7 +920,7 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
         rng = np.random.default_rng(DIFFUSION_SEED)
         capped = _capped(axis, win, float(theta[1]), period)
         for i in range(KNOWN_NOISE_COPIES):
-            draw = _window_noise(rng, win, pred, axis, period, noise, capped)
+            draw = _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i))
             known[i % 2] += np.sum(draw ** 2, axis=-1) / (KNOWN_NOISE_COPIES // 2)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
@@ -895,7 +944,7 @@ def _used_errors(r: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
-          predicted: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[float, float] | None:
+          predicted: _Prediction) -> tuple[float, float] | None:
     """The lateral slip's bound (um/s) and its standard error, for a base that has a slip (its correlation time
     taken as known), read from how the windows' errors grow across the predicted axis beside along it (None: too
     few errors).
@@ -906,7 +955,7 @@ def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt:
     whose share (simulated at the base's bound, as the known noise is, and scaling as its square) gets a free
     coefficient here; the heading noise and the end exchange stay known. The isotropic diffusion, pinned along
     the axis, is what tells the slip from it across. The error is a block bootstrap over the windows."""
-    traj, axis, still = predicted
+    traj, axis, still, _ = predicted
     pred = traj - still
     r = win.obs - traj
     use = _used_errors(r, win.mask)
@@ -927,7 +976,8 @@ def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt:
     known, slipped = np.zeros((2, *use.shape, 2)), np.zeros((*use.shape, 2))
     for i in range(KNOWN_NOISE_COPIES):
         if fixed.heading > 0 or fixed.end_um > 0:
-            known[i % 2] += split(_window_noise(rng, win, pred, axis, period, fixed, capped)) ** 2 / (
+            share = predicted.heading_draw(i)
+            known[i % 2] += split(_window_noise(rng, win, pred, axis, period, fixed, capped, share)) ** 2 / (
                 KNOWN_NOISE_COPIES // 2)
         slipped += split(_window_noise(rng, win, pred, axis, period, reference)) ** 2 / KNOWN_NOISE_COPIES
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
@@ -996,9 +1046,7 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     draws = _unbounded_squares(growth, mobility_var)
     if draws is None:
         return math.inf
-    q2 = diffusion ** 2
-    se2 = float(np.std(draws, ddof=1))
-    noise = 0.5 * (math.sqrt(q2 + se2) - math.sqrt(max(q2 - se2, 0.0)))
+    noise = _root_error(diffusion, float(np.std(draws, ddof=1)))
     if growth.known_doubt <= 0 or not np.any(growth.known > 0):
         return noise
     # a seen ribbon's known share is a guess: half the diffusion's swing over the share's doubt
@@ -1006,8 +1054,16 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     return math.hypot(noise, 0.5 * abs(low - high))
 
 
+def _root_error(root: float, se_square: float) -> float:
+    """The standard error of a ``root`` read as the square root of a square with the error ``se_square``: half
+    the square's one-sigma interval mapped through the square root (se / 2 root well above the interval,
+    sqrt(se) / 2 at 0, where bounded replicates gave 0)."""
+    q2 = root ** 2
+    return 0.5 * (math.sqrt(q2 + se_square) - math.sqrt(max(q2 - se_square, 0.0)))
+
+
 def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
-                            predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+                            predicted: _Prediction,
                             jitter: float) -> tuple[float, float, float, float, float]:
     """The diffusion and the mobility std with their errors, each taking the other's share as known, and the
     mobility's variance the last diffusion took as known.
@@ -1112,7 +1168,7 @@ def _capped(axis: np.ndarray, win: _Windows, max_turn_rate: float, period: float
 
 
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axis: np.ndarray, period: float,
-                  noise: _Noise, capped: np.ndarray | None = None) -> np.ndarray:
+                  noise: _Noise, capped: np.ndarray | None = None, heading: np.ndarray | None = None) -> np.ndarray:
     """One synthetic draw (W, H, 2) of what the windows' observations hold beside the model's prediction, drawn
     once along the recording's detection grid so that overlapping windows share it, as they do in a recording:
     the diffusion as a random walk since the window's start, the detection jitter at each step minus that of
@@ -1120,7 +1176,9 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     deviation relaxing with the heading lag, turning the window's predicted steps ``pred``; in the steps where
     the turn cap binds, ``capped``, the turn does not answer the deviation, which then accumulates), the
     lateral slip (across the predicted ``axis``, integrated since the start) and the end exchange (along the
-    axis, minus the start's)."""
+    axis, minus the start's). With ``heading`` (W, H, 2), one of :func:`_heading_shares`' draws, that is the
+    heading noise's share instead (the linear deviation above stays for a seen ribbon, whose corrections bend
+    it)."""
     s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     n = int(s[-1]) + win.steps + 1
     walk = np.cumsum(noise.diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
@@ -1128,7 +1186,9 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     steps = np.arange(1, win.steps + 1)[None, :]
     idx = s[:, None] + steps
     out = walk[idx] - walk[s][:, None] + jit[idx] - jit[s][:, None]
-    if noise.heading > 0:
+    if heading is not None:
+        out = out + heading
+    elif noise.heading > 0:
         kick = noise.heading * math.sqrt(period) * rng.standard_normal(n)
         dev = _heading_deviation(kick, s, idx, axis, period, noise, capped)
         step = np.diff(pred, axis=1, prepend=np.zeros((len(s), 1, 2)))
@@ -1260,19 +1320,45 @@ def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.
     return np.stack([ox - sx[:, None], oy - sy[:, None]], axis=-1)
 
 
+def _heading_shares(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+                    sigma: float) -> np.ndarray:
+    """(KNOWN_NOISE_COPIES, W, H, 3) draws of what a heading noise ``sigma`` (rad/sqrt(s)) adds to the windows'
+    predicted positions and axis (mod pi) since each window's start: the model itself run with the simulator's
+    kicks (scaled as its noise is above gamma_m), a fixed seed. So the heading answers a deviation as it answers
+    a command, with the lag, the stiction band and no faster than the turn cap: where the cap is small beside
+    the noise, the cap, not the lag, bounds the deviation (plant 6326: the lag at its bound, 0.02 s, and a cap of
+    0.35 rad/s; a deviation relaxing with the lag alone read the noise 3.5 times too high, and at the true
+    parameters drew 25 % less of the position errors' growth than the recording shows, these draws 4 % more)."""
+    b = opt.base
+    g = np.abs(drives[1])
+    factor = np.where(g > b.gamma_m_rad, 1.0 + (g - b.gamma_m_rad) / b.gamma_decay_rad, 1.0)
+    plain = replace(win, doubtful=None)
+    clean = _trajectory(theta, drives, plain, opt)
+    rng = np.random.default_rng(DIFFUSION_SEED)
+    out = np.empty((KNOWN_NOISE_COPIES, *clean.shape))
+    per_run = 8  # copies per run of the model, to bound its memory
+    for first in range(0, KNOWN_NOISE_COPIES, per_run):
+        kick = sigma * math.sqrt(opt.substep_s) * np.tile(factor, (per_run, 1)) * rng.standard_normal(
+            (per_run * len(factor), factor.shape[1]))
+        out[first:first + per_run] = _trajectory(np.tile(theta, (per_run, 1)), drives, plain, opt, kick=kick) - clean
+    out[..., 2] = _axis_difference(out[..., 2])
+    return out
+
+
 def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                   period: float, axis: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
+                   axis: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
     """The heading noise (rad/sqrt(s)) and its standard error, read from how the detected axis's errors to the
     windows' predicted ``axis`` grow with the step (None: no axis detected, or too few errors).
 
     Per window and step, the squared axis error (mod pi) has the mean a^2 (1 + s_k^2) (the axis's detection
     jitter ``axis_jitter`` at the step, and at the start carried by the model's answer s_k to its start axis)
-    + sigma^2 d_k (the deviation a unit heading noise makes since the start: relaxing with the heading lag,
-    accumulating where the turn cap binds, uncorrected inside a stiction band; simulated as in the known noise's
-    share, where under a band it grows nonlinearly, so d_k is drawn at the estimate and the estimate redone).
-    The jitter is held at its lag-1 value (:func:`_jitter`): free, it took a share of the growth (plant 2002 at
-    0.2 rad/sqrt(s): 0.16). sigma^2 is regressed as the diffusion's growth is (:func:`_growth_fit`), without the
-    windows whose flips the model decides near their threshold; its error is a block bootstrap over the windows."""
+    + sigma^2 d_k (the deviation a unit heading noise makes since the start, :func:`_heading_shares`;
+    nonlinear in sigma where the cap or a stiction band bounds the answer, so d_k is drawn at the estimate and
+    the estimate redone). The jitter is held at its lag-1 value (:func:`_jitter`): free, it took a share of the
+    growth (plant 2002 at 0.2 rad/sqrt(s): 0.16). sigma^2 is regressed as the diffusion's growth is
+    (:func:`_growth_fit`), without the windows whose flips the model decides near their threshold; its error is
+    a block bootstrap over the windows of the square unbounded (:func:`_root_error`: plant 6304's 0.02 read 0
+    +- 0.002 from bounded replicates)."""
     if win.axis is None or not math.isfinite(axis_jitter):
         return None
     d = _axis_difference(win.axis - axis)
@@ -1286,32 +1372,19 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[..., 2]
     start = _axis_difference(turned - axis) / 0.01
     jitter = axis_jitter ** 2 * (1.0 + start[use] ** 2)
-    s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
-    idx = s[:, None] + np.arange(1, win.steps + 1)[None, :]
-    n = int(s[-1]) + win.steps + 1
-    capped = _capped(axis, win, float(theta[1]), period)
     y = (d ** 2)[use]
 
-    def unit_growth(sigma: float) -> np.ndarray:
-        """(rows, 1) the deviation's squared growth per unit variance, drawn at heading noise ``sigma``."""
-        noise = _Noise(heading=sigma, tau_heading_s=float(theta[0]), turn_band_rad=opt.base.turn_deadband_rad)
-        rng = np.random.default_rng(DIFFUSION_SEED)
-        grown = np.zeros(use.shape)
-        for _ in range(KNOWN_NOISE_COPIES):
-            kick = sigma * math.sqrt(period) * rng.standard_normal(n)
-            grown += _heading_deviation(kick, s, idx, axis, period, noise, capped) ** 2 / KNOWN_NOISE_COPIES
-        return (grown / sigma ** 2)[use][:, None]
-
-    def read(x: np.ndarray, rows: np.ndarray | slice = slice(None)) -> float:
-        return math.sqrt(float(_growth_fit(x[rows], y[rows], jitter[rows], jitter[rows])[0]))
+    def square(x: np.ndarray, rows: np.ndarray | slice = slice(None), free: int | None = None) -> float:
+        return float(_growth_fit(x[rows], y[rows], jitter[rows], jitter[rows], free)[0])
 
     sigma = max(opt.base.heading_noise_rad_sqrt_s, 0.05)
-    for _ in range(3 if opt.base.turn_deadband_rad > 0 else 1):
-        x = unit_growth(sigma)
-        found = read(x)
+    for _ in range(HEADING_NOISE_ROUNDS):
+        grown = np.mean(_heading_shares(theta, drives, win, opt, sigma)[..., 2] ** 2, axis=0)
+        x = (grown / sigma ** 2)[use][:, None]
+        found = math.sqrt(square(x))
         sigma = max(found, 1e-3)
-    draws = _block_draws(_blocks(win, use), lambda rows: read(x, rows))
-    return found, math.inf if draws is None else float(np.std(draws, ddof=1))
+    draws = _block_draws(_blocks(win, use), lambda rows: square(x, rows, free=0))
+    return found, math.inf if draws is None else _root_error(found, float(np.std(draws, ddof=1)))
 
 
 def _mobility_values(win: _Windows, opt: FitOptions) -> float:
@@ -1333,7 +1406,7 @@ class _Factors:
     null_copies: int
 
 
-def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Prediction,
              diffusion: float, jitter: float) -> _Factors | None:
     """Each window's speed factor and their null variance (None: fewer than 10 windows move far enough).
 
@@ -1343,7 +1416,7 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple
     with a fixed seed, their factors estimated the very same way. Inside a window the diffusion accumulates, so
     its residuals are correlated; an analytic variance that treats them as white takes the excess for mobility.
     ``predicted`` is :func:`_predicted`'s at the fitted latency."""
-    base, axis, still = predicted
+    base, axis, still, _ = predicted
     pred = base - still
     m = win.mask[..., None]
     den = np.sum(pred * pred * m, axis=(1, 2))
@@ -1356,12 +1429,12 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple
     noise = _known_noise(opt, float(theta[0]), diffusion, jitter)
     capped = _capped(axis, win, float(theta[1]), period)
     null = np.array([_robust_spread(_speed_factors(
-        pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped), win.mask, use))
-        for _ in range(MOBILITY_NULL_COPIES)])
+        pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i)), win.mask,
+        use)) for i in range(MOBILITY_NULL_COPIES)])
     return _Factors(use, values, float(null.mean()), float(null.std(ddof=1)), len(null))
 
 
-def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
+def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Prediction,
               diffusion: float, jitter: float) -> tuple[float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains (the
     :func:`_factors`' null), and its standard error: it counts the recording's about T / (2 mobility_tau_s)
@@ -1514,20 +1587,17 @@ def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray,
 
 def bound_notes(values: dict[str, float]) -> list[str]:
     """Notes on the heading's lags that a recording cannot tell apart: a turn rate at the unlimited value
-    (the heading lag alone explains the turns) or a heading lag at its bound (the turn cap alone does; the
-    heading noise, which relaxes with that lag, is then read with it: plant 6326 gave 1.05 rad/sqrt(s) at
-    0.02 s for 0.30 at 0.35 s, about the same wander about the command)."""
+    (the heading lag alone explains the turns) or a heading lag at its bound (the turn cap alone does: plant
+    6326 gave 0.02 s for 0.35 under a 0.39 rad/s cap; its heading noise, read with the cap bounding the
+    corrections, stands: 0.32 rad/sqrt(s) for 0.30)."""
     notes = []
     if values["max_turn_rate_rad_s"] >= UNLIMITED_TURN_RATE:
         notes.append(f"the turn rate reached {values['max_turn_rate_rad_s']:.1f} rad/s: the heading lag alone "
                      f"explains the turns, so the twin's turn rate is unlimited (0)")
     if values["tau_heading_s"] <= 1.5 * LOWER[0]:
-        noise = values.get("heading_noise_rad_sqrt_s")
-        read = "" if noise is None else (
-            f"; the heading noise ({noise:.2f} rad/sqrt(s)) relaxes with that lag and is read with it, so the "
-            f"two give the heading's wander about the command that the recording shows, not each one's value")
         notes.append(f"the heading lag reached its bound ({values['tau_heading_s']:.2f} s): the turn cap alone "
-                     f"explains the turns, so the lag is not measured{read} (docs/twin.md, section 5)")
+                     f"explains the turns, so the lag is not measured, and the twin answers a small heading "
+                     f"deviation at the cap, faster than a swarm with a longer lag would (docs/twin.md, section 5)")
     return notes
 
 
@@ -1585,24 +1655,23 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     plain = replace(win, doubtful=None)
     # the noise the base guesses where the recording measures it: the heading noise from the detected axis, the
     # slip's bound from the errors across it; the known share, the mobility's null and the twin draw these
-    # (the predictions do not depend on either, so the first noise() below takes them too; a doubtful window's
-    # best outcome differs from its threshold's, but the heading noise leaves doubtful windows out)
-    first = _predicted(theta, drives, plain, opt)
-    heading = _heading_noise(theta, drives, win, opt, period, first[1], axis_jitter)
+    # (the predictions do not depend on either, so the first noise() below takes them too, with the heading
+    # noise's share drawn at its read value; a doubtful window's best outcome differs from its threshold's, but
+    # the heading noise leaves doubtful windows out)
+    heading = _heading_noise(theta, drives, win, opt, trajectory(theta, drives, plain, opt)[..., 2], axis_jitter)
     if heading is not None:
         opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
+    first = _predicted(theta, drives, plain, opt)
     slip = _slip(theta, drives, plain, opt, period, first) if opt.base.slip_max_um_s > 0 else None
     if slip is not None:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
     measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
                 if found is not None}
 
-    Predicted = tuple[np.ndarray, np.ndarray, np.ndarray]
-
     Read = tuple[_Growth | None, float | np.ndarray]
 
     def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...],
-              predicted: Predicted | None = None) -> tuple[Predicted, float, float, float, float, Read]:
+              predicted: _Prediction | None = None) -> tuple[_Prediction, float, float, float, float, Read]:
         """The windows' predictions at ``theta`` (``predicted`` where already made), and the diffusion and
         mobility std they leave, with errors (with every flip at its threshold: the twin draws its own heading
         noise, and picking each doubtful window's best outcome would take part of the diffusion for the flips'
@@ -1616,7 +1685,7 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
 
     mid = win.t0 + 0.5 * opt.horizon_s
 
-    def path(theta: np.ndarray, drives: tuple[np.ndarray, ...], predicted: Predicted, diff: float,
+    def path(theta: np.ndarray, drives: tuple[np.ndarray, ...], predicted: _Prediction, diff: float,
              mob: float, leave_out_s: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
         """The mobility's path over the windows, smoothed from their speed factors, and its variance (None: too
         few windows move far enough to measure a factor); see :func:`mobility_path` for ``leave_out_s``."""
