@@ -181,12 +181,13 @@ def test_the_heading_noise_is_answered_no_faster_than_the_turn_cap_allows():
     drives = (np.zeros((100, n)), np.full((100, n), 0.5), np.ones((100, n), bool), np.ones((100, n)))
     opt = FitOptions(base=model)
     theta = model_theta(model)
-    shares = _heading_shares(theta, drives, win, opt, 0.3)[:, :, -1]
+    shares = _heading_shares(theta, drives, win, opt, 0.3, trajectory(theta, drives, win, opt))[:, :, -1]
     drawn = float(np.mean(shares[..., 2] ** 2))
     assert drawn == pytest.approx(simulated, rel=0.25)
     assert float(np.mean(shares[..., 1] ** 2)) == pytest.approx(lateral, rel=0.25)
     unlimited = np.r_[0.3, 8.0, theta[2:]]
-    relaxed = float(np.mean(_heading_shares(unlimited, drives, win, opt, 0.3)[:, :, -1, 2] ** 2))
+    clean = trajectory(unlimited, drives, win, opt)
+    relaxed = float(np.mean(_heading_shares(unlimited, drives, win, opt, 0.3, clean)[:, :, -1, 2] ** 2))
     assert relaxed == pytest.approx(0.3 ** 2 * 0.3 / 2 * (1 - math.exp(-2 * 2.0 / 0.3)), rel=0.2)
     assert relaxed < 0.2 * drawn
 

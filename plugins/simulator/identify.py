@@ -827,15 +827,18 @@ class _Prediction(NamedTuple):
         return None if self.heading is None else self.heading[i]
 
 
-def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> _Prediction:
-    """The windows' predictions at ``theta`` (windows without doubtful flips)."""
-    full = trajectory(theta, drives, win, opt)
+def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+               full: np.ndarray | None = None) -> _Prediction:
+    """The windows' predictions at ``theta`` (windows without doubtful flips; ``full``: their trajectory, where
+    already made)."""
+    if full is None:
+        full = trajectory(theta, drives, win, opt)
     zero = theta.copy()
     zero[2] = 1e-9
     sigma = opt.base.heading_noise_rad_sqrt_s
     heading = None
     if sigma > 0 and not (opt.rendered and opt.base.bend_follow > 0):
-        heading = _heading_shares(theta, drives, win, opt, sigma)[..., :2]
+        heading = _heading_shares(theta, drives, win, opt, sigma, full)[..., :2]
     return _Prediction(full[..., :2], full[..., 2], simulate(zero, drives, win, opt), heading)
 
 
@@ -1321,10 +1324,11 @@ def _correction_bend(kick: np.ndarray, s: np.ndarray, idx: np.ndarray, step: np.
 
 
 def _heading_shares(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                    sigma: float) -> np.ndarray:
+                    sigma: float, clean: np.ndarray) -> np.ndarray:
     """(KNOWN_NOISE_COPIES, W, H, 3) draws of what a heading noise ``sigma`` (rad/sqrt(s)) adds to the windows'
     predicted positions and axis (mod pi) since each window's start: the model itself run with the simulator's
-    kicks (scaled as its noise is above gamma_m), a fixed seed. So the heading answers a deviation as it answers
+    kicks (scaled as its noise is above gamma_m), a fixed seed, minus ``clean``, its noise-free trajectory (W,
+    H, 3) on the same windows. So the heading answers a deviation as it answers
     a command, with the lag, the stiction band and no faster than the turn cap: where the cap is small beside
     the noise, the cap, not the lag, bounds the deviation (plant 6326: the lag at its bound, 0.02 s, and a cap of
     0.35 rad/s; a deviation relaxing with the lag alone read the noise 3.5 times too high, and at the true
@@ -1333,7 +1337,6 @@ def _heading_shares(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Win
     g = np.abs(drives[1])
     factor = np.where(g > b.gamma_m_rad, 1.0 + (g - b.gamma_m_rad) / b.gamma_decay_rad, 1.0)
     plain = replace(win, doubtful=None)
-    clean = _trajectory(theta, drives, plain, opt)
     rng = np.random.default_rng(DIFFUSION_SEED)
     out = np.empty((KNOWN_NOISE_COPIES, *clean.shape))
     per_run = 8  # copies per run of the model, to bound its memory
@@ -1346,9 +1349,10 @@ def _heading_shares(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Win
 
 
 def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                   axis: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
+                   clean: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
     """The heading noise (rad/sqrt(s)) and its standard error, read from how the detected axis's errors to the
-    windows' predicted ``axis`` grow with the step (None: no axis detected, or too few errors).
+    windows' predicted axis grow with the step (``clean``: the windows' trajectory without doubtful flips;
+    None: no axis detected, or too few errors).
 
     Per window and step, the squared axis error (mod pi) has the mean a^2 (1 + s_k^2) (the axis's detection
     jitter ``axis_jitter`` at the step, and at the start carried by the model's answer s_k to its start axis)
@@ -1361,6 +1365,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     +- 0.002 from bounded replicates)."""
     if win.axis is None or not math.isfinite(axis_jitter):
         return None
+    axis = clean[..., 2]
     d = _axis_difference(win.axis - axis)
     use = win.mask & ~np.isnan(d)
     if win.doubtful is not None:
@@ -1379,7 +1384,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
 
     sigma = max(opt.base.heading_noise_rad_sqrt_s, 0.05)
     for _ in range(HEADING_NOISE_ROUNDS):
-        grown = np.mean(_heading_shares(theta, drives, win, opt, sigma)[..., 2] ** 2, axis=0)
+        grown = np.mean(_heading_shares(theta, drives, win, opt, sigma, clean)[..., 2] ** 2, axis=0)
         x = (grown / sigma ** 2)[use][:, None]
         found = math.sqrt(square(x))
         sigma = max(found, 1e-3)
@@ -1658,10 +1663,11 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # (the predictions do not depend on either, so the first noise() below takes them too, with the heading
     # noise's share drawn at its read value; a doubtful window's best outcome differs from its threshold's, but
     # the heading noise leaves doubtful windows out)
-    heading = _heading_noise(theta, drives, win, opt, trajectory(theta, drives, plain, opt)[..., 2], axis_jitter)
+    clean = trajectory(theta, drives, plain, opt)
+    heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter)
     if heading is not None:
         opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
-    first = _predicted(theta, drives, plain, opt)
+    first = _predicted(theta, drives, plain, opt, clean)
     slip = _slip(theta, drives, plain, opt, period, first) if opt.base.slip_max_um_s > 0 else None
     if slip is not None:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
