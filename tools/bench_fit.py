@@ -31,7 +31,9 @@ the plant there is the check replicated (a miss on one seed set alone is within 
 300 + K..; development seeds 200-203), each with the rig's whole structure (mobility map and ceiling, slip,
 flows, alignment loss), detected at its reference point and fitted on the nominal rig as its base. Beside the
 twin it prints the twin that took the fitted mobility as it was (the map and ceiling counted twice), and the
-long-run speed scale of plant and twins (v_max times the whole mobility factor's mean).
+speed scale (v_max times the whole mobility factor's mean): the plant's over the long run, its identification
+recording's (the factor's mean over the fitted part: the day and the arena's patches the swarm saw, which a
+twin can know no better) beside the fitted one with its error, and the twins' over the long run.
 
 The recovery and predictive modes end with the printed standard errors' calibration over their fits: per parameter the median
 |fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
@@ -223,7 +225,8 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
           f"{minutes:g}-minute identification recordings; SM on the Fig. 7 circle, {n_seeds} seeds x 80 s (target: "
           f"twin within 20 % on mean and p95)", flush=True)
     print(f"  {'plant':>5} {'mean: plant -> twin (as fitted)':>38} {'p95: plant -> twin (as fitted)':>40}  both  "
-          f"long-run speed scale: plant, twin (as fitted); heading noise, slip: plant -> fit")
+          f"speed scale: plant's long run, its recording's -> fit; twin's long run (as fitted); heading noise, slip: "
+          f"plant -> fit")
     within = 0
     for seed in seeds:
         plant = paper_rig_plant(seed)
@@ -237,9 +240,11 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
         within += ok
         scale = [x.model.v_max_um_s * whole_mobility_law(x.model.mobility_std, x.model)[0]
                  for x in (plant, mapped, as_fitted)]
+        recorded = plant.model.v_max_um_s * float(rec.mobility[: int(0.75 * len(rec.mobility))].mean())
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
               f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "
-              f"{scale[0]:.1f}, {scale[1]:.1f} ({scale[2]:.1f}) um/s; "
+              f"{scale[0]:.1f}, {recorded:.1f} -> {r.values['v_max_um_s']:.1f} +- {r.stderr['v_max_um_s']:.1f}; "
+              f"{scale[1]:.1f} ({scale[2]:.1f}) um/s; "
               f"{plant.model.heading_noise_rad_sqrt_s:.3f} -> {r.values['heading_noise_rad_sqrt_s']:.3f}, "
               f"{plant.model.slip_max_um_s:.2f} -> {r.values['slip_max_um_s']:.2f}", flush=True)
     print(f"{label}: {within} of {len(seeds)} twins within 20 % on both", flush=True)

@@ -123,20 +123,25 @@ MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
 
-#: The heading noise's share of a parameter's model error: a fraction of the value per rad/sqrt(s) of the fitted
-#: heading noise, in quadrature with MODEL_ERROR_FLOOR. The fit's model turns without noise, and a noisy heading
-#: ends a capped turn early or late by more than the sandwich over the recording's few turns sees. On
-#: development plants 1000-1019 the turn cap's error grew from 1.1 % (heading noise below 0.15 rad/sqrt(s)) to
-#: 6.1 % (above); 0.3 brings their median |z| to 0.66 (docs/twin.md, section 5).
-HEADING_NOISE_SHARE: dict[str, float] = {"max_turn_rate_rad_s": 0.3}
+#: The heading noise's share of a parameter's model error, per rad/sqrt(s) of the fitted heading noise: a
+#: fraction of the value (True) or in the parameter's unit (False), in quadrature with MODEL_ERROR_FLOOR. The
+#: fit's model turns without noise, and a noisy heading ends a capped turn early or late by more than the
+#: sandwich over the recording's few turns sees. On development plants 1000-1019 (docs/twin.md, section 5): the
+#: turn cap's error grew from 1.1 % (heading noise below 0.15 rad/sqrt(s)) to 6.1 % (above), and 0.3 brings
+#: their median |z| to 0.66; the latency's median |z| was 0.54 below and 0.80 above (20 % beyond 2), and 0.05 s
+#: brings the latter to 0.68 (plant 5131's 0.217 s for 0.262 at 0.17 rad/sqrt(s), z -3.3: the same plant
+#: recorded with another seed reads 0.259, and without heading noise 0.264).
+HEADING_NOISE_SHARE: dict[str, tuple[float, bool]] = {"max_turn_rate_rad_s": (0.3, True),
+                                                      "command_latency_s": (0.05, False)}
 
 
 def model_error_floor(name: str, value: float, heading_noise: float = 0.0) -> float:
     """The floor of ``name``'s standard error at ``value`` beside a fitted ``heading_noise`` (rad/sqrt(s); 0
     for a parameter without one)."""
     floor, relative = MODEL_ERROR_FLOOR.get(name, (0.0, False))
-    share = HEADING_NOISE_SHARE.get(name, 0.0) * heading_noise * abs(value)
-    return math.hypot(floor * abs(value) if relative else floor, share)
+    share, share_relative = HEADING_NOISE_SHARE.get(name, (0.0, False))
+    return math.hypot(floor * abs(value) if relative else floor,
+                      share * heading_noise * (abs(value) if share_relative else 1.0))
 
 
 #: What to record instead, named in every excitation error.

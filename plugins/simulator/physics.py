@@ -594,12 +594,19 @@ class Simulation:
             step_variation(self.swarm, self.model, dt, tuple(self.variation_rng.standard_normal(2).tolist()))
         if self.model.shape_varies:
             step_shape(self.swarm, self.model, dt, tuple(self.shape_rng.standard_normal(2).tolist()))
-        step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise,
-                   self.mobility_map(self.swarm.x_um, self.swarm.y_um) if self.model.mobility_patch_std > 0 else 1.0)
+        step_swarm(self.swarm, self.drive, self.model, self.walls, dt, noise, self.space_factor())
         for t in self.targets:
             step_target(t, self.walls, dt)
         self.time_ns += self.substep_ns
         return track(self.swarm, self.targets, self.time_ns)
+
+    def space_factor(self) -> float:
+        """The mobility map's factor where the swarm is (1 with a uniform substrate)."""
+        return self.mobility_map(self.swarm.x_um, self.swarm.y_um) if self.model.mobility_patch_std > 0 else 1.0
+
+    def mobility_factor(self) -> float:
+        """The whole factor on v_max now: the mobility process's times the map's where the swarm is, capped."""
+        return self.model.whole_mobility(self.swarm.mobility_z, self.space_factor())
 
     def advance(self, to_ns: int) -> list[TargetState]:
         """Integrate in whole substeps up to ``to_ns`` (a remainder waits for the next call)."""

@@ -79,7 +79,7 @@ class Record:
     commands: Commands
     detections: Detections
     truth_xy_um: np.ndarray
-    #: The plant's mobility factor at every detection (1 without mobility variation).
+    #: The plant's whole mobility factor at every detection (time process, map and ceiling; 1 without them).
     mobility: np.ndarray
 
 
@@ -115,7 +115,7 @@ def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0
         dy.append(y)
         dh.append(axis)
         tx.append((s.x_um, s.y_um))
-        mob.append(sim.model.mobility(s.mobility_z))
+        mob.append(sim.mobility_factor())
         alpha, gamma = planned(exc, plan, now / 1e9)
         alpha = safe_direction(alpha, x, y, exc, clear)
         ct.append(now / 1e9)
