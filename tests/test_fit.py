@@ -24,6 +24,7 @@ from swarmbus_plugins.simulator.identify import (
     _jitter,
     bound_notes,
     fit,
+    latency_trade,
     mobility_path,
     model_error_floor,
     model_theta,
@@ -76,6 +77,23 @@ def test_the_printed_errors_cover_the_truth(recoveries):
             assert r.stderr[name] >= model_error_floor(name, r.values[name], r.values["heading_noise_rad_sqrt_s"])
             assert abs(r.values[name] - truth) <= 3.0 * r.stderr[name], (
                 f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, truth {truth:.3f}")
+
+
+def test_a_parameter_traded_against_the_latency_moves_along_its_profile():
+    """The heading lag that a longer latency shortens (plant 1008: 0.55 s for 0.68 beside 0.21 s for 0.10)
+    moves along the latency's profile by the trade's slope, near the best point only, and so gets the
+    latency's error in its own."""
+    grid = np.arange(10) * 0.02
+    thetas = np.zeros((10, 8))
+    thetas[:, 0] = 0.8 - grid  # the heading lag: -1 s per s of latency
+    thetas[:, 4] = 0.3 + 0.5 * grid  # the speed lag: +0.5
+    thetas[:, 2] = 40.0
+    thetas[8:, 2] = 60.0  # far from the best point: not in its slope
+    slopes = latency_trade(grid, thetas, best=3)
+    assert slopes[0] == pytest.approx(-1.0)
+    assert slopes[4] == pytest.approx(0.5)
+    assert slopes[2] == pytest.approx(0.0)
+    assert not latency_trade(grid[:2], thetas[:2], best=0).any()  # too few points for a slope
 
 
 def test_the_fit_predicts_the_held_out_part_better_than_constant_velocity(recoveries):

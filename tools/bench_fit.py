@@ -5,6 +5,7 @@
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
     .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
     .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
+    .venv/bin/python tools/bench_fit.py --floors                         # the model-error floors
 
 Plants are drawn uniformly within tests/support/plants.RANGES with fixed seeds, each mode's fresh seeds
 (never used to develop the fit) reported apart from its development seeds (``--dev`` runs those too).
@@ -39,6 +40,11 @@ The recovery and predictive modes end with the printed standard errors' calibrat
 |fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
 the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR and
 HEADING_NOISE_SHARE).
+
+``--floors``: the model-error floors of identify.MODEL_ERROR_FLOOR measured again on the development plants
+alone (1000-1019 at 150 s, 2000-2003 and 7000-7007 at 5 minutes): per length and parameter the printed
+errors' median |z| and share beyond 2, and the smallest floor that brings the median to 0.67, beside the
+floor in use.
 """
 
 from __future__ import annotations
@@ -67,7 +73,13 @@ from support.plants import (  # noqa: E402
     write_mcap,
 )
 from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
-from swarmbus_plugins.simulator.identify import FitOptions, FitResult, fit, model_error_floor  # noqa: E402
+from swarmbus_plugins.simulator.identify import (  # noqa: E402
+    MODEL_ERROR_FLOOR,
+    FitOptions,
+    FitResult,
+    fit,
+    model_error_floor,
+)
 from swarmbus_plugins.simulator.node import Simulator, swarm_model  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
 from swarmbus_plugins.simulator.twin import simulator_params, whole_mobility_law  # noqa: E402
@@ -138,6 +150,59 @@ def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]
         noise = np.sqrt(np.maximum(se ** 2 - floor ** 2, 1e-24))
         z, zn = err / se, err / noise
         print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}      {np.median(zn):5.2f} / {np.mean(zn > 2):4.2f}")
+
+
+def floor_calibration(name: str, fits: list[tuple[dict[str, float], FitResult]]) -> tuple[float, float, float]:
+    """For ``name`` over ``fits``: the median |fit - truth| / printed error and the share beyond 2 errors, and
+    the smallest model-error floor (in MODEL_ERROR_FLOOR's unit: a fraction of the value or the parameter's own)
+    that brings that median to a normal's 0.67, the error being the noise's share, the heading noise's share
+    and the floor in quadrature."""
+    floor, relative = MODEL_ERROR_FLOOR[name]
+    e = np.array([abs(r.values[name] - truth[name]) for truth, r in fits])
+    se = np.array([max(r.stderr[name], 1e-12) for _, r in fits])
+    u = np.array([abs(r.values[name]) if relative else 1.0 for _, r in fits])
+    rest2 = np.maximum(se ** 2 - (floor * u) ** 2, 0.0)  # the noise's and the heading noise's shares
+    zs = e / se
+
+    def median(f: float) -> float:
+        return float(np.median(e / np.sqrt(np.maximum(rest2 + (f * u) ** 2, 1e-24))))
+
+    lo, hi = 0.0, 1.0
+    while median(hi) > 0.67 and hi < 1e3:
+        hi *= 2.0
+    if median(lo) <= 0.67:
+        hi = 0.0
+    else:
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if median(mid) <= 0.67 else (mid, hi)
+    return float(np.median(zs)), float(np.mean(zs > 2)), hi
+
+
+def floors_table() -> None:
+    """The model-error floors measured on the development plants: per recording length (1000-1019 at 150 s;
+    2000-2003 and 7000-7007 at 5 minutes) and parameter, the printed errors' median |z| and share beyond 2, and
+    the smallest floor that brings the median to 0.67 (:func:`floor_calibration`); identify.MODEL_ERROR_FLOOR
+    takes the larger of the two lengths'. Fresh seeds are not used."""
+    sets = {"150 s": (list(RECOVERY_DEV), 150.0), "5 min": ([*PREDICTIVE_DEV, *range(7000, 7008)], 300.0)}
+    found: dict[str, list[tuple[dict[str, float], FitResult]]] = {}
+    for label, (seeds, duration) in sets.items():
+        print(f"floors: {label}, development plants {seeds[0]}-{seeds[-1]}", flush=True)
+        fits = []
+        for seed in seeds:
+            plant = draw_plant(seed)
+            rec = excite(plant, seed, duration)
+            fits.append((plant.truth(), fit(rec.commands, rec.detections)))
+            print(f"  plant {seed} fitted", flush=True)
+        found[label] = fits
+    print(f"  {'parameter':<30} {'floor':>7}   " + "   ".join(f"{label + ': median |z| / >2, floor for 0.67':>38}"
+                                                     for label in sets))
+    for name, (floor, relative) in MODEL_ERROR_FLOOR.items():
+        if name not in found["150 s"][0][0]:
+            continue
+        cells = [floor_calibration(name, fits) for fits in found.values()]
+        label = name + (" (relative)" if relative else "")
+        print(f"  {label:<30} {floor:7.4g}   " + "   ".join(f"{m:27.2f} / {b:4.2f}, {f:7.4g}" for m, b, f in cells))
 
 
 def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
@@ -267,8 +332,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="run the mode's development seeds only (no fresh seed is used: for developing the fit)")
     ap.add_argument("--noise-floor", action="store_true",
                     help="predictive: also run each plant on a second, disjoint set of seeds (the statistic's noise)")
+    ap.add_argument("--floors", action="store_true",
+                    help="measure the model-error floors on the development plants (identify.MODEL_ERROR_FLOOR)")
     args = ap.parse_args(argv)
     status = 0
+    if args.floors:
+        floors_table()
+        return status
     dev = args.dev or args.dev_only
     if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
         status = 1

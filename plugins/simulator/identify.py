@@ -111,14 +111,16 @@ SENSE_Z = 2.0
 #: as a fraction of the value (True) or in the parameter's unit (False). The fit's model is not the plant (a
 #: 0.02-s substep for the plant's 0.01 s, the flips' timing, the mobility's path), which biases each estimate by
 #: a few per cent of either sign from plant to plant, whatever the recording's length; no sandwich sees it.
-#: Measured on the development plants, 1000-1019 (150 s) and 2000-2003, 7000-7007 (5 min): per length, the
-#: floor that brings the median |fit - truth| / error to a normal's 0.67 and its 90th percentile to 1.64; the
-#: larger of the two lengths' (docs/twin.md, section 5). A real swarm's misfit is at least this. The diffusion's
-#: and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
-#: already cover their truth, and their tolerances are counted in them.
+#: Measured on the development plants, 1000-1019 (150 s) and 2000-2003, 7000-7007 (5 min), by
+#: ``tools/bench_fit.py --floors``: per length, the floor that brings the median |fit - truth| / error to a
+#: normal's 0.67; the larger of the two lengths' (docs/twin.md, section 5; the fourteenth session's table also
+#: brought the 90th percentile to 1.64, the nineteenth raised the heading lag's, the speed lag's, the motion
+#: bias's, the exponent's and v_max's to their medians' need and left the others). A real swarm's misfit is at
+#: least this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors'
+#: growth and of the factors' spread) already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
-    "tau_heading_s": (0.04, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.03, True),
-    "speed_exponent": (0.05, False), "tau_speed_s": (0.055, True), "motion_bias_rad": (0.007, False),
+    "tau_heading_s": (0.13, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.033, True),
+    "speed_exponent": (0.055, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
     "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
@@ -735,6 +737,20 @@ def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, steps: in
         return step
     s2 = costs[i] / max(n_resid, 1)
     return math.sqrt(2.0 * s2 / (2.0 * c2)) * math.sqrt(2.0 * steps)
+
+
+def latency_trade(grid: np.ndarray, thetas: np.ndarray, best: int) -> np.ndarray:
+    """How each parameter moves with the latency along its profile (per s): the least-squares slope of the
+    parameters refitted at the grid points within two of the ``best`` one. The latency's error comes from that
+    profile, several times the joint fit's sandwich's, so each parameter's error also holds its slope times the
+    latency's error: a heading lag traded against the latency (plant 1008: 0.55 s for 0.68 beside 0.21 s for
+    0.10, z -6.1) is otherwise printed as known to the sandwich's few per cent."""
+    near = slice(max(best - 2, 0), min(best + 3, len(grid)))
+    x, y = grid[near], thetas[near]
+    if len(x) < 3:
+        return np.zeros(thetas.shape[1])
+    x = x - x.mean()
+    return (x @ (y - y.mean(axis=0))) / (x @ x)
 
 
 def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
@@ -1750,8 +1766,11 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # the twin's substeps)
     values["command_latency_s"] = max(0.0, latency - 0.5 * opt.substep_s)
     ks = sorted(tried)
-    stderr["command_latency_s"] = _latency_stderr(np.array(ks, float) * opt.substep_s,
-                                                  np.array([tried[k][1] for k in ks]), len(resid), win.steps)
+    grid = np.array(ks, float) * opt.substep_s
+    stderr["command_latency_s"] = _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps)
+    slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
+    for name, slope in zip(NAMES, slopes, strict=True):
+        stderr[name] = math.hypot(stderr[name], slope * stderr["command_latency_s"])
     values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
     stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
     values["mobility_std"] = mob
