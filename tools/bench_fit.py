@@ -195,14 +195,14 @@ def floors_table() -> None:
             fits.append((plant.truth(), fit(rec.commands, rec.detections)))
             print(f"  plant {seed} fitted", flush=True)
         found[label] = fits
-    print(f"  {'parameter':<30} {'floor':>7}   " + "   ".join(f"{label + ': median |z| / >2, floor for 0.67':>38}"
+    print(f"  {'parameter':<36} {'floor':>7}   " + "   ".join(f"{label + ': median |z| / >2, floor for 0.67':>38}"
                                                      for label in sets))
     for name, (floor, relative) in MODEL_ERROR_FLOOR.items():
         if name not in found["150 s"][0][0]:
             continue
         cells = [floor_calibration(name, fits) for fits in found.values()]
         label = name + (" (relative)" if relative else "")
-        print(f"  {label:<30} {floor:7.4g}   " + "   ".join(f"{m:27.2f} / {b:4.2f}, {f:7.4g}" for m, b, f in cells))
+        print(f"  {label:<36} {floor:7.4g}   " + "   ".join(f"{m:27.2f} / {b:4.2f}, {f:7.4g}" for m, b, f in cells))
 
 
 def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
@@ -305,7 +305,8 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
         within += ok
         scale = [x.model.v_max_um_s * whole_mobility_law(x.model.mobility_std, x.model)[0]
                  for x in (plant, mapped, as_fitted)]
-        recorded = plant.model.v_max_um_s * float(rec.mobility[: int(0.75 * len(rec.mobility))].mean())
+        fitted_part = rec.mobility[: int((1.0 - FitOptions().holdout) * len(rec.mobility))]
+        recorded = plant.model.v_max_um_s * float(fitted_part.mean())
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
               f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "
               f"{scale[0]:.1f}, {recorded:.1f} -> {r.values['v_max_um_s']:.1f} +- {r.stderr['v_max_um_s']:.1f}; "
