@@ -188,9 +188,13 @@ def test_live_view_serves_frames_scene_and_commands_during_a_run(tmp_path):
                        f'[nodes.live]\nplugin = "foxglove"\n[nodes.live.params]\nport = {ws_port}\n')
     run = subprocess.Popen([SWARMBUS, "up", str(profile), "--record", str(tmp_path / "live.mcap"),
                             "--port", str(free_port())], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    closed: websockets.ConnectionClosed | None = None
     try:
         wanted = {"frame", "scene", "command", "annotations"}
-        got = asyncio.run(_receive_live(ws_port, wanted, timeout_s=120))
+        try:
+            got = asyncio.run(_receive_live(ws_port, wanted, timeout_s=120))
+        except websockets.ConnectionClosed as exc:  # reported below with the run's own log
+            closed, got = exc, {}
         still_running = run.poll() is None
     finally:
         run.send_signal(signal.SIGINT)
@@ -199,6 +203,8 @@ def test_live_view_serves_frames_scene_and_commands_during_a_run(tmp_path):
         except subprocess.TimeoutExpired:
             run.kill()
             out, err = run.communicate()
+    assert closed is None, (f"the live view closed the connection ({closed}) while the run was "
+                            f"{'still going' if still_running else 'over'}; the run's log ends:\n{err[-4000:]}")
     assert still_running, "the messages must arrive while the run is going on"
     schemas = registry().topic_schemas()
     for topic, (channel, log_time, payload) in got.items():
