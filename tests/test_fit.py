@@ -352,7 +352,7 @@ def test_fit_on_a_coil_rigs_recording_writes_a_twin_profile_that_extends_the_bas
     twin_mean = whole_mobility_law(params["mobility_std"], swarm_model(base))[0]
     assert twin_mean < 0.95
     assert params["v_max_um_s"] * twin_mean == pytest.approx(
-        plant.model.v_max_um_s * rec.mobility[: int(0.75 * len(rec.mobility))].mean(), rel=0.15)
+        plant.model.v_max_um_s * rec.fitted_mobility(), rel=0.15)
     assert "the base's mobility map (0.25) and its ceiling (1)" in out.read_text()
     # the base's heading noise (0.2 rad/sqrt(s)) is its guess: the twin has the swarm's
     assert params["heading_noise_rad_sqrt_s"] == pytest.approx(plant.model.heading_noise_rad_sqrt_s, rel=0.25)

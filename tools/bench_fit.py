@@ -58,6 +58,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import brentq
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -167,16 +168,14 @@ def floor_calibration(name: str, fits: list[tuple[dict[str, float], FitResult]])
     def median(f: float) -> float:
         return float(np.median(e / np.sqrt(np.maximum(rest2 + (f * u) ** 2, 1e-24))))
 
-    lo, hi = 0.0, 1.0
-    while median(hi) > 0.67 and hi < 1e3:
-        hi *= 2.0
-    if median(lo) <= 0.67:
-        hi = 0.0
+    if median(0.0) <= 0.67:
+        need = 0.0
     else:
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if median(mid) <= 0.67 else (mid, hi)
-    return float(np.median(zs)), float(np.mean(zs > 2)), hi
+        hi = 1.0
+        while median(hi) > 0.67 and hi < 1e3:
+            hi *= 2.0
+        need = float(brentq(lambda f: median(f) - 0.67, 0.0, hi, xtol=1e-6))
+    return float(np.median(zs)), float(np.mean(zs > 2)), need
 
 
 def floors_table() -> None:
@@ -305,8 +304,7 @@ def paper_variant_table(label: str, seeds: range, n_seeds: int, minutes: float) 
         within += ok
         scale = [x.model.v_max_um_s * whole_mobility_law(x.model.mobility_std, x.model)[0]
                  for x in (plant, mapped, as_fitted)]
-        fitted_part = rec.mobility[: int((1.0 - FitOptions().holdout) * len(rec.mobility))]
-        recorded = plant.model.v_max_um_s * float(fitted_part.mean())
+        recorded = plant.model.v_max_um_s * rec.fitted_mobility()
         print(f"  {seed:>5} {rm:7.2f} -> {tm:5.2f} ({tm / rm - 1:+4.0%}; {fm / rm - 1:+4.0%}) um "
               f"{rp:8.2f} -> {tp:5.2f} ({tp / rp - 1:+4.0%}; {fp / rp - 1:+4.0%}) um  {'yes' if ok else 'no ':>4}  "
               f"{scale[0]:.1f}, {recorded:.1f} -> {r.values['v_max_um_s']:.1f} +- {r.stderr['v_max_um_s']:.1f}; "

@@ -14,7 +14,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from swarmbus_plugins.excitation.law import Excitation, box_clearance, planned, safe_direction, schedule
-from swarmbus_plugins.simulator.identify import UNLIMITED_TURN_RATE, Commands, Detections, FitResult
+from swarmbus_plugins.simulator.identify import (
+    UNLIMITED_TURN_RATE,
+    Commands,
+    Detections,
+    FitOptions,
+    FitResult,
+)
 from swarmbus_plugins.simulator.physics import Drive, Setup, Simulation, SwarmModel, ribbon_length
 from swarmbus_plugins.simulator.render import ribbon_centreline
 
@@ -81,6 +87,11 @@ class Record:
     truth_xy_um: np.ndarray
     #: The plant's whole mobility factor at every detection (time process, map and ceiling; 1 without them).
     mobility: np.ndarray
+
+    def fitted_mobility(self, holdout: float = FitOptions.holdout) -> float:
+        """The whole mobility factor's mean over the part of the recording a fit uses (all but the last
+        ``holdout``): the day and the patches the fitted part saw."""
+        return float(self.mobility[: int((1.0 - holdout) * len(self.mobility))].mean())
 
 
 def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0,
@@ -244,8 +255,9 @@ TOLERANCES: dict[str, Check] = {
 }
 
 
-def recovery(plant: Plant, rec: Record, result: FitResult, holdout: float = 0.25) -> dict[str, tuple[float, float]]:
+def recovery(plant: Plant, rec: Record, result: FitResult,
+             holdout: float = FitOptions.holdout) -> dict[str, tuple[float, float]]:
     """(error, limit) of every quantity in TOLERANCES for one fit of ``rec``."""
-    mean_mobility = float(rec.mobility[: int((1.0 - holdout) * len(rec.mobility))].mean())
+    mean_mobility = rec.fitted_mobility(holdout)
     return {name: check(plant.truth(), result.values, result.stderr, mean_mobility)
             for name, check in TOLERANCES.items()}
