@@ -241,7 +241,8 @@ def test_the_speed_curves_mobility_share_is_the_spread_of_the_drift_a_fit_takes_
     mobility lends a least-squares speed curve are those of the regression of drawn mobility paths onto the
     pitch regressors; the constant's is the recording's day (about var 2 tau / T over a long recording), and the
     exponent's grows when the pitches visited change as slowly as the mobility does (the 5-minute development
-    plants' exponents were 2.4 of their printed errors off at the median without it, 1.1 with it)."""
+    plants' exponents were 2.4 of their printed errors off at the median without it, 1.1 with it), and when
+    the fit's weights put it on fewer windows."""
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 240.0, 0.5)
     std, tau, draws = 0.15, 20.0, 3000
@@ -259,6 +260,16 @@ def test_the_speed_curves_mobility_share_is_the_spread_of_the_drift_a_fit_takes_
         assert var_n == pytest.approx(np.var(beta[1]), rel=0.12)
         shares[period_s] = var_n
     assert shares[100.0] > 5 * shares[4.0]
+    # a fit on positions weighs the fast windows most: a steep speed curve's weights (the squared displacement,
+    # pitch ratio ** 3) read its exponent from fewer windows, and its share is the weighted regression's, larger
+    x = np.stack([np.ones(len(t)), -1.0 + 0.9 * np.sin(2 * np.pi * t / 4.0)], axis=1)
+    w = np.exp(3.0 * x[:, 1])
+    sw = np.sqrt(w)[:, None]
+    beta = np.linalg.lstsq(x * sw, (std * z).T * sw, rcond=None)[0]
+    var_v, var_n = speed_curve_mobility_share(t, x, std ** 2, tau, w)
+    assert var_v == pytest.approx(np.var(beta[0]), rel=0.12)
+    assert var_n == pytest.approx(np.var(beta[1]), rel=0.12)
+    assert var_n > 1.5 * speed_curve_mobility_share(t, x, std ** 2, tau)[1]
     day, _ = speed_curve_mobility_share(t, np.stack([np.ones(len(t)), np.sin(t)], axis=1), std ** 2, tau)
     assert day == pytest.approx(std ** 2 * 2 * tau / 240.0, rel=0.25)
     assert speed_curve_mobility_share(t, x, 0.0, tau) == (0.0, 0.0)

@@ -15,9 +15,10 @@ Fit time: one hand-made plant (the paper rig's heading, speed and latency) and `
 and timed through the command's own path: reading the MCAP into arrays (swarmbus.cli.fit.recorded_arrays)
 and the simulator's fitter. Prints wall and CPU time per case and the held-out prediction error.
 
-``--recovery N``: N fresh plants (seeds 6000 + K.. with ``--skip K``; development seeds 1000-1019), each recorded for 150 s under
-the excite law and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst case,
-plants within) and exits 1 if any quantity misses its tolerance on any plant.
+``--recovery N``: N fresh plants (seeds 6000 + K.. with ``--skip K``; development seeds 1000-1019), each
+recorded for 150 s under the excite law (``--recovery-s``; 150 s is half of what profiles/rig/identify.toml
+records, the harder case) and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
+case, plants within) and exits 1 if any quantity misses its tolerance on any plant.
 
 ``--predictive N``: N fresh plants (seeds 5000 + K.. with ``--skip K``; development seeds 2000-2003). Each plant's 5-minute
 identification recording (the excite law, as profiles/rig/identify.toml runs it) is fitted; then the SM
@@ -325,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
     ap.add_argument("--skip", type=int, default=0,
                     help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K.., variants 300 + K..)")
+    ap.add_argument("--recovery-s", type=float, default=150.0,
+                    help="recovery: recording length (s); 150 is half of what profiles/rig/identify.toml records")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",
@@ -339,11 +342,11 @@ def main(argv: list[str] | None = None) -> int:
         floors_table()
         return status
     dev = args.dev or args.dev_only
-    if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, 150.0):
+    if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, args.recovery_s):
         status = 1
     if args.recovery and not args.dev_only:
         fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
-        if not recovery_table("recovery, fresh plants", fresh, 150.0):
+        if not recovery_table("recovery, fresh plants", fresh, args.recovery_s):
             status = 1
     if args.predictive and dev:
         predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)

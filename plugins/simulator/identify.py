@@ -115,12 +115,14 @@ SENSE_Z = 2.0
 #: ``tools/bench_fit.py --floors``: per length, the floor that brings the median |fit - truth| / error to a
 #: normal's 0.67; the larger of the two lengths' (docs/twin.md, section 5; the fourteenth session's table also
 #: brought the 90th percentile to 1.64, the nineteenth raised the heading lag's, the speed lag's, the motion
-#: bias's, the exponent's and v_max's to their medians' need and left the others). A real swarm's misfit is at
-#: least this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors'
-#: growth and of the factors' spread) already cover their truth, and their tolerances are counted in them.
+#: bias's, the exponent's and v_max's to their medians' need and left the others; the twentieth lowered v_max's
+#: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does). A real
+#: swarm's misfit is at least this. The diffusion's and the mobility std's errors have none: theirs (bootstraps
+#: of the errors' growth and of the factors' spread) already cover their truth, and their tolerances are counted
+#: in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
-    "tau_heading_s": (0.13, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.033, True),
-    "speed_exponent": (0.055, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
+    "tau_heading_s": (0.13, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
+    "speed_exponent": (0.051, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
     "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
@@ -446,12 +448,13 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
 
 def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
                 near: np.ndarray | None = None, kick: np.ndarray | None = None, near_from: int | None = None,
-                slack: float = FLIP_SLACK_RAD) -> np.ndarray:
+                slack: float = FLIP_SLACK_RAD, curvature: np.ndarray | None = None) -> np.ndarray:
     """:func:`trajectory` with every window's flip threshold as it is; with ``near`` ((W,) bool), marks the
     windows in which a flip decision comes within ``slack`` of the threshold (from the substep ``near_from`` on,
     by default the window's start); with ``kick`` (rows, N), adds it to the heading in each substep of the
     window with the field on, as the simulator adds its heading noise (the turn cap then bounds the heading's
-    answer to it too)."""
+    answer to it too); with ``curvature`` ((W, H + 1), one parameter set), fills in the ribbon's curvature
+    (1/um) at each window's start and at its steps."""
     th = np.atleast_2d(np.asarray(theta, float))
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
@@ -546,6 +549,8 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
     for i in range(alpha.shape[1]):
         marking = i >= (win.burn if near_from is None else near_from)
         if i == win.burn:
+            if curvature is not None:
+                curvature[:, 0] = kappa
             # the window starts: position and axis as detected; the rolling sense (the axis is mod pi) that of
             # the detected motion where it stands out of the jitter (the model's speed then turned to it), else
             # the model's own: between flips a ribbon keeps its sense, which the burn-in has followed
@@ -589,6 +594,8 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
         if k > 0 and k % win.every == 0:
             j = k // win.every - 1
             out[:, j, 0], out[:, j, 1], out[:, j, 2] = x, y, hd
+            if curvature is not None:
+                curvature[:, j + 1] = kappa
             if bend:  # the centre as seen, inside the turn
                 ox, oy = seen_offset(kappa, hs, opt.base.length_um, opt.seen_bend_gain)
                 out[:, j, 0] += ox
@@ -1369,6 +1376,22 @@ def _heading_shares(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Win
     return out
 
 
+def seen_axis_variance(kappa: np.ndarray, start: np.ndarray, steps_s: np.ndarray, end_exchange_um: float,
+                       end_tau_s: float) -> np.ndarray:
+    """(W, H) the variance the ribbon's shape adds to its seen axis's error to the predicted one at each step.
+
+    The camera sees a ribbon's axis along the middle of its arc, which its ends' exchange shifts along the arc
+    by end_exchange_um * z (z an Ornstein-Uhlenbeck process of unit variance and correlation time
+    ``end_tau_s``): the seen axis is off the heading by kappa * that shift. Each window starts from the seen
+    axis, so its start's error is carried by the model's answer ``start`` (W, H) to its start axis; ``kappa``
+    (W, H + 1) is the predicted curvature at the start and the steps (``steps_s`` after it). Left out, this
+    error, which grows over a window as the heading noise's deviation does, was read as heading noise (on the
+    rendered paper rig 0.225 rad/sqrt(s) for 0.2, with it 0.218; docs/twin.md, section 5)."""
+    k0, k = kappa[:, :1], kappa[:, 1:]
+    rho = np.exp(-np.asarray(steps_s, float) / end_tau_s)
+    return end_exchange_um ** 2 * (k ** 2 + (start * k0) ** 2 - 2.0 * start * k * k0 * rho)
+
+
 def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
                    clean: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
     """The heading noise (rad/sqrt(s)) and its standard error, read from how the detected axis's errors to the
@@ -1398,6 +1421,14 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[..., 2]
     start = _axis_difference(turned - axis) / 0.01
     jitter = axis_jitter ** 2 * (1.0 + start[use] ** 2)
+    b = opt.base
+    if opt.rendered and b.bend_follow > 0 and b.end_exchange_um > 0:
+        kappa = np.zeros((len(win.t0), win.steps + 1))
+        _trajectory(theta, drives, replace(win, doubtful=None), opt, curvature=kappa)
+        steps_s = np.arange(1, win.steps + 1) * win.every * opt.substep_s
+        # a start error answered by more than itself is a flip the probe's 0.01 rad tipped over its threshold
+        answer = np.clip(start, -1.0, 1.0)
+        jitter = jitter + seen_axis_variance(kappa, answer, steps_s, b.end_exchange_um, b.end_tau_s)[use]
     y = (d ** 2)[use]
 
     def square(x: np.ndarray, rows: np.ndarray | slice = slice(None), free: int | None = None) -> float:
@@ -1531,15 +1562,22 @@ def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: f
 
 
 def speed_curve_mobility_share(t_s: np.ndarray, regressors: np.ndarray, mobility_var: float,
-                               tau_s: float) -> tuple[float, float]:
+                               tau_s: float, weights: np.ndarray | None = None) -> tuple[float, float]:
     """The variances of log v_max and of the speed exponent that a mobility drifting in time lends the speed
     curve: its factor over windows at ``t_s`` (an Ornstein-Uhlenbeck process of variance ``mobility_var`` and
     correlation time ``tau_s``) projected by least squares onto ``regressors`` (:func:`_pitch_regressors`), as a
-    fit with one speed curve takes it. The constant's share is the recording's day (its mean mobility)."""
+    fit with one speed curve takes it. The constant's share is the recording's day (its mean mobility).
+
+    ``weights`` are the windows' weights in that fit: one fitted on positions weighs a window's speed factor by
+    its squared predicted displacement, so a steep speed curve reads its exponent from the few fast windows,
+    and the mobility's drift among them moves it more than an even projection says (plant 6499: exponent
+    1.76 for 1.48, where the even share was 0.076 and the weighted one 0.109)."""
     if len(t_s) < 2 or mobility_var <= 0:
         return 0.0, 0.0
     cov = mobility_var * np.exp(-np.abs(t_s[:, None] - t_s[None, :]) / tau_s)
-    proj = np.linalg.pinv(np.asarray(regressors, float))
+    x = np.asarray(regressors, float)
+    w = np.ones(len(x)) if weights is None else np.asarray(weights, float)
+    proj = np.linalg.pinv(x * np.sqrt(w)[:, None]) * np.sqrt(w)[None, :]
     share = proj @ cov @ proj.T
     return float(share[0, 0]), float(share[1, 1])
 
@@ -1782,8 +1820,11 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
     driven = drives[2][:, win.burn:].any(axis=1)
+    moved = predicted.traj - predicted.still
+    weights = np.sum(moved * moved * plain.mask[..., None], axis=(1, 2))
     var_log_v, var_exponent = speed_curve_mobility_share(
-        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s)
+        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s,
+        weights[driven])
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
     heading_noise = values.get("heading_noise_rad_sqrt_s", 0.0)
