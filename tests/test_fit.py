@@ -71,7 +71,7 @@ def test_the_printed_errors_cover_the_truth(recoveries):
     along where the pitches followed it; the twin's curve is the long-run one, so the errors count both (the
     sandwich alone put plant 2000's v_max 3 errors off). The fit's model is not the plant and biases every
     estimate by a few per cent, whatever the recording's length, so every error holds that floor too (and the
-    turn cap and the latency the heading noise's share)."""
+    turn cap, the latency and the heading lag the heading noise's share)."""
     for plant, _, r in recoveries:
         for name, truth in plant.truth().items():
             assert r.stderr[name] >= model_error_floor(name, r.values[name], r.values["heading_noise_rad_sqrt_s"])

@@ -116,12 +116,12 @@ SENSE_Z = 2.0
 #: normal's 0.67; the larger of the two lengths' (docs/twin.md, section 5; the fourteenth session's table also
 #: brought the 90th percentile to 1.64, the nineteenth raised the heading lag's, the speed lag's, the motion
 #: bias's, the exponent's and v_max's to their medians' need and left the others; the twentieth lowered v_max's
-#: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does). A real
-#: swarm's misfit is at least this. The diffusion's and the mobility std's errors have none: theirs (bootstraps
-#: of the errors' growth and of the factors' spread) already cover their truth, and their tolerances are counted
-#: in them.
+#: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
+#: most of the heading lag's into HEADING_NOISE_SHARE). A real swarm's misfit is at least this. The diffusion's
+#: and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
+#: already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
-    "tau_heading_s": (0.13, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
+    "tau_heading_s": (0.02, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
     "speed_exponent": (0.051, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
     "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
@@ -134,9 +134,14 @@ MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
 #: turn cap's error grew from 1.1 % (heading noise below 0.15 rad/sqrt(s)) to 6.1 % (above), and 0.3 brings
 #: their median |z| to 0.66; the latency's median |z| was 0.54 below and 0.80 above (20 % beyond 2), and 0.05 s
 #: brings the latter to 0.68 (plant 5131's 0.217 s for 0.262 at 0.17 rad/sqrt(s), z -3.3: the same plant
-#: recorded with another seed reads 0.259, and without heading noise 0.264).
+#: recorded with another seed reads 0.259, and without heading noise 0.264). The heading lag's error grew from
+#: 4 % (below) to 12 % (above) at 150 s, and 0.8 % to 4.2 % at 5 minutes; one floor of 13 % over-covered the
+#: quiet half (median |z| 0.29) and under-covered the noisy one (0.74). With 0.6 per rad/sqrt(s) and a 2 % floor
+#: the halves come to 0.49 and 0.69 (twentieth session; fresh plants 6560-6579: 0.35 and 0.64, against 0.15 and
+#: 0.64; plant 6490, 0.36 s read 1.42 at 0.33 rad/sqrt(s), was 4.0 errors off and is 3.1).
 HEADING_NOISE_SHARE: dict[str, tuple[float, bool]] = {"max_turn_rate_rad_s": (0.3, True),
-                                                      "command_latency_s": (0.05, False)}
+                                                      "command_latency_s": (0.05, False),
+                                                      "tau_heading_s": (0.6, True)}
 
 
 def model_error_floor(name: str, value: float, heading_noise: float = 0.0) -> float:
