@@ -1138,6 +1138,13 @@ def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.
     return np.all(np.abs(values - med) <= 5.0 * scale, axis=1)
 
 
+def _moved_squares(predicted: _Prediction, win: _Windows) -> np.ndarray:
+    """(W,) each window's squared predicted displacement by the speed (drift removed), summed over its
+    detected steps: how much a window tells of its speed factor."""
+    pred = predicted.traj - predicted.still
+    return np.sum(pred * pred * win.mask[..., None], axis=(1, 2))
+
+
 def _speed_factors(pred: np.ndarray, disp: np.ndarray, mask: np.ndarray, use: np.ndarray) -> np.ndarray:
     """Each used window's speed factor: the least-squares scale of its predicted displacements ``pred`` onto the
     observed ones ``disp`` (both (W, H, 2), drift removed)."""
@@ -1398,10 +1405,12 @@ def seen_axis_variance(kappa: np.ndarray, start: np.ndarray, steps_s: np.ndarray
 
 
 def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                   clean: np.ndarray, axis_jitter: float) -> tuple[float, float] | None:
+                   clean: np.ndarray, axis_jitter: float,
+                   curvature: np.ndarray | None = None) -> tuple[float, float] | None:
     """The heading noise (rad/sqrt(s)) and its standard error, read from how the detected axis's errors to the
-    windows' predicted axis grow with the step (``clean``: the windows' trajectory without doubtful flips;
-    None: no axis detected, or too few errors).
+    windows' predicted axis grow with the step (``clean``: the windows' trajectory without doubtful flips, and
+    for a seen ribbon ``curvature``, its curvature, :func:`seen_axis_variance`; None: no axis detected, or too
+    few errors).
 
     Per window and step, the squared axis error (mod pi) has the mean a^2 (1 + s_k^2) (the axis's detection
     jitter ``axis_jitter`` at the step, and at the start carried by the model's answer s_k to its start axis)
@@ -1426,14 +1435,12 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[..., 2]
     start = _axis_difference(turned - axis) / 0.01
     jitter = axis_jitter ** 2 * (1.0 + start[use] ** 2)
-    b = opt.base
-    if opt.rendered and b.bend_follow > 0 and b.end_exchange_um > 0:
-        kappa = np.zeros((len(win.t0), win.steps + 1))
-        _trajectory(theta, drives, replace(win, doubtful=None), opt, curvature=kappa)
+    if curvature is not None:
         steps_s = np.arange(1, win.steps + 1) * win.every * opt.substep_s
         # a start error answered by more than itself is a flip the probe's 0.01 rad tipped over its threshold
         answer = np.clip(start, -1.0, 1.0)
-        jitter = jitter + seen_axis_variance(kappa, answer, steps_s, b.end_exchange_um, b.end_tau_s)[use]
+        b = opt.base
+        jitter = jitter + seen_axis_variance(curvature, answer, steps_s, b.end_exchange_um, b.end_tau_s)[use]
     y = (d ** 2)[use]
 
     def square(x: np.ndarray, rows: np.ndarray | slice = slice(None), free: int | None = None) -> float:
@@ -1480,9 +1487,7 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Pred
     ``predicted`` is :func:`_predicted`'s at the fitted latency."""
     base, axis, still, _ = predicted
     pred = base - still
-    m = win.mask[..., None]
-    den = np.sum(pred * pred * m, axis=(1, 2))
-    use = den > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
+    use = _moved_squares(predicted, win) > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
     if use.sum() < 10:
         return None
     values = _speed_factors(pred, win.obs - still, win.mask, use)
@@ -1727,8 +1732,12 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # (the predictions do not depend on either, so the first noise() below takes them too, with the heading
     # noise's share drawn at its read value; a doubtful window's best outcome differs from its threshold's, but
     # the heading noise leaves doubtful windows out)
-    clean = trajectory(theta, drives, plain, opt)
-    heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter)
+    # a seen ribbon's bent, shifted arc moves its seen axis: the clean run's curvature gives that share
+    b = opt.base
+    seen_axis = opt.rendered and b.bend_follow > 0 and b.end_exchange_um > 0
+    kappa = np.zeros((len(win.t0), win.steps + 1)) if seen_axis else None
+    clean = _trajectory(theta, drives, plain, opt, curvature=kappa)
+    heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter, kappa)
     if heading is not None:
         opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
     first = _predicted(theta, drives, plain, opt, clean)
@@ -1825,11 +1834,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
     driven = drives[2][:, win.burn:].any(axis=1)
-    moved = predicted.traj - predicted.still
-    weights = np.sum(moved * moved * plain.mask[..., None], axis=(1, 2))
     var_log_v, var_exponent = speed_curve_mobility_share(
         mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s,
-        weights[driven])
+        _moved_squares(predicted, plain)[driven])
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
     heading_noise = values.get("heading_noise_rad_sqrt_s", 0.0)
