@@ -463,7 +463,7 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
     th = np.atleast_2d(np.asarray(theta, float))
     k_sets, w = th.shape[0], len(win.x0)
     # one row per (parameter set, window): the parameters repeated per window, the windows tiled per set
-    tau_h, rate, v_max, expo, tau_v, bias, fx, fy = (np.repeat(th[:, j], w) for j in range(th.shape[1]))
+    tau_h, rate, v_max, _, tau_v, bias, fx, fy = (np.repeat(th[:, j], w) for j in range(th.shape[1]))
     if win.scale is not None:
         v_max = v_max * np.tile(win.scale, k_sets)
     alpha, gamma, on, frac = (np.tile(d, (k_sets, 1)) for d in drives) if k_sets > 1 else drives
@@ -472,13 +472,13 @@ def _trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows
     kh, kv = 1.0 - np.exp(-h / tau_h), 1.0 - np.exp(-h / tau_v)
     gm, decay = opt.base.gamma_m_rad, opt.base.gamma_decay_rad
 
-    def speed(g: np.ndarray) -> np.ndarray:  # (R, N) pitches, one row a window
-        a, vm = np.abs(g), v_max[:, None]
-        below = vm * np.minimum(a / gm, 1.0) ** expo[:, None]
-        return np.sign(g) * np.where(a <= gm, below, vm * np.exp(-np.maximum(a - gm, 0.0) / decay))
-
-    # the commanded speed and the heading gain at every substep at once (zero with the field off)
-    v_cmd = np.where(on, speed(gamma), 0.0)
+    # the commanded speed and the heading gain at every substep at once (zero with the field off); the speed
+    # curve's shape is found once per exponent on the windows' pitches, which the parameter sets share
+    pitch = np.abs(drives[1])
+    shapes = {e: np.where(pitch <= gm, np.minimum(pitch / gm, 1.0) ** np.full((len(pitch), 1), e),
+                          np.exp(-np.maximum(pitch - gm, 0.0) / decay)) for e in np.unique(th[:, 3])}
+    shape = np.concatenate([shapes[e] for e in th[:, 3]]) if k_sets > 1 else shapes[th[0, 3]]
+    v_cmd = np.where(on, np.sign(gamma) * (v_max[:, None] * shape), 0.0)
     gain = np.where(on, kh[:, None], 0.0)
     x, y, hd = x0.copy(), y0.copy(), hb.copy()
     v = v_cmd[:, 0].copy() if len(x) else x.copy()
