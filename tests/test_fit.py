@@ -24,6 +24,7 @@ from swarmbus_plugins.simulator.identify import (
     _jitter,
     bound_notes,
     fit,
+    latency_block_spread,
     latency_trade,
     mobility_path,
     model_error_floor,
@@ -94,6 +95,23 @@ def test_a_parameter_traded_against_the_latency_moves_along_its_profile():
     assert slopes[4] == pytest.approx(0.5)
     assert slopes[2] == pytest.approx(0.0)
     assert not latency_trade(grid[:2], thetas[:2], best=0).any()  # too few points for a slope
+
+
+def test_the_latencys_bootstrap_spread_grows_where_a_few_windows_carry_the_profile():
+    """Each window's cost is a parabola in the latency about its own best value: the profile's minimum is their
+    mean, and its block-bootstrap spread the mean's standard error. Where five windows of 240 hold most of the
+    preference (plant 6582: 20 of 443 windows held 96 % of the cost's preference for the wrong latency), the
+    spread is that of how many of them a resample draws, several times larger."""
+    rng = np.random.default_rng(3)
+    grid, best = np.arange(0.0, 0.42, 0.02), rng.normal(0.2, 0.05, 240)
+    block = np.arange(240) // 8  # 4-s blocks of windows 0.5 s apart
+    even = latency_block_spread(grid, (grid[:, None] - best) ** 2, block)
+    assert even == pytest.approx(0.05 / np.sqrt(240), rel=0.3)
+    few = np.array([10, 50, 90, 130, 170])
+    weight, skewed = np.ones(240), best.copy()
+    weight[few], skewed[few] = 100.0, 0.3
+    assert latency_block_spread(grid, weight * (grid[:, None] - skewed) ** 2, block) > 3.0 * even
+    assert latency_block_spread(grid, (grid[:, None] - best) ** 2, np.arange(240) // 60) is None  # 4 blocks
 
 
 def test_the_fit_predicts_the_held_out_part_better_than_constant_velocity(recoveries):

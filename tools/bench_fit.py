@@ -16,8 +16,8 @@ and timed through the command's own path: reading the MCAP into arrays (swarmbus
 and the simulator's fitter. Prints wall and CPU time per case and the held-out prediction error.
 
 ``--recovery N``: N fresh plants (seeds 6000 + K.. with ``--skip K``; development seeds 1000-1019), each
-recorded for 150 s under the excite law (``--recovery-s``; 150 s is half of what profiles/rig/identify.toml
-records, the harder case) and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
+recorded under the excite law for as long as profiles/rig/identify.toml records (300 s; ``--recovery-s 150``
+for the shorter case the fit was developed on) and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
 case, plants within) and exits 1 if any quantity misses its tolerance on any plant.
 
 ``--predictive N``: N fresh plants (seeds 5000 + K.. with ``--skip K``; development seeds 2000-2003). Each plant's 5-minute
@@ -95,6 +95,9 @@ RECOVERY_FRESH, RECOVERY_DEV = 6000, range(1000, 1020)
 PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
 VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
 PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
+IDENTIFY = PAPER.with_name("identify.toml")
+#: The length (s) of the recording the identification profile makes: what a lab fits, so recovery's default.
+IDENTIFY_S = float(tomllib.loads(IDENTIFY.read_text())["nodes"]["excite"]["params"]["duration_s"])
 
 
 def paper_plant() -> Plant:
@@ -326,8 +329,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
     ap.add_argument("--skip", type=int, default=0,
                     help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K.., variants 300 + K..)")
-    ap.add_argument("--recovery-s", type=float, default=150.0,
-                    help="recovery: recording length (s); 150 is half of what profiles/rig/identify.toml records")
+    ap.add_argument("--recovery-s", type=float, default=IDENTIFY_S,
+                    help=f"recovery: recording length (s); by default what profiles/rig/identify.toml records "
+                         f"({IDENTIFY_S:g} s); 150 is the shorter case the fit was developed on")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",

@@ -716,6 +716,11 @@ def _cost_at(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, l
     return float(np.sum(2.0 * _soft_l1(r, opt)) * opt.f_scale_um ** 2)
 
 
+def _window_costs(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
+    """(W,) each window's share of the fit's cost at ``theta``."""
+    return np.sum(2.0 * _soft_l1(_stacked(trajectory(theta, drives, win, opt), win, opt), opt), axis=(-2, -1))
+
+
 def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions,
                      grid: np.ndarray) -> tuple[float, np.ndarray]:
     costs = np.array([_cost_at(theta, cmd, win, opt, float(lat)) for lat in grid])
@@ -749,6 +754,25 @@ def _latency_stderr(grid: np.ndarray, costs: np.ndarray, n_resid: int, steps: in
         return step
     s2 = costs[i] / max(n_resid, 1)
     return math.sqrt(2.0 * s2 / (2.0 * c2)) * math.sqrt(2.0 * steps)
+
+
+def latency_block_spread(grid: np.ndarray, window_costs: np.ndarray, block: np.ndarray) -> float | None:
+    """The spread of the latency profile's minimum over block-bootstrap resamples of the windows (None: too few
+    blocks): ``window_costs`` (G, W) holds each window's cost at each grid point, the parameters refitted there
+    on all windows. Where a few windows carry the profile's preference (a flip or a capped turn under heading
+    noise), a resample without them moves the minimum, which the profile's curvature alone does not show."""
+
+    def read(rows: np.ndarray) -> float:
+        c = window_costs[:, rows].sum(axis=1)
+        i = int(np.argmin(c))
+        lo, hi = max(i - 2, 0), min(i + 3, len(grid))
+        if hi - lo < 3:
+            return float(grid[i])
+        a, b, _ = np.polyfit(grid[lo:hi], c[lo:hi], 2)
+        return float(np.clip(-b / (2.0 * a), grid[lo], grid[hi - 1])) if a > 0 else float(grid[i])
+
+    draws = _block_draws(block, read)
+    return None if draws is None else float(np.std(draws, ddof=1))
 
 
 def latency_trade(grid: np.ndarray, thetas: np.ndarray, best: int) -> np.ndarray:
@@ -1819,7 +1843,12 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     values["command_latency_s"] = max(0.0, latency - 0.5 * opt.substep_s)
     ks = sorted(tried)
     grid = np.array(ks, float) * opt.substep_s
-    stderr["command_latency_s"] = _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps)
+    # the profile's curvature, or where a few windows carry its preference the windows' bootstrap spread
+    window_costs = np.array([_window_costs(tried[k][0], _drives(cmd, win, k * opt.substep_s, opt.substep_s), win, opt)
+                             for k in ks])
+    spread = latency_block_spread(grid, window_costs, _blocks(win, np.ones(len(win.t0), bool)))
+    stderr["command_latency_s"] = max(
+        _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps), spread or 0.0)
     slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
     for name, slope in zip(NAMES, slopes, strict=True):
         stderr[name] = math.hypot(stderr[name], slope * stderr["command_latency_s"])
