@@ -442,7 +442,7 @@ def trajectory(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     shift = np.concatenate([np.zeros(w), np.full(len(f), -FLIP_SLACK_RAD), np.full(len(f), FLIP_SLACK_RAD)])
     wide = win.take(rows, shift)
     out = _trajectory(theta, tuple(d[rows] for d in drives), wide, opt)
-    cost = np.sum(_soft_l1(_stacked(out, wide, opt), opt), axis=(-2, -1))  # (..., W + 2F)
+    cost = _window_losses(out, wide, opt)  # (..., W + 2F)
     options = np.stack([f, w + np.arange(len(f)), w + len(f) + np.arange(len(f))])  # (3, F) rows per window
     best = options[np.argmin(cost[..., options], axis=-2), np.arange(len(f))]  # (..., F)
     chosen = out[np.arange(len(out))[:, None], best] if out.ndim == 4 else out[best]
@@ -716,9 +716,9 @@ def _cost_at(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions, l
     return float(np.sum(2.0 * _soft_l1(r, opt)) * opt.f_scale_um ** 2)
 
 
-def _window_costs(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
-    """(W,) each window's share of the fit's cost at ``theta``."""
-    return np.sum(2.0 * _soft_l1(_stacked(trajectory(theta, drives, win, opt), win, opt), opt), axis=(-2, -1))
+def _window_losses(traj: np.ndarray, win: _Windows, opt: FitOptions) -> np.ndarray:
+    """(..., W) each window's share of the fit's robust loss for trajectories ``traj`` (in f_scale^2 / 2)."""
+    return np.sum(_soft_l1(_stacked(traj, win, opt), opt), axis=(-2, -1))
 
 
 def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions,
@@ -1844,9 +1844,9 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
     ks = sorted(tried)
     grid = np.array(ks, float) * opt.substep_s
     # the profile's curvature, or where a few windows carry its preference the windows' bootstrap spread
-    window_costs = np.array([_window_costs(tried[k][0], _drives(cmd, win, k * opt.substep_s, opt.substep_s), win, opt)
-                             for k in ks])
-    spread = latency_block_spread(grid, window_costs, _blocks(win, np.ones(len(win.t0), bool)))
+    losses = np.array([_window_losses(trajectory(tried[k][0], _drives(cmd, win, k * opt.substep_s, opt.substep_s),
+                                                 win, opt), win, opt) for k in ks])
+    spread = latency_block_spread(grid, losses, _blocks(win, np.ones(len(win.t0), bool)))
     stderr["command_latency_s"] = max(
         _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps), spread or 0.0)
     slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
