@@ -53,6 +53,7 @@ import numpy as np
 from scipy.optimize import brentq, least_squares, lsq_linear, nnls
 from scipy.signal import lfilter
 from swarmbus_plugins.simulator.physics import SwarmModel
+from threadpoolctl import threadpool_limits
 
 from swarmbus.contract.errors import SwarmbusError
 
@@ -1700,7 +1701,16 @@ def bound_notes(values: dict[str, float]) -> list[str]:
 
 
 def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitResult:
-    """Identify the plant; raises :class:`SwarmbusError` when the recording cannot (see :func:`check_inputs`)."""
+    """Identify the plant; raises :class:`SwarmbusError` when the recording cannot (see :func:`check_inputs`).
+
+    The fit's algebra is on small matrices, where BLAS threads only add CPU time (a 5-minute fit on two idle
+    cores: 50 s of CPU in 33 s with them, 34 s in 34 s on one), taken from whatever else runs; so it runs on
+    one thread, which also makes its rounding the same on machines with any number of cores."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit(cmd, det, opt)
+
+
+def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     order = np.argsort(cmd.t_s, kind="stable")
     cmd = Commands(*(np.asarray(a)[order] for a in (cmd.t_s, cmd.alpha_rad, cmd.gamma_rad, cmd.enabled)))
     order = np.argsort(det.t_s, kind="stable")
