@@ -23,13 +23,16 @@ from swarmbus_plugins.simulator.identify import (
     FitOptions,
     _jitter,
     bound_notes,
+    driven_s,
     fit,
     latency_block_spread,
     latency_trade,
     mobility_path,
     model_error_floor,
     model_theta,
+    noisy_turn_notes,
     position_jitter,
+    short_recording_notes,
     speed_curve_mobility_share,
 )
 from swarmbus_plugins.simulator.node import swarm_model
@@ -72,10 +75,10 @@ def test_the_printed_errors_cover_the_truth(recoveries):
     along where the pitches followed it; the twin's curve is the long-run one, so the errors count both (the
     sandwich alone put plant 2000's v_max 3 errors off). The fit's model is not the plant and biases every
     estimate by a few per cent, whatever the recording's length, so every error holds that floor too (and the
-    turn cap, the latency and the heading lag the heading noise's share)."""
+    turn cap, the latency and the heading lag the heading noise's share, and the delays the noisy turns' share)."""
     for plant, _, r in recoveries:
         for name, truth in plant.truth().items():
-            assert r.stderr[name] >= model_error_floor(name, r.values[name], r.values["heading_noise_rad_sqrt_s"])
+            assert r.stderr[name] >= model_error_floor(name, r.values)
             assert abs(r.values[name] - truth) <= 3.0 * r.stderr[name], (
                 f"plant {plant}: {name} {r.values[name]:.3f} +- {r.stderr[name]:.3f}, truth {truth:.3f}")
 
@@ -176,6 +179,34 @@ def test_a_heading_lag_at_its_bound_is_told():
     assert len(told) == 1 and "heading lag reached its bound (0.02 s)" in told[0]
     assert bound_notes({"max_turn_rate_rad_s": 0.35, "tau_heading_s": 0.35, "heading_noise_rad_sqrt_s": 0.3}) == []
     assert "unlimited" in bound_notes({"max_turn_rate_rad_s": 6.0, "tau_heading_s": 0.4})[0]
+
+
+def test_noisy_turns_are_told_with_the_latency_and_lag_they_leave_unsplit():
+    """Where the heading noise turns the swarm about as far in a second as the turn cap turns it back (plant
+    6582's fitted values), the fit says that the latency and the heading lag are not told apart; at 6627's
+    (0.61 of the cap, recovered) and with an unlimited turn rate it says nothing."""
+    told = noisy_turn_notes({"max_turn_rate_rad_s": 0.376, "heading_noise_rad_sqrt_s": 0.284,
+                             "command_latency_s": 0.455, "tau_heading_s": 1.13})
+    assert len(told) == 1 and "latency (0.46 s)" in told[0] and "heading lag (1.13 s)" in told[0]
+    assert noisy_turn_notes({"max_turn_rate_rad_s": 0.467, "heading_noise_rad_sqrt_s": 0.285,
+                             "command_latency_s": 0.09, "tau_heading_s": 0.55}) == []
+    assert noisy_turn_notes({"max_turn_rate_rad_s": 6.0, "heading_noise_rad_sqrt_s": 4.3,
+                             "command_latency_s": 0.09, "tau_heading_s": 0.55}) == []
+    # the latency's error holds the noisy turns' share: 0.15 s there, a few ms on a typical plant
+    corner = {"command_latency_s": 0.25, "heading_noise_rad_sqrt_s": 0.28, "max_turn_rate_rad_s": 0.36}
+    typical = {**corner, "heading_noise_rad_sqrt_s": 0.15, "max_turn_rate_rad_s": 0.9}
+    assert model_error_floor("command_latency_s", corner) > 0.14
+    assert model_error_floor("command_latency_s", typical) < 0.02
+    assert model_error_floor("command_latency_s", {**corner, "max_turn_rate_rad_s": 6.0}) < 0.02
+
+
+def test_a_recording_shorter_than_the_identification_runs_is_told_so(recoveries):
+    """The recovery's tolerances are stated for the identification profile's 300 s: a fit of a 150-s recording
+    says so, with the field-on time it had; a 300-s one does not."""
+    _, rec, r = recoveries[0]
+    assert driven_s(rec.commands, rec.detections) == pytest.approx(RECORDING_S, abs=2.0)
+    assert any(n.startswith(f"the field was on for {RECORDING_S:.0f} s") for n in r.notes)
+    assert short_recording_notes(300.0, FitOptions()) == []
 
 
 @pytest.mark.parametrize("slow_um", [0.0, 1.0])

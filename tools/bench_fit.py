@@ -2,6 +2,7 @@
 
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
     .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
+    .venv/bin/python tools/bench_fit.py --corner 10 [--skip K]           # the same where turns are noisy
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
     .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
     .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
@@ -19,6 +20,11 @@ and the simulator's fitter. Prints wall and CPU time per case and the held-out p
 recorded under the excite law for as long as profiles/rig/identify.toml records (300 s; ``--recovery-s 150``
 for the shorter case the fit was developed on) and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
 case, plants within) and exits 1 if any quantity misses its tolerance on any plant.
+
+``--corner N``: recovery on the N plants after the first K (``--skip K``), from seed 8000 on, that fall where
+the heading noise is at least 0.6 of the turn cap (in sqrt(s)), drawn as the others are: about 4 % of plants,
+among them the recovery's latency misses. Each plant's line, and the summary, say which the fit noted as
+having noisy turns (identify.noisy_turn_notes), and how the un-noted plants did.
 
 ``--predictive N``: N fresh plants (seeds 5000 + K.. with ``--skip K``; development seeds 2000-2003). Each plant's 5-minute
 identification recording (the excite law, as profiles/rig/identify.toml runs it) is fitted; then the SM
@@ -39,8 +45,8 @@ twin can know no better) beside the fitted one with its error, and the twins' ov
 
 The recovery and predictive modes end with the printed standard errors' calibration over their fits: per parameter the median
 |fit - truth| / error (a normal's 0.67) and the share beyond 2 errors (0.05), for the printed errors and for
-the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR and
-HEADING_NOISE_SHARE).
+the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR,
+HEADING_NOISE_SHARE and NOISY_TURN_SHARE).
 
 ``--floors``: the model-error floors of identify.MODEL_ERROR_FLOOR measured again on the development plants
 alone (1000-1019 at 150 s, 2000-2003 and 7000-7007 at 5 minutes): per length and parameter the printed
@@ -55,6 +61,7 @@ import sys
 import tempfile
 import time
 import tomllib
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -81,6 +88,7 @@ from swarmbus_plugins.simulator.identify import (  # noqa: E402
     FitResult,
     fit,
     model_error_floor,
+    noisy_turn_notes,
 )
 from swarmbus_plugins.simulator.node import Simulator, swarm_model  # noqa: E402
 from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
@@ -94,6 +102,8 @@ BASE_NODES = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}}, "d
 RECOVERY_FRESH, RECOVERY_DEV = 6000, range(1000, 1020)
 PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
 VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
+#: --corner: plants from this seed on whose heading noise is at least this share of their turn cap (sqrt(s))
+CORNER_FROM, CORNER_RATIO = 8000, 0.6
 PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
 IDENTIFY = PAPER.with_name("identify.toml")
 #: The length (s) of the recording the identification profile makes: what a lab fits, so recovery's default.
@@ -143,15 +153,14 @@ def fit_time(minutes: float, n_fresh: int) -> None:
 def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]) -> None:
     """How well the printed standard errors cover the truth: per parameter, the median of |z| = |fit - truth| /
     error (a normal's: 0.67) and the share of |z| > 2 (0.05), for the printed errors and for the noise's share
-    alone (without the model error's floor, identify.MODEL_ERROR_FLOOR and HEADING_NOISE_SHARE). v_max against
-    the long-run v_max, as the twin uses it."""
+    alone (without the model error's floor: identify.MODEL_ERROR_FLOOR, HEADING_NOISE_SHARE and
+    NOISY_TURN_SHARE). v_max against the long-run v_max, as the twin uses it."""
     print(f"  {label}: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
     print(f"    {'parameter':<22} {'printed errors':>14}   {'noise share alone':>17}")
     for name in fits[0][1].stderr:
         err = np.array([abs(r.values[name] - truth[name]) for truth, r in fits])
         se = np.array([max(r.stderr[name], 1e-12) for _, r in fits])
-        floor = np.array([model_error_floor(name, r.values[name], r.values.get("heading_noise_rad_sqrt_s", 0.0))
-                          for _, r in fits])
+        floor = np.array([model_error_floor(name, r.values) for _, r in fits])
         noise = np.sqrt(np.maximum(se ** 2 - floor ** 2, 1e-24))
         z, zn = err / se, err / noise
         print(f"    {name:<22} {np.median(z):5.2f} / {np.mean(z > 2):4.2f}      {np.median(zn):5.2f} / {np.mean(zn > 2):4.2f}")
@@ -208,11 +217,25 @@ def floors_table() -> None:
         print(f"  {label:<36} {floor:7.4g}   " + "   ".join(f"{m:27.2f} / {b:4.2f}, {f:7.4g}" for m, b, f in cells))
 
 
-def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
+def corner_seeds(n: int, skip: int) -> list[int]:
+    """The plants after the first ``skip``, from seed CORNER_FROM on, whose heading noise is at least
+    CORNER_RATIO of their turn cap: ``n`` of them."""
+    found: list[int] = []
+    seed = CORNER_FROM
+    while len(found) < skip + n:
+        model = draw_plant(seed).model
+        if model.heading_noise_rad_sqrt_s >= CORNER_RATIO * model.max_turn_rate_rad_s:
+            found.append(seed)
+        seed += 1
+    return found[skip:]
+
+
+def recovery_table(label: str, seeds: Sequence[int], recording_s: float) -> bool:
     """Fit every plant, print the per-quantity table; True when every quantity is within on every plant."""
-    print(f"{label}: seeds {seeds.start}-{seeds.stop - 1}, {recording_s:g} s recordings", flush=True)
+    shown = f"{seeds.start}-{seeds.stop - 1}" if isinstance(seeds, range) else ", ".join(map(str, seeds))
+    print(f"{label}: seeds {shown}, {recording_s:g} s recordings", flush=True)
     rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in TOLERANCES}
-    fits = []
+    fits, noted = [], []
     for seed in seeds:
         plant = draw_plant(seed)
         rec = excite(plant, seed, recording_s)
@@ -224,8 +247,11 @@ def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
             rows[name].append((err, limit, seed))
             if not err <= limit:
                 misses.append(name)
+        if noisy_turn_notes(result.values):
+            noted.append(seed)
         print(f"  plant {seed}: fit {time.process_time() - c0:.1f} s CPU; "
-              + ("all within" if not misses else "MISSED " + ", ".join(misses)), flush=True)
+              + ("all within" if not misses else "MISSED " + ", ".join(misses))
+              + ("; noted: noisy turns" if seed in noted else ""), flush=True)
     print(f"  {'quantity (tolerance)':<36} {'within':>8} {'worst error / limit (plant)':>30}")
     ok = True
     for name, vals in rows.items():
@@ -233,8 +259,13 @@ def recovery_table(label: str, seeds: range, recording_s: float) -> bool:
         err, limit, seed = max(vals, key=lambda v: v[0] / v[1])
         ok &= within == len(vals)
         print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
-    plants_ok = sum(all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds)))
+    within = [all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds))]
+    plants_ok = sum(within)
     calibration_table(label, fits)
+    if noted:
+        rest = [ok for seed, ok in zip(seeds, within, strict=True) if seed not in noted]
+        print(f"{label}: the fit noted noisy turns on {', '.join(map(str, noted))}; every quantity within on "
+              f"{sum(rest)} of the {len(rest)} other plants", flush=True)
     print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on {plants_ok} of {len(seeds)} "
           f"plants", flush=True)
     return ok
@@ -324,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=5.0, help="recording length (min) for the fit time")
     ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
+    ap.add_argument("--corner", type=int, default=0,
+                    help="recovery on N plants whose heading noise is at least 0.6 of their turn cap (seeds 8000..)")
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
     ap.add_argument("--paper-variants", type=int, default=0,
                     help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
@@ -352,6 +385,9 @@ def main(argv: list[str] | None = None) -> int:
         fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
         if not recovery_table("recovery, fresh plants", fresh, args.recovery_s):
             status = 1
+    if args.corner and not recovery_table("recovery, plants with noisy turns", corner_seeds(args.corner, args.skip),
+                                          args.recovery_s):
+        status = 1
     if args.predictive and dev:
         predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
     if args.predictive and not args.dev_only:
@@ -362,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.paper_variants and not args.dev_only:
         fresh = range(VARIANTS_FRESH + args.skip, VARIANTS_FRESH + args.skip + args.paper_variants)
         paper_variant_table("paper-rig variants, fresh", fresh, args.seeds, 5.0)
-    if not (args.recovery or args.predictive or args.paper_variants):
+    if not (args.recovery or args.corner or args.predictive or args.paper_variants):
         fit_time(args.minutes, args.fresh)
     return status
 

@@ -144,14 +144,30 @@ HEADING_NOISE_SHARE: dict[str, tuple[float, bool]] = {"max_turn_rate_rad_s": (0.
                                                       "command_latency_s": (0.05, False),
                                                       "tau_heading_s": (0.6, True)}
 
+#: The share of a delay's model error that grows as the heading noise comes near the turn cap: per second of
+#: (heading noise / turn cap)^2, the noise's squared turn in a second over the cap's, a fraction of the value
+#: (True) or in seconds (False), in quadrature with the floors above. Where the noise turns the swarm about as
+#: far in a second as the cap turns it back, the cap binds while the swarm only holds its course, which the
+#: fit's noise-free heading does not have, and the latency, the heading lag and the speed lag trade against
+#: each other: on 12 plants whose fitted ratio was 0.7 or more (seeds 8035-8599 of ``tools/bench_fit.py
+#: --corner``, 5-minute recordings) their median |z| was 2.15, 1.24 and 1.86 without this share and 0.70, 0.46
+#: and 0.77 with it; on the development plants it moves them by 0.1 at most (docs/twin.md, section 5).
+NOISY_TURN_SHARE: dict[str, tuple[float, bool]] = {"command_latency_s": (0.25, False),
+                                                   "tau_heading_s": (1.0, True), "tau_speed_s": (0.6, True)}
 
-def model_error_floor(name: str, value: float, heading_noise: float = 0.0) -> float:
-    """The floor of ``name``'s standard error at ``value`` beside a fitted ``heading_noise`` (rad/sqrt(s); 0
-    for a parameter without one)."""
-    floor, relative = MODEL_ERROR_FLOOR.get(name, (0.0, False))
-    share, share_relative = HEADING_NOISE_SHARE.get(name, (0.0, False))
-    return math.hypot(floor * abs(value) if relative else floor,
-                      share * heading_noise * (abs(value) if share_relative else 1.0))
+
+def model_error_floor(name: str, values: dict[str, float]) -> float:
+    """The floor of ``name``'s standard error at the fitted ``values`` (its own, the heading noise's and the
+    turn cap's; an unlimited cap adds no noisy-turn share)."""
+    value = abs(values[name])
+    noise = values.get("heading_noise_rad_sqrt_s", 0.0)
+    cap = values.get("max_turn_rate_rad_s", UNLIMITED_TURN_RATE)
+    ratio2 = (noise / max(cap, 1e-3)) ** 2 if cap < UNLIMITED_TURN_RATE else 0.0
+    terms = []
+    for table, scale in ((MODEL_ERROR_FLOOR, 1.0), (HEADING_NOISE_SHARE, noise), (NOISY_TURN_SHARE, ratio2)):
+        share, relative = table.get(name, (0.0, False))
+        terms.append(share * scale * (value if relative else 1.0))
+    return math.hypot(*terms)
 
 
 #: What to record instead, named in every excitation error.
@@ -228,6 +244,9 @@ class FitOptions:
     min_direction_spread_rad: float = 1.0
     min_pitch_std_rad: float = 0.05
     min_travel_um: float = 200.0
+    #: The field-on time from which the recovery's tolerances hold (s): they are stated for the identification
+    #: profile's 300 s; a shorter recording is fitted with a note saying so.
+    full_driven_s: float = 240.0
 
 
 @dataclass
@@ -281,6 +300,21 @@ class _Windows:
                        scale=sub(self.scale), sure=sub(self.sure), doubtful=None, flip_shift=flip_shift)
 
 
+def driven_s(cmd: Commands, det: Detections) -> float:
+    """How long the field was on while the swarm was recorded (s; a gap between commands counts 1 s at most)."""
+    ts = np.append(cmd.t_s, min(cmd.t_s[-1], det.t_s[-1]))
+    return float(np.sum(np.clip(np.diff(ts), 0, 1.0)[cmd.enabled.astype(bool)]))
+
+
+def short_recording_notes(driven: float, opt: FitOptions) -> list[str]:
+    """A note on a recording with the field on for less than ``opt.full_driven_s``."""
+    if driven >= opt.full_driven_s:
+        return []
+    return [f"the field was on for {driven:.0f} s of the recording: the recovery's tolerances are stated for the "
+            f"identification profile's 300 s (on 150-s recordings the speed curve missed them on 3 plants in 40; "
+            f"docs/twin.md, section 5), so record longer for values as good as those"]
+
+
 def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
     """Raise a clear error when the recording cannot identify the plant."""
     if len(cmd.t_s) == 0:
@@ -291,9 +325,7 @@ def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
         raise SwarmbusError(f"the recording has {int(seen.sum())} swarm detections (not lost); at least 20 are "
                             f"needed and a few minutes' worth for a useful fit; {RECORD_INSTEAD}.")
     on = cmd.enabled.astype(bool)
-    t_end = min(cmd.t_s[-1], det.t_s[-1])
-    ts = np.append(cmd.t_s, t_end)
-    driven = float(np.sum(np.clip(np.diff(ts), 0, 1.0)[on]))
+    driven = driven_s(cmd, det)
     problems = []
     if driven < opt.min_driven_s:
         problems.append(f"the field was on for {driven:.0f} s (at least {opt.min_driven_s:.0f} s needed)")
@@ -1684,6 +1716,25 @@ def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray,
             f"docs/twin.md, section 3)"]
 
 
+#: The heading noise over the turn cap (sqrt(s)) from which the fit says that the turns' delay is not split
+#: between the latency and the heading lag (NOISY_TURN_SHARE): fitted 0.75 and 0.85 on plants 6582 and 6662,
+#: whose latency read 0.23 and 0.17 s long and heading lag 1.1 s for 0.47.
+NOISY_TURN_RATIO = 0.7
+
+
+def noisy_turn_notes(values: dict[str, float]) -> list[str]:
+    """A note where the heading noise is strong for the turn cap (:data:`NOISY_TURN_RATIO`): there the latency
+    and the lags trade against each other, and their errors are mostly the noisy turns' share."""
+    noise, cap = values.get("heading_noise_rad_sqrt_s", 0.0), values["max_turn_rate_rad_s"]
+    if cap >= UNLIMITED_TURN_RATE or noise < NOISY_TURN_RATIO * cap:
+        return []
+    return [f"the heading noise ({noise:.2f} rad/sqrt(s)) turns the swarm about as far in a second as the turn cap "
+            f"({cap:.2f} rad/s) turns it back: the recording tells how long a turn takes from its command better "
+            f"than how that delay splits between the latency ({values['command_latency_s']:.2f} s), the heading "
+            f"lag ({values['tau_heading_s']:.2f} s) and the speed lag, so their errors hold a share for the noisy "
+            f"turns (identify.NOISY_TURN_SHARE; docs/twin.md, section 5)"]
+
+
 def bound_notes(values: dict[str, float]) -> list[str]:
     """Notes on the heading's lags that a recording cannot tell apart: a turn rate at the unlimited value
     (the heading lag alone explains the turns) or a heading lag at its bound (the turn cap alone does: plant
@@ -1868,7 +1919,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     stderr["mobility_std"] = se_mob
     for name, (value, error) in measured.items():
         values[name], stderr[name] = value, error
-    notes += bound_notes(values)
+    notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
@@ -1878,8 +1929,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         _moved_squares(predicted, plain)[driven])
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
-    heading_noise = values.get("heading_noise_rad_sqrt_s", 0.0)
-    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys()) & stderr.keys():
-        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values[name], heading_noise))
+    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
+        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
     return FitResult(values, stderr, prediction, len(win.t0), notes)
