@@ -151,7 +151,7 @@ HEADING_NOISE_SHARE: dict[str, tuple[float, bool]] = {"max_turn_rate_rad_s": (0.
 #: fit's noise-free heading does not have, and the latency, the heading lag and the speed lag trade against
 #: each other: on 12 plants whose fitted ratio was 0.7 or more (seeds 8035-8599 of ``tools/bench_fit.py
 #: --corner``, 5-minute recordings) their median |z| was 2.15, 1.24 and 1.86 without this share and 0.70, 0.46
-#: and 0.77 with it; on the development plants it moves them by 0.1 at most (docs/twin.md, section 5).
+#: and 0.77 with it; on the development plants it moves them by 0.11 at most (docs/twin.md, section 5).
 NOISY_TURN_SHARE: dict[str, tuple[float, bool]] = {"command_latency_s": (0.25, False),
                                                    "tau_heading_s": (1.0, True), "tau_speed_s": (0.6, True)}
 
