@@ -259,11 +259,11 @@ def recovery_table(label: str, seeds: Sequence[int], recording_s: float) -> bool
         err, limit, seed = max(vals, key=lambda v: v[0] / v[1])
         ok &= within == len(vals)
         print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
-    within = [all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds))]
-    plants_ok = sum(within)
+    plant_within = [all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds))]
+    plants_ok = sum(plant_within)
     calibration_table(label, fits)
     if noted:
-        rest = [ok for seed, ok in zip(seeds, within, strict=True) if seed not in noted]
+        rest = [ok for seed, ok in zip(seeds, plant_within, strict=True) if seed not in noted]
         print(f"{label}: the fit noted noisy turns on {', '.join(map(str, noted))}; every quantity within on "
               f"{sum(rest)} of the {len(rest)} other plants", flush=True)
     print(f"{label}: {'PASS' if ok else 'FAIL'}: every quantity within its tolerance on {plants_ok} of {len(seeds)} "

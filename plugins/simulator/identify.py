@@ -156,15 +156,20 @@ NOISY_TURN_SHARE: dict[str, tuple[float, bool]] = {"command_latency_s": (0.25, F
                                                    "tau_heading_s": (1.0, True), "tau_speed_s": (0.6, True)}
 
 
+def noisy_turn_ratio(values: dict[str, float]) -> float:
+    """The fitted heading noise over the turn cap (sqrt(s)); 0 for an unlimited cap, which never binds."""
+    cap = values.get("max_turn_rate_rad_s", UNLIMITED_TURN_RATE)
+    return values.get("heading_noise_rad_sqrt_s", 0.0) / max(cap, 1e-3) if cap < UNLIMITED_TURN_RATE else 0.0
+
+
 def model_error_floor(name: str, values: dict[str, float]) -> float:
     """The floor of ``name``'s standard error at the fitted ``values`` (its own, the heading noise's and the
     turn cap's; an unlimited cap adds no noisy-turn share)."""
     value = abs(values[name])
     noise = values.get("heading_noise_rad_sqrt_s", 0.0)
-    cap = values.get("max_turn_rate_rad_s", UNLIMITED_TURN_RATE)
-    ratio2 = (noise / max(cap, 1e-3)) ** 2 if cap < UNLIMITED_TURN_RATE else 0.0
     terms = []
-    for table, scale in ((MODEL_ERROR_FLOOR, 1.0), (HEADING_NOISE_SHARE, noise), (NOISY_TURN_SHARE, ratio2)):
+    for table, scale in ((MODEL_ERROR_FLOOR, 1.0), (HEADING_NOISE_SHARE, noise),
+                         (NOISY_TURN_SHARE, noisy_turn_ratio(values) ** 2)):
         share, relative = table.get(name, (0.0, False))
         terms.append(share * scale * (value if relative else 1.0))
     return math.hypot(*terms)
@@ -1725,9 +1730,9 @@ NOISY_TURN_RATIO = 0.7
 def noisy_turn_notes(values: dict[str, float]) -> list[str]:
     """A note where the heading noise is strong for the turn cap (:data:`NOISY_TURN_RATIO`): there the latency
     and the lags trade against each other, and their errors are mostly the noisy turns' share."""
-    noise, cap = values.get("heading_noise_rad_sqrt_s", 0.0), values["max_turn_rate_rad_s"]
-    if cap >= UNLIMITED_TURN_RATE or noise < NOISY_TURN_RATIO * cap:
+    if noisy_turn_ratio(values) < NOISY_TURN_RATIO:
         return []
+    noise, cap = values["heading_noise_rad_sqrt_s"], values["max_turn_rate_rad_s"]
     return [f"the heading noise ({noise:.2f} rad/sqrt(s)) turns the swarm about as far in a second as the turn cap "
             f"({cap:.2f} rad/s) turns it back: the recording tells how long a turn takes from its command better "
             f"than how that delay splits between the latency ({values['command_latency_s']:.2f} s), the heading "
