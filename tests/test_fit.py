@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, draw_plant, excite, recovery, write_mcap
-from swarmbus_plugins.simulator.fitter import base_simulator
+from swarmbus_plugins.simulator.fitter import base_simulator, detection_rate_notes
 from swarmbus_plugins.simulator.identify import (
     Commands,
     FitOptions,
@@ -25,6 +25,7 @@ from swarmbus_plugins.simulator.identify import (
     bound_notes,
     driven_s,
     fit,
+    grid_substep,
     latency_block_spread,
     latency_trade,
     mobility_path,
@@ -68,6 +69,43 @@ def test_parameters_are_recovered_within_their_tolerances(recoveries):
                 failures.append(f"plant {plant}: {name}: error {err:.3g} > {limit:.3g}")
         assert all(np.isfinite(v) and v >= 0 for v in r.stderr.values())
     assert not failures, "\n".join(failures)
+
+
+@pytest.mark.timeout(600)  # one fit: some 10 s on an idle machine
+def test_a_camera_whose_frame_period_the_substep_does_not_divide_is_fitted_as_well():
+    """A 20-fps camera's 0.05 s is 2.5 of the fit's 0.02-s substeps. The model must still step from one detection
+    to the next: at 0.04 s per detection it read v_max 15-19 % low and the latency 0.16-0.21 s long."""
+    assert grid_substep(0.05, 0.02) == pytest.approx(0.025)
+    assert grid_substep(1.0 / 30.0, 0.02) == pytest.approx(1.0 / 60.0)
+    assert grid_substep(0.1, 0.02) == 0.02
+    plant = draw_plant(PLANTS[0])
+    rec = excite(plant, PLANTS[0], RECORDING_S, fps=20.0)
+    r = fit(rec.commands, rec.detections)
+    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
+                if not err <= limit]
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.timeout(600)  # one fit: some 10 s on an idle machine
+def test_a_latency_beyond_the_grids_first_span_is_read():
+    """A slow rig's delay from camera to field (0.8 s) lies beyond the latency grid's first 0.6 s: the grid goes on
+    (ending there, it read 0.59 +- 0.03 s, and the lags took the rest)."""
+    assert FitOptions().latency_span_s < 0.8 < FitOptions().latency_max_s
+    plant = replace(draw_plant(PLANTS[0]), latency_s=0.8)
+    rec = excite(plant, PLANTS[0], RECORDING_S)
+    r = fit(rec.commands, rec.detections)
+    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
+                if not err <= limit]
+    assert not failures, "\n".join(failures)
+
+
+def test_a_twin_detecting_at_another_rate_than_the_recording_is_told_so():
+    """The fit reads the plant at the camera's rate, but the twin's loop runs at the base's: a 20-fps recording on
+    a 10-fps base says so and names the key; a recording at the base's rate (within 5 %) gets no note."""
+    twenty = np.arange(0.0, 300.0, 0.05)
+    note = detection_rate_notes(twenty, 10.0, "nodes.sim.params.camera_fps")
+    assert len(note) == 1 and "20 times a second" in note[0] and "nodes.sim.params.camera_fps to 20" in note[0]
+    assert detection_rate_notes(np.arange(0.0, 300.0, 0.102), 10.0, "nodes.sim.rate_hz") == []
 
 
 def test_the_printed_errors_cover_the_truth(recoveries):

@@ -3,6 +3,7 @@
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
     .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
     .venv/bin/python tools/bench_fit.py --corner 10 [--skip K]           # the same where turns are noisy
+    .venv/bin/python tools/bench_fit.py --pipeline 10 [--skip K]         # the same through swarmbus up
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
     .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
     .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
@@ -18,13 +19,21 @@ and the simulator's fitter. Prints wall and CPU time per case and the held-out p
 
 ``--recovery N``: N fresh plants (seeds 6000 + K.. with ``--skip K``; development seeds 1000-1019), each
 recorded under the excite law for as long as profiles/rig/identify.toml records (300 s; ``--recovery-s 150``
-for the shorter case the fit was developed on) and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
+for the shorter case the fit was developed on; ``--fps`` for another camera rate than the paper's 10 frames/s)
+and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
 case, plants within) and exits 1 if any quantity misses its tolerance on any plant.
 
 ``--corner N``: recovery on the N plants after the first K (``--skip K``), from seed 8000 on, that fall where
 the heading noise is at least 0.6 of the turn cap (in sqrt(s)), drawn as the others are: about 4 % of plants,
 among them the recovery's latency misses. Each plant's line, and the summary, say which the fit noted as
 having noisy turns (identify.noisy_turn_notes), and how the un-noted plants did.
+
+``--pipeline N``: recovery on N fresh plants (seeds 10000 + K..) recorded as a lab records them: each plant's
+identification profile (profiles/rig/identify.toml's clock, arena and excitation; the simulator node with the
+plant; the truth detector with its jitter) run by ``swarmbus up`` (the nodes over Zenoh, the recorder writing
+MCAP), and the recording fitted through the fit command's path; the same tolerances. The mean mobility the speed
+scale is checked against is the simulator node's seeded mobility process, drawn again (the commands do not move
+it). About a minute per plant.
 
 ``--predictive N``: N fresh plants (seeds 5000 + K.. with ``--skip K``; development seeds 2000-2003). Each plant's 5-minute
 identification recording (the excite law, as profiles/rig/identify.toml runs it) is fitted; then the SM
@@ -57,13 +66,16 @@ floor in use.
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import tempfile
 import time
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
@@ -74,10 +86,10 @@ from paper_rig_variant import variant  # noqa: E402
 from support.plants import (  # noqa: E402
     TOLERANCES,
     Plant,
+    checked,
     draw_plant,
     error_stats,
     excite,
-    recovery,
     twin_plant,
     write_mcap,
 )
@@ -90,11 +102,13 @@ from swarmbus_plugins.simulator.identify import (  # noqa: E402
     model_error_floor,
     noisy_turn_notes,
 )
-from swarmbus_plugins.simulator.node import Simulator, swarm_model  # noqa: E402
-from swarmbus_plugins.simulator.physics import SwarmModel  # noqa: E402
+from swarmbus_plugins.simulator.node import Simulator, simulation_setup, swarm_model  # noqa: E402
+from swarmbus_plugins.simulator.physics import Simulation, SwarmModel  # noqa: E402
 from swarmbus_plugins.simulator.twin import simulator_params, whole_mobility_law  # noqa: E402
 
 from swarmbus.cli.fit import recorded_arrays  # noqa: E402
+from swarmbus.config.profile import load_profile  # noqa: E402
+from swarmbus.contract.hookspecs import FittedPlant  # noqa: E402
 from swarmbus.contract.params import build_params  # noqa: E402
 
 # the recordings detect the reference point with white jitter, as the truth detector does
@@ -104,6 +118,8 @@ PREDICTIVE_FRESH, PREDICTIVE_DEV = 5000, range(2000, 2004)
 VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
 #: --corner: plants from this seed on whose heading noise is at least this share of their turn cap (sqrt(s))
 CORNER_FROM, CORNER_RATIO = 8000, 0.6
+#: --pipeline: its fresh seeds
+PIPELINE_FRESH = 10000
 PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
 IDENTIFY = PAPER.with_name("identify.toml")
 #: The length (s) of the recording the identification profile makes: what a lab fits, so recovery's default.
@@ -230,26 +246,113 @@ def corner_seeds(n: int, skip: int) -> list[int]:
     return found[skip:]
 
 
-def recovery_table(label: str, seeds: Sequence[int], recording_s: float) -> bool:
-    """Fit every plant, print the per-quantity table; True when every quantity is within on every plant."""
+class Fitted(NamedTuple):
+    """One recovery case: the plant, its fit, the whole mobility factor's mean over the fitted part of its
+    recording, and the fit's CPU time (s)."""
+
+    plant: Plant
+    result: FitResult | FittedPlant
+    mean_mobility: float
+    cpu_s: float
+
+
+def fitted_in_process(recording_s: float, fps: float = 10.0) -> Callable[[int], Fitted]:
+    """Recovery's cases as tests/support/plants.excite records them: the plant driven in-process, detected
+    (and commanded) at ``fps``."""
+    def one_fit(seed: int) -> Fitted:
+        plant = draw_plant(seed)
+        rec = excite(plant, seed, recording_s, fps=fps)
+        c0 = time.process_time()
+        result = fit(rec.commands, rec.detections)
+        return Fitted(plant, result, rec.fitted_mobility(), time.process_time() - c0)
+    return one_fit
+
+
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return json.dumps(v) if isinstance(v, str) else repr(v)
+
+
+def identification_profile(plant: Plant, seed: int, fps: float = 10.0) -> str:
+    """The identification run on ``plant`` as a lab would start it, as a profile: profiles/rig/identify.toml's
+    clock, arena and excitation, the simulator node with the plant (the fit's model: every other effect at the
+    simulator's default) and the truth detector with the plant's jitter and 0.03 rad on the axis, as
+    tests/support/plants.excite detects; the camera, the simulator's ticks and the clock's step at ``fps``."""
+    ident = tomllib.loads(IDENTIFY.read_text())
+    t = plant.truth()
+    sim = {k: v for k, v in t.items() if k not in ("detection_jitter_um", "drift_x_um_s", "drift_y_um_s")}
+    shown = {k: ident["nodes"]["sim"]["params"][k] for k in ("start_um", "n_targets", "stop_when_done")}
+    sim.update(drift_um_s=[t["drift_x_um_s"], t["drift_y_um_s"]], gamma_m_rad=plant.model.gamma_m_rad,
+               mobility_tau_s=plant.model.mobility_tau_s, camera_fps=fps, **shown)
+    tables = {"clock": {**ident["clock"], "step_s": 1.0 / fps}, "world": ident["world"],
+              "nodes.sim": {"plugin": "simulator", "rate_hz": fps}, "nodes.sim.params": sim,
+              "nodes.detector": {"plugin": "truth"},
+              "nodes.detector.params": {"noise_um": t["detection_jitter_um"], "heading_noise_rad": 0.03},
+              "nodes.excite": {"plugin": "excite"}, "nodes.excite.params": ident["nodes"]["excite"]["params"]}
+    lines = [f'description = "the identification run on random plant {seed} (tools/bench_fit.py --pipeline)"',
+             'rig = "sim"', f"seed = {seed}"]
+    for name, table in tables.items():
+        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def recorded_mobility(profile: Path, t_s: np.ndarray) -> float:
+    """The whole mobility factor's mean at stamps ``t_s`` (s from the run's start) in the run of ``profile``'s
+    simulator node: its seeded mobility process, which the commands do not move, drawn again."""
+    prof = load_profile(profile)
+    p = build_params(Simulator, prof.data["nodes"]["sim"]["params"], where=str(profile))
+    sim = Simulation(prof.world(), swarm_model(p), simulation_setup(p), seed=prof.seed)
+    factors = []
+    for t in t_s:
+        sim.advance(int(round(t * 1e9)))
+        factors.append(sim.mobility_factor())
+    return float(np.mean(factors))
+
+
+def fitted_through_the_pipeline(folder: Path, fps: float = 10.0) -> Callable[[int], Fitted]:
+    """Recovery's cases through the rig's own pipeline: ``swarmbus up`` runs the plant's identification profile
+    (:func:`identification_profile`; nodes over Zenoh, recorded to MCAP), and the recording is fitted through
+    the fit command's path (its arrays read from the MCAP file, the simulator's fitter, the random plants'
+    base)."""
+    def one_fit(seed: int) -> Fitted:
+        plant = draw_plant(seed)
+        profile, run = folder / f"identify-{seed}.toml", folder / f"identify-{seed}.mcap"
+        profile.write_text(identification_profile(plant, seed, fps))
+        done = subprocess.run([str(Path(sys.executable).with_name("swarmbus")), "up", str(profile), "--record",
+                               str(run)], capture_output=True, text=True, check=False)
+        if done.returncode:
+            raise SystemExit(f"swarmbus up {profile} failed:\n{done.stdout}{done.stderr}")
+        commands, swarm = recorded_arrays(run)
+        c0 = time.process_time()
+        result = fit_simulator(commands, swarm, BASE_NODES, {})
+        cpu = time.process_time() - c0
+        t = swarm["t_s"] - swarm["t_s"][0]
+        return Fitted(plant, result, recorded_mobility(profile, t[: int((1.0 - FitOptions.holdout) * len(t))]), cpu)
+    return one_fit
+
+
+def recovery_table(label: str, seeds: Sequence[int], one_fit: Callable[[int], Fitted], recorded: str) -> bool:
+    """Fit every plant (``one_fit``), print the per-quantity table; True when every quantity is within on every
+    plant. ``recorded`` says how the recordings were made."""
     shown = f"{seeds.start}-{seeds.stop - 1}" if isinstance(seeds, range) else ", ".join(map(str, seeds))
-    print(f"{label}: seeds {shown}, {recording_s:g} s recordings", flush=True)
+    print(f"{label}: seeds {shown}, {recorded}", flush=True)
     rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in TOLERANCES}
     fits, noted = [], []
     for seed in seeds:
-        plant = draw_plant(seed)
-        rec = excite(plant, seed, recording_s)
-        c0 = time.process_time()
-        result = fit(rec.commands, rec.detections)
-        fits.append((plant.truth(), result))
+        case = one_fit(seed)
+        result = case.result
+        fits.append((case.plant.truth(), result))
         misses = []
-        for name, (err, limit) in recovery(plant, rec, result).items():
+        for name, (err, limit) in checked(case.plant, result.values, result.stderr, case.mean_mobility).items():
             rows[name].append((err, limit, seed))
             if not err <= limit:
                 misses.append(name)
         if noisy_turn_notes(result.values):
             noted.append(seed)
-        print(f"  plant {seed}: fit {time.process_time() - c0:.1f} s CPU; "
+        print(f"  plant {seed}: fit {case.cpu_s:.1f} s CPU; "
               + ("all within" if not misses else "MISSED " + ", ".join(misses))
               + ("; noted: noisy turns" if seed in noted else ""), flush=True)
     print(f"  {'quantity (tolerance)':<36} {'within':>8} {'worst error / limit (plant)':>30}")
@@ -357,14 +460,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
     ap.add_argument("--corner", type=int, default=0,
                     help="recovery on N plants whose heading noise is at least 0.6 of their turn cap (seeds 8000..)")
+    ap.add_argument("--pipeline", type=int, default=0,
+                    help="recovery on N fresh plants (seeds 10000..) recorded by `swarmbus up` and fitted from MCAP")
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
     ap.add_argument("--paper-variants", type=int, default=0,
                     help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
     ap.add_argument("--skip", type=int, default=0,
-                    help="start K seeds into the fresh set (recovery 6000 + K.., predictive 5000 + K.., variants 300 + K..)")
+                    help="start K seeds into the fresh set (recovery 6000 + K.., pipeline 10000 + K.., predictive "
+                         "5000 + K.., variants 300 + K..)")
     ap.add_argument("--recovery-s", type=float, default=IDENTIFY_S,
                     help=f"recovery: recording length (s); by default what profiles/rig/identify.toml records "
                          f"({IDENTIFY_S:g} s); 150 is the shorter case the fit was developed on")
+    ap.add_argument("--fps", type=float, default=10.0,
+                    help="recovery, corner and pipeline: the camera's (and the commands') rate, frames/s (the "
+                         "paper's: 10)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",
@@ -379,15 +488,26 @@ def main(argv: list[str] | None = None) -> int:
         floors_table()
         return status
     dev = args.dev or args.dev_only
-    if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, args.recovery_s):
+    in_process = fitted_in_process(args.recovery_s, args.fps)
+    recorded = f"{args.recovery_s:g} s recordings at {args.fps:g} frames/s"
+    if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, in_process,
+                                                    recorded):
         status = 1
     if args.recovery and not args.dev_only:
         fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
-        if not recovery_table("recovery, fresh plants", fresh, args.recovery_s):
+        if not recovery_table("recovery, fresh plants", fresh, in_process, recorded):
             status = 1
     if args.corner and not recovery_table("recovery, plants with noisy turns", corner_seeds(args.corner, args.skip),
-                                          args.recovery_s):
+                                          in_process, recorded):
         status = 1
+    if args.pipeline:
+        fresh = range(PIPELINE_FRESH + args.skip, PIPELINE_FRESH + args.skip + args.pipeline)
+        with tempfile.TemporaryDirectory() as tmp:
+            if not recovery_table("recovery through the rig's pipeline, fresh plants", fresh,
+                                  fitted_through_the_pipeline(Path(tmp), args.fps),
+                                  f"`swarmbus up` of each plant's identification profile ({IDENTIFY_S:g} s at "
+                                  f"{args.fps:g} frames/s), recorded to MCAP"):
+                status = 1
     if args.predictive and dev:
         predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
     if args.predictive and not args.dev_only:
@@ -398,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.paper_variants and not args.dev_only:
         fresh = range(VARIANTS_FRESH + args.skip, VARIANTS_FRESH + args.skip + args.paper_variants)
         paper_variant_table("paper-rig variants, fresh", fresh, args.seeds, 5.0)
-    if not (args.recovery or args.corner or args.predictive or args.paper_variants):
+    if not (args.recovery or args.corner or args.pipeline or args.predictive or args.paper_variants):
         fit_time(args.minutes, args.fresh)
     return status
 

@@ -82,6 +82,21 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
     return f"{note} (docs/twin.md, section 3)"
 
 
+def detection_rate_notes(recorded_t_s: np.ndarray, base_rate_hz: float, where: str) -> list[str]:
+    """A note where the recording's detections came at another rate than the twin's (``base_rate_hz``, set by the
+    base at ``where``): the fit reads the plant at any camera rate, but the twin's loop runs at the base's."""
+    dt = np.diff(np.asarray(recorded_t_s, float))
+    dt = dt[dt > 0]
+    if not len(dt) or base_rate_hz <= 0:
+        return []
+    rate = 1.0 / float(np.median(dt))
+    if abs(rate / base_rate_hz - 1.0) < 0.05:
+        return []
+    return [f"the recording's detections came {rate:.3g} times a second, the twin's come {base_rate_hz:g} times a "
+            f"second ({where} of the base): the twin has this swarm's plant but runs its loop at the base's rate; "
+            f"to study this rig's loop, set {where} to {rate:.3g} in the twin"]
+
+
 def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
                   options: dict[str, Any]) -> FittedPlant:
     """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
@@ -99,6 +114,10 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     if opt.rendered:
         notes.append("the detections are taken as a camera's view of the ribbon (the base has no truth "
                      "detector): its bend and end exchange are modelled as the base's shape has them")
+        notes += detection_rate_notes(swarm["t_s"], sim_params.camera_fps, f"nodes.{sim}.params.camera_fps")
+    else:  # the truth detector passes the simulator's every tick on
+        rate = base_nodes[sim].get("rate_hz", Simulator.default_rate_hz)
+        notes += detection_rate_notes(swarm["t_s"], float(rate), f"nodes.{sim}.rate_hz (and [clock] step_s)")
     if det is not None:
         nodes[det] = {"noise_um": round(result.values["detection_jitter_um"], 4)}
     elif _node_of(base_nodes, ("blob",)) is not None:

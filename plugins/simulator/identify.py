@@ -203,7 +203,7 @@ class Detections:
 
 @dataclass(frozen=True)
 class FitOptions:
-    """How the fit is done; the defaults suit a 10 Hz camera and a few minutes of excitation."""
+    """How the fit is done; the defaults suit a camera at any rate (see substep_s) and a few minutes of excitation."""
 
     #: Known structure, from the base profile's simulator: the pitch's stability limit (gamma_m_rad, and
     #: gamma_decay_rad above it), the head-tail symmetry (head_tail_symmetric, flip_margin_rad) and the mobility
@@ -226,13 +226,17 @@ class FitOptions:
     #: Prediction window and the stride between window starts (s).
     horizon_s: float = 2.0
     stride_s: float = 0.5
-    #: Integration substep of the fit (s); also the latency profile's grid step (the final fit refines it).
+    #: Integration substep of the fit (s); also the latency profile's grid step (the final fit refines it). The
+    #: fit takes the nearest that divides the detection period (:func:`grid_substep`), so any camera rate works.
     substep_s: float = 0.02
     #: Each window's model starts this long before it (from the detection then) so that its speed and
     #: heading at the window's start are the model's own, not an assumed steady state (s).
     burn_in_s: float = 2.0
-    #: The latency grid (s).
-    latency_max_s: float = 0.6
+    #: The latency grid (s): the coarse profile first spans 0 to latency_span_s and, while its best point is its
+    #: last, goes on by as much again, up to latency_max_s (with a grid ending at 0.6 s, a rig's 0.8-s delay
+    #: from camera to field was read as 0.59 +- 0.03 s, and the lags took the rest).
+    latency_span_s: float = 0.6
+    latency_max_s: float = 2.0
     #: The last fraction of the recording is held out for the prediction check.
     holdout: float = 0.25
     #: Soft-L1 loss scale (um): residuals beyond it count linearly.
@@ -364,6 +368,14 @@ def _period(det: Detections) -> float:
     dt = np.diff(det.t_s)
     dt = dt[dt > 0]
     return float(np.median(dt)) if len(dt) else 0.1
+
+
+def grid_substep(period_s: float, substep_s: float) -> float:
+    """The integration substep nearest ``substep_s`` that divides the detection period ``period_s``, so that the
+    model's steps land on the detections: a 20-fps camera's 0.05 s is 2.5 substeps of 0.02 s, and the windows'
+    model ran 0.04 s per detection, 20 % slow (v_max read 15-19 % low, the latency 0.16-0.21 s long)."""
+    every = max(1, round(period_s / substep_s))
+    return substep_s if math.isclose(every * substep_s, period_s, rel_tol=1e-6) else period_s / every
 
 
 def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_to: float, horizon_s: float,
@@ -759,10 +771,17 @@ def _window_losses(traj: np.ndarray, win: _Windows, opt: FitOptions) -> np.ndarr
     return np.sum(_soft_l1(_stacked(traj, win, opt), opt), axis=(-2, -1))
 
 
-def _profile_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions,
-                     grid: np.ndarray) -> tuple[float, np.ndarray]:
-    costs = np.array([_cost_at(theta, cmd, win, opt, float(lat)) for lat in grid])
-    return float(grid[int(np.argmin(costs))]), costs
+def _coarse_latency(theta: np.ndarray, cmd: Commands, win: _Windows, opt: FitOptions) -> float:
+    """The latency of least cost at ``theta`` on a grid of every second substep: from 0 to latency_span_s and on
+    by as much again while the best point is the grid's last, up to latency_max_s."""
+    step = 2 * opt.substep_s
+    grid = np.arange(0.0, opt.latency_span_s + 1e-9, step)
+    costs = [_cost_at(theta, cmd, win, opt, float(lat)) for lat in grid]
+    while int(np.argmin(costs)) == len(grid) - 1 and grid[-1] + step <= opt.latency_max_s + 1e-9:
+        more = np.arange(grid[-1] + step, min(grid[-1] + opt.latency_span_s, opt.latency_max_s) + 1e-9, step)
+        costs += [_cost_at(theta, cmd, win, opt, float(lat)) for lat in more]
+        grid = np.append(grid, more)
+    return float(grid[int(np.argmin(costs))])
 
 
 def _sandwich(jac: np.ndarray, resid: np.ndarray, win: _Windows, block_s: float) -> np.ndarray:
@@ -1772,6 +1791,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     order = np.argsort(det.t_s, kind="stable")
     det = Detections(*(np.asarray(a)[order] for a in (det.t_s, det.x_um, det.y_um, det.heading_rad, det.lost)))
     check_inputs(cmd, det, opt)
+    opt = replace(opt, substep_s=grid_substep(_period(det), opt.substep_s))
     t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
     t_split = t_start + (1.0 - opt.holdout) * (t_end - t_start)
     win = _windows(cmd, det, opt, t_start, t_split, opt.horizon_s, opt.stride_s)
@@ -1779,13 +1799,12 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         raise SwarmbusError(f"the recording has only {len(win.t0)} stretches of {opt.horizon_s:g} s with the swarm "
                             f"detected throughout; at least 20 are needed; {RECORD_INSTEAD}.")
     # short windows first: robust to a poor start, they fix the latency coarsely
-    coarse = np.arange(0.0, opt.latency_max_s + 1e-9, 2 * opt.substep_s)
     latency = 0.15
     drives = _drives(cmd, win, latency, opt.substep_s)
     theta = min((_solve(start, drives, win, opt, 40) for start in _initial(opt)), key=lambda r: r[1])[0]
     if opt.axis_weight_um_per_rad is None:
         opt = replace(opt, axis_weight_um_per_rad=_axis_weight(theta, drives, win, opt))
-    latency, _ = _profile_latency(theta, cmd, win, opt, coarse)
+    latency = _coarse_latency(theta, cmd, win, opt)
     theta, _, _ = _solve(theta, _drives(cmd, win, latency, opt.substep_s), win, opt, 60)
     win = _with_doubtful(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
     # the latency trades against the lags: profile it jointly, the other parameters refitted at each point,

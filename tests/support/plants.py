@@ -258,6 +258,11 @@ TOLERANCES: dict[str, Check] = {
 def recovery(plant: Plant, rec: Record, result: FitResult,
              holdout: float = FitOptions.holdout) -> dict[str, tuple[float, float]]:
     """(error, limit) of every quantity in TOLERANCES for one fit of ``rec``."""
-    mean_mobility = rec.fitted_mobility(holdout)
-    return {name: check(plant.truth(), result.values, result.stderr, mean_mobility)
-            for name, check in TOLERANCES.items()}
+    return checked(plant, result.values, result.stderr, rec.fitted_mobility(holdout))
+
+
+def checked(plant: Plant, values: dict[str, float], stderr: dict[str, float],
+            mean_mobility: float) -> dict[str, tuple[float, float]]:
+    """(error, limit) of every quantity in TOLERANCES for fitted ``values`` and ``stderr``, the fitted part of
+    the recording having had the whole mobility factor's mean ``mean_mobility``."""
+    return {name: check(plant.truth(), values, stderr, mean_mobility) for name, check in TOLERANCES.items()}
