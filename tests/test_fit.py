@@ -9,6 +9,7 @@ tolerances are tests/support/plants.TOLERANCES, the same in both.
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from dataclasses import replace
@@ -16,15 +17,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support.plants import Plant, draw_plant, excite, recovery, write_mcap
-from swarmbus_plugins.simulator.fitter import base_simulator, detection_rate_notes
+from support.plants import Plant, busy_detector, draw_plant, excite, recovery, write_mcap
+from swarmbus_plugins.simulator.fitter import base_simulator, detection_rate_notes, fit_simulator
 from swarmbus_plugins.simulator.identify import (
+    NOISE,
     Commands,
     FitOptions,
     _jitter,
     bound_notes,
     driven_s,
     fit,
+    frame_grid,
     grid_substep,
     latency_block_spread,
     latency_trade,
@@ -37,8 +40,10 @@ from swarmbus_plugins.simulator.identify import (
     speed_curve_mobility_share,
 )
 from swarmbus_plugins.simulator.node import swarm_model
+from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.twin import whole_mobility_law
 
+from swarmbus.cli.fit import recorded_arrays
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
 
@@ -84,6 +89,54 @@ def test_a_camera_whose_frame_period_the_substep_does_not_divide_is_fitted_as_we
     failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
                 if not err <= limit]
     assert not failures, "\n".join(failures)
+
+
+def test_the_frame_grid_holds_every_detection_of_a_busy_detector():
+    """A 30-fps camera running 0.07 % fast for 5 minutes, 60 % of its frames dropped and every detection stamped
+    up to 5 ms off its frame, counted from the epoch: every detection must land on its own frame. The stamps'
+    median difference read two frames, and a median period's error of a ten-thousandth puts the last frames a
+    third of a period off."""
+    rng = np.random.default_rng(11)
+    period = 1.0007 / 30.0
+    frames = np.flatnonzero(rng.random(9000) >= 0.6)
+    t = 1.7e9 + frames * period + rng.uniform(-0.005, 0.005, len(frames))
+    origin, found = frame_grid(t)
+    assert found == pytest.approx(period, rel=1e-5)
+    assert np.array_equal(np.rint((t - origin) / found) - np.rint((t[0] - origin) / found), frames - frames[0])
+    regular = np.arange(3000) * 0.1
+    assert frame_grid(regular) == (0.0, float(np.median(np.diff(regular))))
+
+
+@pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine
+def test_a_recording_by_a_busy_detector_is_fitted_as_well():
+    """60 % of the frames dropped and the rest stamped up to 5 ms off: the jitter, told from the motion by the
+    errors of detections up to five frames apart, read 0 where only whole runs of frames counted."""
+    plant = draw_plant(PLANTS[1])
+    rec = busy_detector(excite(plant, PLANTS[1], RECORDING_S), 0.6, 0.005, 5)
+    r = fit(rec.commands, rec.detections)
+    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
+                if not err <= limit]
+    assert not failures, "\n".join(failures)
+    assert not any(n.startswith("the recording could not tell") for n in r.notes), r.notes
+
+
+@pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine
+def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tmp_path):
+    """With 85 % of the frames dropped, too few detections lie on consecutive frames to read the noise: the fit
+    says which it could not read, every error is a number or unknown (the speed curve's was nan), and the twin
+    keeps the base's noise rather than none."""
+    plant = draw_plant(PLANTS[1])
+    rec = busy_detector(excite(plant, PLANTS[1], RECORDING_S), 0.85, 0.0, 5)
+    write_mcap(rec, tmp_path / "busy.mcap")
+    base = {"sim": {"plugin": "simulator", "params": {"gamma_m_rad": 1.0}},
+            "detector": {"plugin": "truth", "params": {"noise_um": 2.0}}}
+    fitted = fit_simulator(*recorded_arrays(tmp_path / "busy.mcap"), base, {})
+    note = [n for n in fitted.notes if n.startswith("the recording could not tell")]
+    assert len(note) == 1 and all(name in note[0] for name in NOISE), fitted.notes
+    assert not any(math.isnan(se) for se in fitted.stderr.values()), fitted.stderr
+    assert "detector" not in fitted.nodes
+    sim = fitted.nodes["sim"]
+    assert (sim["noise_um_sqrt_s"], sim["mobility_std"]) == (SwarmModel().noise_um_sqrt_s, SwarmModel().mobility_std)
 
 
 @pytest.mark.timeout(600)  # one fit: some 10 s on an idle machine
@@ -262,9 +315,9 @@ def test_the_jitter_is_read_beside_a_share_of_the_errors_that_drifts_over_second
     heading = np.cumsum(0.05 * rng.standard_normal(n))
     d = np.diff(jitter, axis=0) + 2.0 * np.sqrt(period) * rng.standard_normal((n, 2))
     d += slow_um * slow[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
-    gap = np.ones(n - 1, bool)
-    gap[1000] = False
-    j, se = position_jitter(d, np.ones(n, bool), gap)
+    frame = np.arange(n)
+    frame[1001:] += 1  # a frame missed
+    j, se = position_jitter(d, np.ones(n, bool), frame)
     assert j == pytest.approx(1.0, rel=0.06)
     assert 0.005 < se < 0.06
 

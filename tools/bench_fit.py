@@ -86,6 +86,7 @@ from paper_rig_variant import variant  # noqa: E402
 from support.plants import (  # noqa: E402
     TOLERANCES,
     Plant,
+    busy_detector,
     checked,
     draw_plant,
     error_stats,
@@ -256,12 +257,16 @@ class Fitted(NamedTuple):
     cpu_s: float
 
 
-def fitted_in_process(recording_s: float, fps: float = 10.0) -> Callable[[int], Fitted]:
+def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.0,
+                      stamp_s: float = 0.0) -> Callable[[int], Fitted]:
     """Recovery's cases as tests/support/plants.excite records them: the plant driven in-process, detected
-    (and commanded) at ``fps``."""
+    (and commanded) at ``fps``; with ``dropped`` or ``stamp_s``, as a busy detector records them
+    (tests/support/plants.busy_detector)."""
     def one_fit(seed: int) -> Fitted:
         plant = draw_plant(seed)
         rec = excite(plant, seed, recording_s, fps=fps)
+        if dropped or stamp_s:
+            rec = busy_detector(rec, dropped, stamp_s, seed)
         c0 = time.process_time()
         result = fit(rec.commands, rec.detections)
         return Fitted(plant, result, rec.fitted_mobility(), time.process_time() - c0)
@@ -474,6 +479,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fps", type=float, default=10.0,
                     help="recovery, corner and pipeline: the camera's (and the commands') rate, frames/s (the "
                          "paper's: 10)")
+    ap.add_argument("--dropped", type=float, default=0.0,
+                    help="recovery and corner: the share of the frames the detector dropped (at random)")
+    ap.add_argument("--stamp-jitter-s", type=float, default=0.0,
+                    help="recovery and corner: how far (s, uniform) each detection's stamp is off its frame")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",
@@ -488,8 +497,10 @@ def main(argv: list[str] | None = None) -> int:
         floors_table()
         return status
     dev = args.dev or args.dev_only
-    in_process = fitted_in_process(args.recovery_s, args.fps)
-    recorded = f"{args.recovery_s:g} s recordings at {args.fps:g} frames/s"
+    in_process = fitted_in_process(args.recovery_s, args.fps, args.dropped, args.stamp_jitter_s)
+    recorded = f"{args.recovery_s:g} s recordings at {args.fps:g} frames/s" + (
+        f", {args.dropped:.0%} of the frames dropped, stamps up to {args.stamp_jitter_s * 1e3:g} ms off"
+        if args.dropped or args.stamp_jitter_s else "")
     if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, in_process,
                                                     recorded):
         status = 1

@@ -11,6 +11,7 @@ frames) and end exchange, and the jitter, which comes from the picture, is only 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -118,7 +119,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     else:  # the truth detector passes the simulator's every tick on
         rate = base_nodes[sim].get("rate_hz", Simulator.default_rate_hz)
         notes += detection_rate_notes(swarm["t_s"], float(rate), f"nodes.{sim}.rate_hz (and [clock] step_s)")
-    if det is not None:
+    if det is not None and math.isfinite(result.stderr["detection_jitter_um"]):  # else unread: the base's
         nodes[det] = {"noise_um": round(result.values["detection_jitter_um"], 4)}
     elif _node_of(base_nodes, ("blob",)) is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "

@@ -82,6 +82,14 @@ DIFFUSION_SEED = 17
 #: differenced jitter alternate in sign from lag to lag, and a pair of lags cancels most of that. Chosen on
 #: plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst 8.9 %; lag 1 alone 4.6 %, 41 %).
 SLOW_LAGS = range(2, 6)
+#: The noise the fit reads beside the motion.
+NOISE = ("detection_jitter_um", "noise_um_sqrt_s", "mobility_std")
+#: What the fit says where the detections lie too seldom on consecutive frames to read the noise.
+NOISE_UNREAD = ("the recording could not tell {names} from the motion (reported as 0 with an unknown error): "
+                "they are read from the errors of detections on consecutive frames, the jitter from pairs 1 to "
+                f"{SLOW_LAGS[-1]} frames apart, and too few lie on them (the detector dropped most frames); the "
+                "twin keeps the base's values of these; for a twin with this swarm's noise, record with the "
+                "camera at a rate the detector keeps up with")
 #: How far off (as a fraction) the base's known share may be where the detections are of a ribbon as a camera
 #: sees it: its shape (end exchange, bend) and heading noise are a guess at the lab's ribbon. Measured at the
 #: truth with tools/diagnose_seen.py across the axis (where the speed's variation does not enter), the drawn
@@ -364,10 +372,41 @@ def model_theta(model: SwarmModel) -> np.ndarray:
                      model.motion_bias_rad, model.drift_um_s[0], model.drift_um_s[1]])
 
 
+def frame_grid(t_s: np.ndarray) -> tuple[float, float]:
+    """The camera's frame grid under the detection stamps ``t_s`` (sorted, s): its origin and period (s), every
+    detection near origin + k period for a whole k.
+
+    The period counts the stamps' differences as whole multiples of the smallest common one, so that frames the
+    detector dropped (a busy detector keeps every second or third frame) do not lengthen it: the differences'
+    median alone read 0.2 s for a 10-fps camera with 60 % of its frames dropped, and half the detections fell
+    off its grid. Where the stamps wander about their frames (a PC stamping frames as they arrive), the grid is
+    a least-squares line through them, fitted over a span doubled from 64 frames: a median period's error of a
+    ten-thousandth moves the last of 3000 frames by a third of a period, off the grid."""
+    if len(t_s) < 2:
+        return (float(t_s[0]) if len(t_s) else 0.0), 0.1
+    dt = np.diff(t_s)
+    dt = dt[dt > 0.1 * np.median(dt)]  # not stamps twice over a frame
+    period = float(np.quantile(dt, 0.1))
+    for _ in range(3):
+        period = float(np.median(dt / np.maximum(1.0, np.rint(dt / period))))
+    origin = float(t_s[0])
+    k = np.rint((t_s - origin) / period)
+    if np.max(np.abs(t_s - origin - k * period)) <= 1e-3 * period:
+        return origin, period
+    span = 64
+    while True:
+        near = t_s <= origin + span * period
+        k = np.rint((t_s[near] - origin) / period)
+        on = np.abs(t_s[near] - origin - k * period) < period / 3
+        if on.sum() >= 2 and np.ptp(k[on]) > 0:
+            period, origin = (float(v) for v in np.polyfit(k[on], t_s[near][on], 1))
+        if near.all():
+            return origin, period
+        span *= 2
+
+
 def _period(det: Detections) -> float:
-    dt = np.diff(det.t_s)
-    dt = dt[dt > 0]
-    return float(np.median(dt)) if len(dt) else 0.1
+    return frame_grid(det.t_s)[1]
 
 
 def grid_substep(period_s: float, substep_s: float) -> float:
@@ -381,13 +420,12 @@ def grid_substep(period_s: float, substep_s: float) -> float:
 def _windows(cmd: Commands, det: Detections, opt: FitOptions, t_from: float, t_to: float, horizon_s: float,
              stride_s: float) -> _Windows:
     """Windows starting at detections within [t_from, t_to - horizon_s] on the regular detection grid."""
-    period = _period(det)
+    t_first, period = frame_grid(det.t_s)
     every = max(1, int(round(period / opt.substep_s)))
     steps = max(1, int(round(horizon_s / period)))
-    # detections on a regular grid k * period from the first stamp (nearest, within a third of a period)
-    t_first = det.t_s[0]
+    # detections on the frame grid (nearest, within a third of a period)
     k = np.rint((det.t_s - t_first) / period).astype(int)
-    ok = (np.abs(det.t_s - (t_first + k * period)) < period / 3) & ~det.lost.astype(bool)
+    ok = (np.abs(det.t_s - (t_first + k * period)) < period / 3) & (k >= 0) & ~det.lost.astype(bool)
     n = int(k.max()) + 1 if len(k) else 0
     gx, gy, gh = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     gx[k[ok]], gy[k[ok]], gh[k[ok]] = det.x_um[ok], det.y_um[ok], det.heading_rad[ok]
@@ -860,59 +898,64 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     beside 0.28 rad/sqrt(s) of heading noise and a 0.34 rad/s turn cap: -14.6 %, leaving out 12 % of the
     windows -10.5 %; 6326, alike: -14.4 %, now -4.3 %; on 24 other plants the mean absolute error stayed at
     2.1-2.2 %)."""
-    win = _windows(cmd, det, opt, t_from, t_to, _period(det), _period(det))
+    period = _period(det)
+    win = _windows(cmd, det, opt, t_from, t_to, period, period)
     if len(win.t0) < 10:
         return 0.0, math.inf, math.nan
     drives = _drives(cmd, win, latency, opt.substep_s)
     traj = trajectory(theta, drives, win, opt)[:, 0]
     d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
-    gap = np.isclose(np.diff(win.t0), _period(det), rtol=0.2)
+    frame = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     near = np.zeros(len(win.t0), bool)
     if opt.base.head_tail_symmetric:
         back = int(round(3.0 * float(theta[4]) / opt.substep_s))
         _trajectory(theta, drives, win, opt, near, near_from=max(0, win.burn - back), slack=JITTER_FLIP_SLACK_RAD)
-    j, se_j = position_jitter(d, win.mask[:, 0] & ~near, gap)
-    return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 2], gap)
+    j, se_j = position_jitter(d, win.mask[:, 0] & ~near, frame)
+    return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 2], frame)
 
 
-def position_jitter(d: np.ndarray, ok: np.ndarray, gap: np.ndarray) -> tuple[float, float]:
+def position_jitter(d: np.ndarray, ok: np.ndarray, frame: np.ndarray) -> tuple[float, float]:
     """The detection jitter (um per axis) and its standard error from one-step position errors ``d`` (W, 2;
-    detected where ``ok``, consecutive where ``gap``; 0 and inf with too few). White jitter n gives one-step
+    detected where ``ok``, starting at frames ``frame``; 0 and inf with too few). White jitter n gives one-step
     errors n_{k+1} - n_k, whose lag-1 covariance is -jitter^2; the diffusion adds to the lag 0 only. A share
     of the errors that drifts over seconds (a mobility or a speed off the model's) adds to every lag alike, so
     the lag 1 is read against the mean of SLOW_LAGS: taken alone, it read 0.41 um for 0.69 on plant 6273
     (mobility std 0.17)."""
-    covariances = _lag_covariances(d, ok, gap, SLOW_LAGS[-1])
+    covariances = _lag_covariances(d, ok, frame, SLOW_LAGS[-1])
     if covariances is None:
         return 0.0, math.inf
     c0, lags, pairs = covariances
-    j = math.sqrt(max(0.0, float(np.mean(lags[SLOW_LAGS[0] - 1:])) - lags[0]))
-    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(n); the slow lags' mean adds a quarter
-    se_j2 = c0 * math.sqrt(1.25 / (pairs * 2))
+    slow = slice(SLOW_LAGS[0] - 1, None)
+    j = math.sqrt(max(0.0, float(np.mean(lags[slow])) - lags[0]))
+    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(2 n); the slow lags' mean adds its
+    # own (a quarter where the lags hold as many pairs; where frames were dropped, the farther lags hold fewer)
+    se_j2 = c0 * math.sqrt((1.0 / pairs[0] + float(np.mean(1.0 / pairs[slow])) / len(SLOW_LAGS)) / 2.0)
     return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
 
-def _lag_covariances(d: np.ndarray, ok: np.ndarray, gap: np.ndarray,
-                     lags: int = 1) -> tuple[float, np.ndarray, int] | None:
-    """The lag-0 and the lag-1..``lags`` autocovariances of consecutive one-step errors ``d`` (W, D; detected
-    where ``ok``, consecutive where ``gap``), without wall contacts and glitches (:func:`_inliers`), and how many
-    pairs lag 1 holds (None: fewer than 10 at some lag)."""
+def _lag_covariances(d: np.ndarray, ok: np.ndarray, frame: np.ndarray,
+                     lags: int = 1) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """The lag-0 and the lag-1..``lags`` autocovariances of one-step errors ``d`` (W, D; detected where ``ok``,
+    starting at frames ``frame``, increasing), without wall contacts and glitches (:func:`_inliers`), and how
+    many pairs each lag holds (None: fewer than 10 at some lag). A pair at lag L is any two errors L frames apart,
+    whatever the frames between them: where the detector dropped frames, few runs of L + 2 frames are whole."""
     if not ok.any():
         return None
     ok = ok & _inliers(d, d[ok])
     z = d - d[ok].mean(axis=0)
     pairs, covariances = [], []
     for lag in range(1, lags + 1):
-        pair = ok[:-lag] & ok[lag:] & np.lib.stride_tricks.sliding_window_view(gap, lag).all(axis=1)
+        later = np.searchsorted(frame, frame + lag).clip(max=len(frame) - 1)
+        pair = ok & ok[later] & (frame[later] == frame + lag)
         if pair.sum() < 10:
             return None
         pairs.append(pair)
-        covariances.append(float(np.mean(z[:-lag][pair] * z[lag:][pair])))
-    return float(np.mean(z[:-1][pairs[0]] ** 2)), np.array(covariances), int(pairs[0].sum())
+        covariances.append(float(np.mean(z[pair] * z[later[pair]])))
+    return float(np.mean(z[pairs[0]] ** 2)), np.array(covariances), np.array([int(p.sum()) for p in pairs])
 
 
 def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-                 axis: np.ndarray, gap: np.ndarray) -> float:
+                 axis: np.ndarray, frame: np.ndarray) -> float:
     """The detected axis's jitter (rad) from one-step windows' axis errors: white axis jitter a gives errors
     a_{k+1} - c a_k, c the model's answer to its start axis, whose lag-1 covariance is -c a^2."""
     if win.axis is None:
@@ -920,7 +963,7 @@ def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Window
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
     answer = float(np.median(_axis_difference(turned - axis) / 0.01))
     d = _axis_difference(win.axis[:, 0] - axis)
-    covariances = _lag_covariances(np.nan_to_num(d)[:, None], ~np.isnan(d), gap) if answer > 0 else None
+    covariances = _lag_covariances(np.nan_to_num(d)[:, None], ~np.isnan(d), frame) if answer > 0 else None
     if covariances is None:
         return math.nan
     return math.sqrt(max(0.0, -covariances[1][0] / answer))
@@ -1665,6 +1708,8 @@ def speed_curve_mobility_share(t_s: np.ndarray, regressors: np.ndarray, mobility
     1.76 for 1.48, where the even share was 0.076 and the weighted one 0.109)."""
     if len(t_s) < 2 or mobility_var <= 0:
         return 0.0, 0.0
+    if not math.isfinite(mobility_var):  # the mobility unread: so is the long-run speed curve
+        return math.inf, math.inf
     cov = mobility_var * np.exp(-np.abs(t_s[:, None] - t_s[None, :]) / tau_s)
     x = np.asarray(regressors, float)
     w = np.ones(len(x)) if weights is None else np.asarray(weights, float)
@@ -1944,6 +1989,8 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     for name, (value, error) in measured.items():
         values[name], stderr[name] = value, error
     notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
+    unread = [name for name in NOISE if not math.isfinite(stderr[name])]
+    notes += [NOISE_UNREAD.format(names=", ".join(unread))] if unread else []
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
     # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)

@@ -86,8 +86,13 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
     """The simulator parameters (``[nodes.<sim>.params]``) the fit sets on ``base``'s simulator (its model, with
     gamma_m, the mobility map and ceiling the twin inherits), which integrates in ``substep_s``."""
     v = result.values
+    read = {k: math.isfinite(result.stderr.get(k, 0.0)) for k in ("noise_um_sqrt_s", "mobility_std")}
     turn = v["max_turn_rate_rad_s"]
-    time_std, mean = twin_mobility(v["mobility_std"], base)
+    if read["mobility_std"]:
+        time_std, mean = twin_mobility(v["mobility_std"], base)
+    else:  # unread (identify.NOISE_UNREAD): the base's
+        time_std = base.mobility_std
+        mean = whole_mobility_law(time_std, base)[0] if has_mobility_structure(base) else 1.0
     return {
         "command_latency_s": twin_latency(v["command_latency_s"], substep_s),
         "tau_heading_s": round(v["tau_heading_s"], 4),
@@ -98,7 +103,7 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
         "tau_speed_s": round(v["tau_speed_s"], 4),
         "motion_bias_rad": round(v["motion_bias_rad"], 5),
         "drift_um_s": [round(v["drift_x_um_s"], 4), round(v["drift_y_um_s"], 4)],
-        "noise_um_sqrt_s": round(v["noise_um_sqrt_s"], 4),
+        "noise_um_sqrt_s": round(v["noise_um_sqrt_s"] if read["noise_um_sqrt_s"] else base.noise_um_sqrt_s, 4),
         "heading_noise_rad_sqrt_s": round(v.get("heading_noise_rad_sqrt_s", base.heading_noise_rad_sqrt_s), 4),
         "slip_max_um_s": round(v.get("slip_max_um_s", base.slip_max_um_s), 4),
         "mobility_std": round(time_std, 4),

@@ -139,6 +139,17 @@ def excite(plant: Plant, seed: int, duration_s: float = 180.0, fps: float = 10.0
     return Record(cmd, det, np.array(tx), np.array(mob))
 
 
+def busy_detector(rec: Record, dropped: float, stamp_s: float, seed: int) -> Record:
+    """``rec`` as a busy detector on a PC records it: a share ``dropped`` of the frames not detected, and every
+    detection stamped on its arrival, up to ``stamp_s`` off its frame."""
+    rng = np.random.default_rng(seed)
+    d = rec.detections
+    kept = rng.random(len(d.t_s)) >= dropped
+    stamps = d.t_s[kept] + rng.uniform(-stamp_s, stamp_s, int(kept.sum()))
+    det = Detections(stamps, d.x_um[kept], d.y_um[kept], d.heading_rad[kept], d.lost[kept])
+    return Record(rec.commands, det, rec.truth_xy_um[kept], rec.mobility[kept])
+
+
 def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command", "swarm")) -> None:
     """The record as a coil rig's MCAP recording: ``command`` and ``swarm`` messages only (no truth)."""
     import msgspec
@@ -146,19 +157,23 @@ def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command
     from swarmbus.contract.messages import Command
     from swarmbus.record.mcap_file import McapRecorder
 
-    rec = McapRecorder(path)
     c, d = record.commands, record.detections
-    for i in range(len(d.t_s)):
-        ns = int(round(d.t_s[i] * 1e9))
-        if "swarm" in topics:
+    messages: list[tuple[int, str, bytes, int]] = []  # log time (ns), topic, payload, stamp (ns)
+    if "swarm" in topics:
+        for i in range(len(d.t_s)):
+            ns = int(round(d.t_s[i] * 1e9))
             msg = Swarm(stamp_ns=ns, x_um=float(d.x_um[i]), y_um=float(d.y_um[i]), heading_rad=float(d.heading_rad[i]),
                         length_um=200.0, confidence=1.0, lost=bool(d.lost[i]))
-            rec.write("swarm", msgspec.json.encode(msg), ns, ns)
-        if "command" in topics and i < len(c.t_s):
-            cns = int(round(c.t_s[i] * 1e9))
-            cmd = Command(stamp_ns=cns, alpha_d_rad=float(c.alpha_rad[i]), gamma_v_rad=float(c.gamma_rad[i]),
+            messages.append((ns, "swarm", msgspec.json.encode(msg), ns))
+    if "command" in topics:
+        for i in range(len(c.t_s)):
+            ns = int(round(c.t_s[i] * 1e9))
+            cmd = Command(stamp_ns=ns, alpha_d_rad=float(c.alpha_rad[i]), gamma_v_rad=float(c.gamma_rad[i]),
                           enabled=bool(c.enabled[i]))
-            rec.write("command", msgspec.json.encode(cmd), cns + 1, cns)
+            messages.append((ns + 1, "command", msgspec.json.encode(cmd), ns))
+    rec = McapRecorder(path)
+    for log_ns, topic, payload, ns in sorted(messages, key=lambda m: m[0]):
+        rec.write(topic, payload, log_ns, ns)
     rec.finish()
 
 
