@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support.plants import Plant, busy_detector, draw_plant, excite, recovery, write_mcap
+from support.plants import Plant, busy_detector, draw_plant, excite, glitching_detector, recovery, write_mcap
 from swarmbus_plugins.simulator.fitter import base_simulator, detection_rate_notes, fit_simulator
 from swarmbus_plugins.simulator.identify import (
     NOISE,
@@ -28,6 +28,7 @@ from swarmbus_plugins.simulator.identify import (
     driven_s,
     fit,
     frame_grid,
+    glitches,
     grid_substep,
     latency_block_spread,
     latency_trade,
@@ -137,6 +138,23 @@ def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tm
     assert "detector" not in fitted.nodes
     sim = fitted.nodes["sim"]
     assert (sim["noise_um_sqrt_s"], sim["mobility_std"]) == (SwarmModel().noise_um_sqrt_s, SwarmModel().mobility_std)
+
+
+@pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine
+def test_detections_off_the_swarms_track_are_left_out():
+    """A detector that takes something else for the swarm on 5 % of the frames (50-300 um off): those detections
+    are left out, and said to be, and the plant is read as well as without them (left in, they read v_max 38 %
+    off and the diffusion 4.7 um/sqrt(s) off). On the recording without them, none is flagged."""
+    plant = draw_plant(PLANTS[1])
+    clean = excite(plant, PLANTS[1], RECORDING_S)
+    d = clean.detections
+    assert not glitches(d.t_s, d.x_um, d.y_um).any()
+    rec = glitching_detector(clean, 0.05, 3)
+    r = fit(rec.commands, rec.detections)
+    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
+                if not err <= limit]
+    assert not failures, "\n".join(failures)
+    assert any("jumped off the swarm's track" in n for n in r.notes), r.notes
 
 
 @pytest.mark.timeout(600)  # one fit: some 10 s on an idle machine

@@ -91,6 +91,7 @@ from support.plants import (  # noqa: E402
     draw_plant,
     error_stats,
     excite,
+    glitching_detector,
     twin_plant,
     write_mcap,
 )
@@ -257,14 +258,17 @@ class Fitted(NamedTuple):
     cpu_s: float
 
 
-def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.0,
-                      stamp_s: float = 0.0) -> Callable[[int], Fitted]:
+def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.0, stamp_s: float = 0.0,
+                      glitch: float = 0.0) -> Callable[[int], Fitted]:
     """Recovery's cases as tests/support/plants.excite records them: the plant driven in-process, detected
-    (and commanded) at ``fps``; with ``dropped`` or ``stamp_s``, as a busy detector records them
-    (tests/support/plants.busy_detector)."""
+    (and commanded) at ``fps``; with ``dropped`` or ``stamp_s``, as a busy detector records them, and with
+    ``glitch``, a detector taking something else for the swarm (tests/support/plants.busy_detector,
+    glitching_detector)."""
     def one_fit(seed: int) -> Fitted:
         plant = draw_plant(seed)
         rec = excite(plant, seed, recording_s, fps=fps)
+        if glitch:
+            rec = glitching_detector(rec, glitch, seed)
         if dropped or stamp_s:
             rec = busy_detector(rec, dropped, stamp_s, seed)
         c0 = time.process_time()
@@ -483,6 +487,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="recovery and corner: the share of the frames the detector dropped (at random)")
     ap.add_argument("--stamp-jitter-s", type=float, default=0.0,
                     help="recovery and corner: how far (s, uniform) each detection's stamp is off its frame")
+    ap.add_argument("--glitches", type=float, default=0.0,
+                    help="recovery and corner: the share of the detections 50-300 um off (the detector taking "
+                         "something else for the swarm)")
     ap.add_argument("--seeds", type=int, default=24, help="predictive: controller runs per plant and twin")
     ap.add_argument("--dev", action="store_true", help="also run the mode's development seeds, reported apart")
     ap.add_argument("--dev-only", action="store_true",
@@ -497,10 +504,11 @@ def main(argv: list[str] | None = None) -> int:
         floors_table()
         return status
     dev = args.dev or args.dev_only
-    in_process = fitted_in_process(args.recovery_s, args.fps, args.dropped, args.stamp_jitter_s)
+    in_process = fitted_in_process(args.recovery_s, args.fps, args.dropped, args.stamp_jitter_s, args.glitches)
     recorded = f"{args.recovery_s:g} s recordings at {args.fps:g} frames/s" + (
         f", {args.dropped:.0%} of the frames dropped, stamps up to {args.stamp_jitter_s * 1e3:g} ms off"
-        if args.dropped or args.stamp_jitter_s else "")
+        if args.dropped or args.stamp_jitter_s else "") + (
+        f", {args.glitches:.0%} of the detections glitches" if args.glitches else "")
     if args.recovery and dev and not recovery_table("recovery, development plants", RECOVERY_DEV, in_process,
                                                     recorded):
         status = 1

@@ -332,6 +332,51 @@ def short_recording_notes(driven: float, opt: FitOptions) -> list[str]:
             f"docs/twin.md, section 5), so record longer for values as good as those"]
 
 
+#: A detection is a glitch when it lies this many robust standard deviations off its neighbours' track, and at
+#: least GLITCH_MIN_UM (the detector took something else for the swarm: debris, another cluster, a reflection).
+GLITCH_Z = 8.0
+GLITCH_MIN_UM = 25.0
+#: The neighbours on each side whose track a detection is held against.
+GLITCH_NEIGHBOURS = 3
+
+
+def glitches(t_s: np.ndarray, x_um: np.ndarray, y_um: np.ndarray) -> np.ndarray:
+    """The detections (sorted by ``t_s``) that jump off their neighbours' track and back: each is held against
+    the line through the GLITCH_NEIGHBOURS detections on either side (Theil-Sen: a slope and an offset that one
+    glitch among them does not move), and flagged beyond GLITCH_Z robust standard deviations of all such
+    residuals and GLITCH_MIN_UM. Left in, 1 % of detections 50-300 um off read plant 6000's diffusion 1.94
+    um/sqrt(s) for 0.51, and 5 % its v_max 18 % high; the first and last few detections are not judged."""
+    n, k = len(t_s), GLITCH_NEIGHBOURS
+    out = np.zeros(n, bool)
+    if n < 2 * k + 10:
+        return out
+    offsets = np.r_[-k:0, 1:k + 1]
+    centre = np.arange(k, n - k)
+    near = centre[:, None] + offsets[None, :]
+    a, b = np.triu_indices(len(offsets), 1)
+    dt = t_s[near] - t_s[centre][:, None]  # (N, 2k) neighbours' times from the detection's
+    residuals = []
+    with np.errstate(divide="ignore", invalid="ignore"):  # a stamp written twice: no slope from that pair
+        for p in (x_um, y_um):
+            q = p[near]
+            slope = np.nanmedian(np.where(dt[:, b] != dt[:, a], (q[:, b] - q[:, a]) / (dt[:, b] - dt[:, a]),
+                                          np.nan), axis=1)
+            residuals.append(p[centre] - np.median(q - slope[:, None] * dt, axis=1))
+    r = np.stack(residuals, axis=1)
+    scale = np.maximum(_mad_std(r, axis=0), 1e-9)
+    out[centre] = (np.hypot(*(r / scale).T) > GLITCH_Z) & (np.hypot(*r.T) > GLITCH_MIN_UM)
+    return out
+
+
+def glitch_notes(flagged: int, seen: int) -> list[str]:
+    """What the fit says of the glitches it left out."""
+    if not flagged:
+        return []
+    return [f"{flagged} of the {seen} detections ({flagged / seen:.1%}) jumped off the swarm's track and back (by "
+            f"over {GLITCH_MIN_UM:g} um and {GLITCH_Z:g} robust standard deviations) and were left out: the "
+            f"detector took something else for the swarm there"]
+
+
 def check_inputs(cmd: Commands, det: Detections, opt: FitOptions) -> None:
     """Raise a clear error when the recording cannot identify the plant."""
     if len(cmd.t_s) == 0:
@@ -386,6 +431,8 @@ def frame_grid(t_s: np.ndarray) -> tuple[float, float]:
         return (float(t_s[0]) if len(t_s) else 0.0), 0.1
     dt = np.diff(t_s)
     dt = dt[dt > 0.1 * np.median(dt)]  # not stamps twice over a frame
+    if not len(dt):
+        return float(t_s[0]), 0.1
     period = float(np.quantile(dt, 0.1))
     for _ in range(3):
         period = float(np.median(dt / np.maximum(1.0, np.rint(dt / period))))
@@ -1836,6 +1883,9 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     order = np.argsort(det.t_s, kind="stable")
     det = Detections(*(np.asarray(a)[order] for a in (det.t_s, det.x_um, det.y_um, det.heading_rad, det.lost)))
     check_inputs(cmd, det, opt)
+    seen = np.flatnonzero(~det.lost.astype(bool))
+    glitch = seen[glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])]
+    det = replace(det, lost=det.lost.astype(bool) | np.isin(np.arange(len(det.t_s)), glitch))
     opt = replace(opt, substep_s=grid_substep(_period(det), opt.substep_s))
     t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
     t_split = t_start + (1.0 - opt.holdout) * (t_end - t_start)
@@ -1989,6 +2039,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     for name, (value, error) in measured.items():
         values[name], stderr[name] = value, error
     notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
+    notes += glitch_notes(len(glitch), len(seen))
     unread = [name for name in NOISE if not math.isfinite(stderr[name])]
     notes += [NOISE_UNREAD.format(names=", ".join(unread))] if unread else []
     # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited

@@ -150,6 +150,19 @@ def busy_detector(rec: Record, dropped: float, stamp_s: float, seed: int) -> Rec
     return Record(rec.commands, det, rec.truth_xy_um[kept], rec.mobility[kept])
 
 
+def glitching_detector(rec: Record, share: float, seed: int) -> Record:
+    """``rec`` as a detector that now and then takes something else for the swarm records it: a share ``share``
+    of the detections 50-300 um off, in any direction."""
+    rng = np.random.default_rng(seed)
+    d = rec.detections
+    bad = rng.random(len(d.t_s)) < share
+    angle, off = rng.uniform(0.0, 2.0 * math.pi, int(bad.sum())), rng.uniform(50.0, 300.0, int(bad.sum()))
+    x, y = d.x_um.copy(), d.y_um.copy()
+    x[bad] += off * np.cos(angle)
+    y[bad] += off * np.sin(angle)
+    return replace(rec, detections=replace(d, x_um=x, y_um=y))
+
+
 def write_mcap(record: Record, path: object, topics: tuple[str, ...] = ("command", "swarm")) -> None:
     """The record as a coil rig's MCAP recording: ``command`` and ``swarm`` messages only (no truth)."""
     import msgspec
