@@ -144,12 +144,16 @@ def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tm
 def test_detections_off_the_swarms_track_are_left_out():
     """A detector that takes something else for the swarm on 5 % of the frames (50-300 um off): those detections
     are left out, and said to be, and the plant is read as well as without them (left in, they read v_max 38 %
-    off and the diffusion 4.7 um/sqrt(s) off). On the recording without them, none is flagged."""
+    off and the diffusion 4.7 um/sqrt(s) off). On the recording without them, none is flagged. A detector that
+    sends no position for 1 % of the frames without marking them lost does not hide them (the spread's nan did)."""
     plant = draw_plant(PLANTS[1])
     clean = excite(plant, PLANTS[1], RECORDING_S)
     d = clean.detections
     assert not glitches(d.t_s, d.x_um, d.y_um).any()
     rec = glitching_detector(clean, 0.05, 3)
+    x = rec.detections.x_um.copy()
+    x[np.random.default_rng(4).random(len(x)) < 0.01] = np.nan
+    rec = replace(rec, detections=replace(rec.detections, x_um=x))
     r = fit(rec.commands, rec.detections)
     failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
                 if not err <= limit]

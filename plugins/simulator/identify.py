@@ -1882,10 +1882,12 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     cmd = Commands(*(np.asarray(a)[order] for a in (cmd.t_s, cmd.alpha_rad, cmd.gamma_rad, cmd.enabled)))
     order = np.argsort(det.t_s, kind="stable")
     det = Detections(*(np.asarray(a)[order] for a in (det.t_s, det.x_um, det.y_um, det.heading_rad, det.lost)))
+    # a detection without a position is lost, marked so or not
+    det = replace(det, lost=det.lost.astype(bool) | ~np.isfinite(det.x_um) | ~np.isfinite(det.y_um))
     check_inputs(cmd, det, opt)
     seen = np.flatnonzero(~det.lost.astype(bool))
     glitch = seen[glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])]
-    det = replace(det, lost=det.lost.astype(bool) | np.isin(np.arange(len(det.t_s)), glitch))
+    det = replace(det, lost=det.lost | np.isin(np.arange(len(det.t_s)), glitch))
     opt = replace(opt, substep_s=grid_substep(_period(det), opt.substep_s))
     t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
     t_split = t_start + (1.0 - opt.holdout) * (t_end - t_start)
