@@ -267,8 +267,8 @@ def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.
     def one_fit(seed: int) -> Fitted:
         plant = draw_plant(seed)
         rec = excite(plant, seed, recording_s, fps=fps)
-        if glitch:
-            rec = glitching_detector(rec, glitch, seed)
+        if glitch:  # drawn apart from the dropped frames (with one seed, the same draws chose both)
+            rec = glitching_detector(rec, glitch, [seed, 2])
         if dropped or stamp_s:
             rec = busy_detector(rec, dropped, stamp_s, seed)
         c0 = time.process_time()

@@ -150,7 +150,7 @@ def busy_detector(rec: Record, dropped: float, stamp_s: float, seed: int) -> Rec
     return Record(rec.commands, det, rec.truth_xy_um[kept], rec.mobility[kept])
 
 
-def glitching_detector(rec: Record, share: float, seed: int) -> Record:
+def glitching_detector(rec: Record, share: float, seed: int | list[int]) -> Record:
     """``rec`` as a detector that now and then takes something else for the swarm records it: a share ``share``
     of the detections 50-300 um off, in any direction."""
     rng = np.random.default_rng(seed)
