@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
+from mcap.reader import make_reader
 from swarmbus_plugins.detectors.truth import TruthDetector
 
 from swarmbus.config.registry import registry
 from swarmbus.contract.messages import Swarm, Target, Truth
 from swarmbus.contract.testing import make_plugin
+
+ROOT = Path(__file__).resolve().parents[1]
+SWARMBUS = str(Path(sys.executable).parent / "swarmbus")
 
 
 def _truth(k: int, lost: bool = False) -> Truth:
@@ -57,6 +65,56 @@ def test_without_noise_the_truth_passes_exactly_and_a_lost_swarm_stays_put() -> 
 
 def test_params_are_documented() -> None:
     info = registry().plugin("truth")
-    assert {p.name for p in info.params()} == {"noise_um", "heading_noise_rad"}
+    assert {p.name for p in info.params()} == {"noise_um", "heading_noise_rad", "dropped_share", "glitch_share",
+                                               "glitch_um"}
     for p in info.params():
         assert p.doc and p.name in info.cls.__doc__
+
+
+def test_faults_drop_frames_and_put_glitches_off_the_swarm_at_their_shares() -> None:
+    """A twin's detector with a rig's faults (``swarmbus fit`` measures them): 30 % of the frames get no message
+    at all, 10 % of the swarm detections land 0.5-1.5 times glitch_um off, and every other detection has the
+    error it has without faults (their draws are a stream of their own)."""
+    n = 4000
+    clean, _ = _detect({"noise_um": 3.0}, seed=7, n=n)
+    plugin, node = make_plugin(TruthDetector, {"noise_um": 3.0, "dropped_share": 0.3, "glitch_share": 0.1,
+                                               "glitch_um": 100.0}, seed=7)
+    published = []
+    for k in range(n):
+        before = len(node.published)
+        plugin.on_message("truth", _truth(k))
+        if len(node.published) > before:
+            s = node.last("swarm")
+            published.append((k, s.x_um, s.y_um))
+    assert len(node.published) == 2 * len(published)  # a dropped frame has neither swarm nor targets
+    k, x, y = np.array(published).T
+    assert abs(len(k) / n - 0.7) < 0.03
+    off = np.hypot(x - clean[k.astype(int), 0], y - clean[k.astype(int), 1])
+    glitched = off > 0
+    assert abs(glitched.mean() - 0.1) < 0.02
+    assert np.all((off[glitched] >= 50.0) & (off[glitched] <= 150.0))
+
+
+def test_a_twins_detector_with_a_rigs_faults_drops_and_glitches_over_the_bus(tmp_path) -> None:
+    """`swarmbus up` of the circle study with its truth detector given a rig's faults: in the recording, 40 % of
+    the truth frames have no swarm detection, and 10 % of the rest lie 50-150 um off the truth."""
+    profile = tmp_path / "faulty.toml"
+    profile.write_text(f'extends = "{ROOT / "profiles" / "ab" / "circle-sm.toml"}"\n\n[nodes.detector.params]\n'
+                       f"dropped_share = 0.4\nglitch_share = 0.1\nglitch_um = 100.0\n")
+    run = tmp_path / "faulty.mcap"
+    done = subprocess.run([SWARMBUS, "up", str(profile), "--duration", "30", "--record", str(run)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    truth, seen = {}, {}
+    with run.open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["truth", "swarm"]):
+            data = json.loads(message.data)
+            if channel.topic == "truth":
+                truth[data["stamp_ns"]] = (data["swarm"]["x_um"], data["swarm"]["y_um"])
+            else:
+                seen[data["stamp_ns"]] = (data["x_um"], data["y_um"])
+    assert len(truth) > 200 and set(seen) <= set(truth)
+    assert abs(len(seen) / len(truth) - 0.6) < 0.1
+    off = np.array([math.dist(seen[k], truth[k]) for k in seen])
+    assert abs(np.mean(off > 40.0) - 0.1) < 0.05
+    assert np.all(off[off > 40.0] < 170.0)

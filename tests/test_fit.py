@@ -119,13 +119,14 @@ def test_a_recording_by_a_busy_detector_is_fitted_as_well():
                 if not err <= limit]
     assert not failures, "\n".join(failures)
     assert not any(n.startswith("the recording could not tell") for n in r.notes), r.notes
+    assert r.detector["dropped_share"] == pytest.approx(0.6, abs=0.03)  # for the twin's detector to drop as many
 
 
 @pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine
 def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tmp_path):
     """With 85 % of the frames dropped, too few detections lie on consecutive frames to read the noise: the fit
-    says which it could not read, every error is a number or unknown (the speed curve's was nan), and the twin
-    keeps the base's noise rather than none."""
+    says which it could not read, every error is a number or unknown (the speed curve's was nan), the twin
+    keeps the base's noise rather than none, and its detector drops as many frames."""
     plant = draw_plant(PLANTS[1])
     rec = busy_detector(excite(plant, PLANTS[1], RECORDING_S), 0.85, 0.0, 5)
     write_mcap(rec, tmp_path / "busy.mcap")
@@ -135,7 +136,8 @@ def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tm
     note = [n for n in fitted.notes if n.startswith("the recording could not tell")]
     assert len(note) == 1 and all(name in note[0] for name in NOISE), fitted.notes
     assert not any(math.isnan(se) for se in fitted.stderr.values()), fitted.stderr
-    assert "detector" not in fitted.nodes
+    assert "noise_um" not in fitted.nodes["detector"]
+    assert fitted.nodes["detector"]["dropped_share"] == pytest.approx(0.85, abs=0.03)
     sim = fitted.nodes["sim"]
     assert (sim["noise_um_sqrt_s"], sim["mobility_std"]) == (SwarmModel().noise_um_sqrt_s, SwarmModel().mobility_std)
 
@@ -149,7 +151,7 @@ def test_detections_off_the_swarms_track_are_left_out():
     plant = draw_plant(PLANTS[1])
     clean = excite(plant, PLANTS[1], RECORDING_S)
     d = clean.detections
-    assert not glitches(d.t_s, d.x_um, d.y_um).any()
+    assert not glitches(d.t_s, d.x_um, d.y_um)[0].any()
     rec = glitching_detector(clean, 0.05, 3)
     x = rec.detections.x_um.copy()
     x[np.random.default_rng(4).random(len(x)) < 0.01] = np.nan
@@ -159,6 +161,8 @@ def test_detections_off_the_swarms_track_are_left_out():
                 if not err <= limit]
     assert not failures, "\n".join(failures)
     assert any("jumped off the swarm's track" in n for n in r.notes), r.notes
+    assert r.detector["glitch_share"] == pytest.approx(0.05, abs=0.01)  # for the twin's detector to glitch so
+    assert r.detector["glitch_um"] == pytest.approx(175.0, abs=25.0)  # the median of 50-300 um
 
 
 @pytest.mark.timeout(600)  # one fit: some 10 s on an idle machine

@@ -14,6 +14,9 @@ from swarmbus.contract.plugin import Plugin, param
 
 #: Mixed into the node's seed so the detection noise is a stream of its own (not the simulator's).
 NOISE_STREAM = 0x7A17
+#: Mixed into the node's seed for the dropped frames and glitches: a stream apart from the noise's, so that
+#: turning them on leaves every other detection's error as it was.
+FAULT_STREAM = 0xFA17
 
 
 class DetectionNoise:
@@ -43,10 +46,41 @@ class DetectionNoise:
         return x_um + self.noise_um * nx, y_um + self.noise_um * ny
 
 
+class DetectorFaults:
+    """A real detector's faults: frames it drops (``dropped_share`` of them, at random: busy) and glitches
+    (``glitch_share`` of the swarm detections put off the swarm by 0.5-1.5 times ``glitch_um`` in a random
+    direction: it took something else for the swarm), drawn from a stream of their own and only where a share is
+    above 0, so a detector without faults draws nothing."""
+
+    def __init__(self, dropped_share: float, glitch_share: float, glitch_um: float, seed: int) -> None:
+        self.dropped_share, self.glitch_share, self.glitch_um = dropped_share, glitch_share, glitch_um
+        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed) % 2**63, FAULT_STREAM]))
+
+    def dropped(self) -> bool:
+        """Whether this frame is dropped."""
+        return self.dropped_share > 0 and bool(self.rng.random() < self.dropped_share)
+
+    def glitch(self) -> tuple[float, float]:
+        """This swarm detection's glitch offset (um; 0, 0 for a good detection)."""
+        if self.glitch_share <= 0:
+            return 0.0, 0.0
+        u, angle, size = self.rng.random(3).tolist()
+        if u >= self.glitch_share:
+            return 0.0, 0.0
+        r = self.glitch_um * (0.5 + size)
+        return r * math.cos(2 * math.pi * angle), r * math.sin(2 * math.pi * angle)
+
+
 @dataclass
 class TruthParams:
     noise_um: float = param(0.0, "std of the Gaussian error of every detected centre, per axis (um)", ge=0.0)
     heading_noise_rad: float = param(0.0, "std of the Gaussian error of the detected swarm heading (rad)", ge=0.0)
+    dropped_share: float = param(0.0, "share of the frames dropped at random: no swarm or targets message for "
+                                 "them (a busy detector)", ge=0.0, le=0.95)
+    glitch_share: float = param(0.0, "share of the swarm detections that are glitches, put 0.5-1.5 times "
+                                "glitch_um off the swarm (the detector taking something else for it)",
+                                ge=0.0, le=0.5)
+    glitch_um: float = param(150.0, "a glitch's typical distance from the swarm (um)", ge=0.0)
 
 
 class TruthDetector(Plugin):
@@ -60,7 +94,10 @@ class TruthDetector(Plugin):
     exactly. This models a camera detector's error without rendering frames: for the paper's rig (a ribbon
     swarm of about 200 um imaged at 10 fps) a few um of centroid jitter, from the ribbon's changing outline
     under the rotating field and from segmentation, is the order to expect (profiles/ab/circle-base.toml
-    uses 3 um and 0.05 rad). A lost swarm is passed on as lost, without noise.
+    uses 3 um and 0.05 rad). A lost swarm is passed on as lost, without noise. A real detector's faults, as
+    `swarmbus fit` measures them on a rig's recording, can be given too: ``dropped_share`` of the frames get no
+    message at all, and ``glitch_share`` of the swarm detections are put about ``glitch_um`` off the swarm
+    (``DetectorFaults``; their own stream, so the noise stays as it was).
     """
 
     name = "truth"
@@ -72,6 +109,7 @@ class TruthDetector(Plugin):
     def start(self) -> None:
         p: TruthParams = self.params
         self.noise = DetectionNoise(p.noise_um, p.heading_noise_rad, self.node.seed)
+        self.faults = DetectorFaults(p.dropped_share, p.glitch_share, p.glitch_um, self.node.seed)
 
     def on_message(self, topic: str, msg: Any) -> None:
         if topic != "truth":
@@ -79,9 +117,14 @@ class TruthDetector(Plugin):
         truth: Truth = msg
         s = truth.swarm
         x, y, h = (s.x_um, s.y_um, s.heading_rad) if s.lost else self.noise.swarm(s.x_um, s.y_um, s.heading_rad)
+        targets = Targets(stamp_ns=truth.stamp_ns, targets=[self._target(t) for t in truth.targets])
+        if self.faults.dropped():  # after the noise's draws, which a dropped frame does not shift
+            return
+        if not s.lost:
+            dx, dy = self.faults.glitch()
+            x, y = x + dx, y + dy
         swarm = Swarm(stamp_ns=truth.stamp_ns, x_um=x, y_um=y, heading_rad=h,
                       length_um=s.length_um, confidence=s.confidence, lost=s.lost)
-        targets = Targets(stamp_ns=truth.stamp_ns, targets=[self._target(t) for t in truth.targets])
         self.node.publish("swarm", swarm, parents=[truth])
         self.node.publish("targets", targets, parents=[truth])
 

@@ -98,6 +98,23 @@ def detection_rate_notes(recorded_t_s: np.ndarray, base_rate_hz: float, where: s
             f"to study this rig's loop, set {where} to {rate:.3g} in the twin"]
 
 
+#: The least share of dropped frames or glitches the twin's detector is given (below it, none).
+FAULT_SHARE_SET = 0.005
+
+
+def _faults_note(faults: dict[str, float], det: str | None) -> str:
+    """What the fit says of the recording's detector's faults, and whether the twin's detector has them."""
+    said = []
+    if "dropped_share" in faults:
+        said.append(f"dropped {faults['dropped_share']:.1%} of the camera's frames")
+    if "glitch_share" in faults:
+        said.append(f"took something else for the swarm on {faults['glitch_share']:.1%} of its detections "
+                    f"(glitches, typically {faults['glitch_um']:.0f} um off)")
+    where = (f"the twin's detector (nodes.{det}) has them too, so its loop meets them as this rig's does" if det
+             else "the base's detector does neither, so the twin's loop does not meet them")
+    return f"the recording's detector {' and '.join(said)}: {where}"
+
+
 def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
                   options: dict[str, Any]) -> FittedPlant:
     """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
@@ -119,9 +136,17 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     else:  # the truth detector passes the simulator's every tick on
         rate = base_nodes[sim].get("rate_hz", Simulator.default_rate_hz)
         notes += detection_rate_notes(swarm["t_s"], float(rate), f"nodes.{sim}.rate_hz (and [clock] step_s)")
-    if det is not None and math.isfinite(result.stderr["detection_jitter_um"]):  # else unread: the base's
-        nodes[det] = {"noise_um": round(result.values["detection_jitter_um"], 4)}
+    faults = {k: v for k, v in result.detector.items() if k != "glitch_um" and v >= FAULT_SHARE_SET}
+    if "glitch_share" in faults:
+        faults["glitch_um"] = result.detector["glitch_um"]
+    if det is not None:
+        jitter = result.values["detection_jitter_um"]
+        read = math.isfinite(result.stderr["detection_jitter_um"])  # else unread: the base's
+        if params := ({"noise_um": round(jitter, 4)} if read else {}) | faults:
+            nodes[det] = params
     elif _node_of(base_nodes, ("blob",)) is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
                      f"not set: the base's blob detector gets its jitter from the rendered frames")
+    if faults:
+        notes.append(_faults_note(faults, det))
     return FittedPlant(result.values, result.stderr, result.prediction, nodes, notes, twin_stderr)

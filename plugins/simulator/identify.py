@@ -277,6 +277,10 @@ class FitResult:
     prediction: dict[str, float]
     windows: int
     notes: list[str] = field(default_factory=list)
+    #: The recording's detector's faults, for a twin's detector to have them too: the share of the frames it
+    #: dropped (``dropped_share``), of its detections that were glitches (``glitch_share``) and their median
+    #: distance off the swarm's track (``glitch_um``).
+    detector: dict[str, float] = field(default_factory=dict)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -340,16 +344,17 @@ GLITCH_MIN_UM = 25.0
 GLITCH_NEIGHBOURS = 3
 
 
-def glitches(t_s: np.ndarray, x_um: np.ndarray, y_um: np.ndarray) -> np.ndarray:
-    """The detections (sorted by ``t_s``) that jump off their neighbours' track and back: each is held against
+def glitches(t_s: np.ndarray, x_um: np.ndarray, y_um: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The detections (sorted by ``t_s``) that jump off their neighbours' track and back, and every detection's
+    distance off that track (um; nan for the first and last few, which are not judged): each is held against
     the line through the GLITCH_NEIGHBOURS detections on either side (Theil-Sen: a slope and an offset that one
     glitch among them does not move), and flagged beyond GLITCH_Z robust standard deviations of all such
     residuals and GLITCH_MIN_UM. Left in, 1 % of detections 50-300 um off read plant 6000's diffusion 1.94
-    um/sqrt(s) for 0.51, and 5 % its v_max 18 % high; the first and last few detections are not judged."""
+    um/sqrt(s) for 0.51, and 5 % its v_max 18 % high."""
     n, k = len(t_s), GLITCH_NEIGHBOURS
-    out = np.zeros(n, bool)
+    out, off = np.zeros(n, bool), np.full(n, np.nan)
     if n < 2 * k + 10:
-        return out
+        return out, off
     offsets = np.r_[-k:0, 1:k + 1]
     centre = np.arange(k, n - k)
     near = centre[:, None] + offsets[None, :]
@@ -364,8 +369,20 @@ def glitches(t_s: np.ndarray, x_um: np.ndarray, y_um: np.ndarray) -> np.ndarray:
             residuals.append(p[centre] - np.median(q - slope[:, None] * dt, axis=1))
     r = np.stack(residuals, axis=1)
     scale = np.maximum(_mad_std(r, axis=0), 1e-9)
-    out[centre] = (np.hypot(*(r / scale).T) > GLITCH_Z) & (np.hypot(*r.T) > GLITCH_MIN_UM)
-    return out
+    off[centre] = np.hypot(*r.T)
+    out[centre] = (np.hypot(*(r / scale).T) > GLITCH_Z) & (off[centre] > GLITCH_MIN_UM)
+    return out, off
+
+
+def detector_faults(t_s: np.ndarray, glitch_share: float, glitch_um: float) -> dict[str, float]:
+    """The detector's faults as :attr:`FitResult.detector` has them, from all the detections' stamps ``t_s``
+    (sorted; lost ones too, which were published) and the glitches found: the share of the frames of the
+    camera's grid, from the first detection to the last, that have none."""
+    origin, period = frame_grid(t_s)
+    frames = np.unique(np.rint((t_s - origin) / period))
+    dropped = 1.0 - len(frames) / (frames[-1] - frames[0] + 1.0) if len(frames) > 1 else 0.0
+    return {"dropped_share": round(dropped, 4), "glitch_share": round(glitch_share, 4),
+            "glitch_um": round(glitch_um, 1)}
 
 
 def glitch_notes(flagged: int, seen: int) -> list[str]:
@@ -1886,7 +1903,10 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     det = replace(det, lost=det.lost.astype(bool) | ~np.isfinite(det.x_um) | ~np.isfinite(det.y_um))
     check_inputs(cmd, det, opt)
     seen = np.flatnonzero(~det.lost.astype(bool))
-    glitch = seen[glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])]
+    flagged, off_um = glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])
+    glitch = seen[flagged]
+    faults = detector_faults(det.t_s, len(glitch) / len(seen), float(np.median(off_um[flagged])) if len(glitch)
+                             else 0.0)
     det = replace(det, lost=det.lost | np.isin(np.arange(len(det.t_s)), glitch))
     opt = replace(opt, substep_s=grid_substep(_period(det), opt.substep_s))
     t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
@@ -2056,4 +2076,4 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
-    return FitResult(values, stderr, prediction, len(win.t0), notes)
+    return FitResult(values, stderr, prediction, len(win.t0), notes, faults)
