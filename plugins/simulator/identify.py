@@ -374,15 +374,15 @@ def glitches(t_s: np.ndarray, x_um: np.ndarray, y_um: np.ndarray) -> tuple[np.nd
     return out, off
 
 
-def detector_faults(t_s: np.ndarray, glitch_share: float, glitch_um: float) -> dict[str, float]:
+def detector_faults(t_s: np.ndarray, flagged: np.ndarray, off_um: np.ndarray) -> dict[str, float]:
     """The detector's faults as :attr:`FitResult.detector` has them, from all the detections' stamps ``t_s``
-    (sorted; lost ones too, which were published) and the glitches found: the share of the frames of the
-    camera's grid, from the first detection to the last, that have none."""
+    (sorted; lost ones too, which were published) and :func:`glitches` of the seen ones: the share of the
+    frames of the camera's grid, from the first detection to the last, that have none."""
     origin, period = frame_grid(t_s)
     frames = np.unique(np.rint((t_s - origin) / period))
     dropped = 1.0 - len(frames) / (frames[-1] - frames[0] + 1.0) if len(frames) > 1 else 0.0
-    return {"dropped_share": round(dropped, 4), "glitch_share": round(glitch_share, 4),
-            "glitch_um": round(glitch_um, 1)}
+    return {"dropped_share": round(dropped, 4), "glitch_share": round(float(flagged.mean()), 4),
+            "glitch_um": round(float(np.median(off_um[flagged])), 1) if flagged.any() else 0.0}
 
 
 def glitch_notes(flagged: int, seen: int) -> list[str]:
@@ -1902,11 +1902,10 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # a detection without a position is lost, marked so or not
     det = replace(det, lost=det.lost.astype(bool) | ~np.isfinite(det.x_um) | ~np.isfinite(det.y_um))
     check_inputs(cmd, det, opt)
-    seen = np.flatnonzero(~det.lost.astype(bool))
+    seen = np.flatnonzero(~det.lost)
     flagged, off_um = glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])
+    faults = detector_faults(det.t_s, flagged, off_um)
     glitch = seen[flagged]
-    faults = detector_faults(det.t_s, len(glitch) / len(seen), float(np.median(off_um[flagged])) if len(glitch)
-                             else 0.0)
     det = replace(det, lost=det.lost | np.isin(np.arange(len(det.t_s)), glitch))
     opt = replace(opt, substep_s=grid_substep(_period(det), opt.substep_s))
     t_start, t_end = float(det.t_s[0]), float(min(det.t_s[-1], cmd.t_s[-1] + 1.0))
