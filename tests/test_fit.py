@@ -185,6 +185,9 @@ def test_a_twin_detecting_at_another_rate_than_the_recording_is_told_so():
     note = detection_rate_notes(twenty, 10.0, "nodes.sim.params.camera_fps")
     assert len(note) == 1 and "20 times a second" in note[0] and "nodes.sim.params.camera_fps to 20" in note[0]
     assert detection_rate_notes(np.arange(0.0, 300.0, 0.102), 10.0, "nodes.sim.rate_hz") == []
+    # a 10-fps camera whose detector dropped 60 % of the frames: the camera's rate, not the detections' interval
+    busy = np.arange(0.0, 300.0, 0.1)[np.random.default_rng(2).random(3000) >= 0.6]
+    assert detection_rate_notes(busy, 10.0, "nodes.sim.rate_hz") == []
 
 
 def test_the_printed_errors_cover_the_truth(recoveries):

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from swarmbus_plugins.detectors.blob import BlobDetector, vision_config
-from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, FitResult, fit
+from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, FitResult, fit, frame_grid
 from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
@@ -84,16 +84,17 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
 
 
 def detection_rate_notes(recorded_t_s: np.ndarray, base_rate_hz: float, where: str) -> list[str]:
-    """A note where the recording's detections came at another rate than the twin's (``base_rate_hz``, set by the
-    base at ``where``): the fit reads the plant at any camera rate, but the twin's loop runs at the base's."""
-    dt = np.diff(np.asarray(recorded_t_s, float))
-    dt = dt[dt > 0]
-    if not len(dt) or base_rate_hz <= 0:
+    """A note where the recording's camera ran at another rate than the twin's (``base_rate_hz``, set by the base
+    at ``where``): the fit reads the plant at any camera rate, but the twin's loop runs at the base's. The rate
+    is the camera's frame grid's (``identify.frame_grid``), not the detections' median interval, which frames a
+    busy detector dropped lengthen (the twin's detector drops as many)."""
+    t = np.sort(np.asarray(recorded_t_s, float))
+    if len(t) < 2 or base_rate_hz <= 0:
         return []
-    rate = 1.0 / float(np.median(dt))
+    rate = 1.0 / frame_grid(t)[1]
     if abs(rate / base_rate_hz - 1.0) < 0.05:
         return []
-    return [f"the recording's detections came {rate:.3g} times a second, the twin's come {base_rate_hz:g} times a "
+    return [f"the recording's frames came {rate:.3g} times a second, the twin's come {base_rate_hz:g} times a "
             f"second ({where} of the base): the twin has this swarm's plant but runs its loop at the base's rate; "
             f"to study this rig's loop, set {where} to {rate:.3g} in the twin"]
 
