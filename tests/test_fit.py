@@ -18,7 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.plants import Plant, busy_detector, draw_plant, excite, glitching_detector, recovery, write_mcap
-from swarmbus_plugins.simulator.fitter import base_simulator, detection_rate_notes, fit_simulator
+from swarmbus_plugins.detectors.truth import TruthDetector
+from swarmbus_plugins.simulator.fitter import (
+    base_simulator,
+    detection_rate_notes,
+    fit_simulator,
+    twin_detector_faults,
+)
 from swarmbus_plugins.simulator.identify import (
     NOISE,
     Commands,
@@ -47,6 +53,7 @@ from swarmbus_plugins.simulator.twin import whole_mobility_law
 from swarmbus.cli.fit import recorded_arrays
 from swarmbus.config.profile import load_raw
 from swarmbus.contract.errors import SwarmbusError
+from swarmbus.contract.params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
 SWARMBUS = str(Path(sys.executable).parent / "swarmbus")
@@ -176,6 +183,17 @@ def test_a_latency_beyond_the_grids_first_span_is_read():
     failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
                 if not err <= limit]
     assert not failures, "\n".join(failures)
+
+
+def test_a_twins_detector_gets_the_faults_the_recording_showed_within_what_it_allows():
+    """The twin's truth detector drops and glitches as the recording's detector did, from 0.5 % on; a share
+    beyond what the detector allows is set at its bound, so that the twin profile loads."""
+    assert twin_detector_faults({"dropped_share": 0.0, "glitch_share": 0.002, "glitch_um": 80.0}) == {}
+    assert twin_detector_faults({"dropped_share": 0.3, "glitch_share": 0.05, "glitch_um": 120.0}) == {
+        "dropped_share": 0.3, "glitch_share": 0.05, "glitch_um": 120.0}
+    most = twin_detector_faults({"dropped_share": 0.99, "glitch_share": 0.8, "glitch_um": 60.0})
+    params = build_params(TruthDetector, most, where="nodes.detector.params")
+    assert (params.dropped_share, params.glitch_share) == (0.95, 0.5)
 
 
 def test_a_twin_detecting_at_another_rate_than_the_recording_is_told_so():

@@ -11,11 +11,13 @@ frames) and end exchange, and the jitter, which comes from the picture, is only 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
 import numpy as np
 from swarmbus_plugins.detectors.blob import BlobDetector, vision_config
+from swarmbus_plugins.detectors.truth import TruthParams
 from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, FitResult, fit, frame_grid
 from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
@@ -103,6 +105,16 @@ def detection_rate_notes(recorded_t_s: np.ndarray, base_rate_hz: float, where: s
 FAULT_SHARE_SET = 0.005
 
 
+def twin_detector_faults(detector: dict[str, float]) -> dict[str, float]:
+    """The truth detector's params for the recording's detector's faults (:attr:`FitResult.detector`): the
+    shares from FAULT_SHARE_SET on, within what the detector allows, and the glitches' distance with theirs."""
+    most = {f.name: f.metadata["le"] for f in dataclasses.fields(TruthParams)}
+    faults = {k: min(v, most[k]) for k, v in detector.items() if k != "glitch_um" and v >= FAULT_SHARE_SET}
+    if "glitch_share" in faults:
+        faults["glitch_um"] = detector["glitch_um"]
+    return faults
+
+
 def _faults_note(faults: dict[str, float], det: str | None) -> str:
     """What the fit says of the recording's detector's faults, and whether the twin's detector has them."""
     said = []
@@ -137,9 +149,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     else:  # the truth detector passes the simulator's every tick on
         rate = base_nodes[sim].get("rate_hz", Simulator.default_rate_hz)
         notes += detection_rate_notes(swarm["t_s"], float(rate), f"nodes.{sim}.rate_hz (and [clock] step_s)")
-    faults = {k: v for k, v in result.detector.items() if k != "glitch_um" and v >= FAULT_SHARE_SET}
-    if "glitch_share" in faults:
-        faults["glitch_um"] = result.detector["glitch_um"]
+    faults = twin_detector_faults(result.detector)
     if det is not None:
         jitter = result.values["detection_jitter_um"]
         read = math.isfinite(result.stderr["detection_jitter_um"])  # else unread: the base's
