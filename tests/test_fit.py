@@ -46,7 +46,7 @@ from swarmbus_plugins.simulator.identify import (
     short_recording_notes,
     speed_curve_mobility_share,
 )
-from swarmbus_plugins.simulator.node import swarm_model
+from swarmbus_plugins.simulator.node import Simulator, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.twin import whole_mobility_law
 
@@ -147,6 +147,20 @@ def test_noise_the_recording_cannot_tell_from_the_motion_is_said_to_be_unread(tm
     assert fitted.nodes["detector"]["dropped_share"] == pytest.approx(0.85, abs=0.03)
     sim = fitted.nodes["sim"]
     assert (sim["noise_um_sqrt_s"], sim["mobility_std"]) == (SwarmModel().noise_um_sqrt_s, SwarmModel().mobility_std)
+
+
+@pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine
+def test_a_rendered_twins_camera_drops_as_many_frames_as_the_rigs_detector(tmp_path):
+    """On a rendered base (the identification profile's, with the blob detector) the twin's camera drops the
+    frames the rig's detector dropped, and the fit says where that is set."""
+    plant = draw_plant(PLANTS[1])
+    rec = busy_detector(excite(plant, PLANTS[1], RECORDING_S), 0.6, 0.0, 5)
+    write_mcap(rec, tmp_path / "busy.mcap")
+    nodes = load_raw(ROOT / "profiles" / "rig" / "identify.toml")["nodes"]
+    fitted = fit_simulator(*recorded_arrays(tmp_path / "busy.mcap"), nodes, {})
+    assert fitted.nodes["sim"]["camera_drop_share"] == pytest.approx(0.6, abs=0.03)
+    assert any("nodes.sim.params.camera_drop_share" in n for n in fitted.notes), fitted.notes
+    build_params(Simulator, {**nodes["sim"]["params"], **fitted.nodes["sim"]}, where="nodes.sim.params")
 
 
 @pytest.mark.timeout(600)  # one fit: some 5 s on an idle machine

@@ -58,6 +58,20 @@ def test_frames_follow_camera_fps_and_truth_every_tick():
     assert node.last("frame").format == "png"
 
 
+def test_a_camera_dropping_frames_delivers_the_rest_as_they_were():
+    """A twin of a rig whose detector dropped 40 % of the frames: the simulated camera delivers about 60 %, each
+    the very frame the camera without drops delivers at that stamp (the drops are a stream of their own)."""
+    params = {"camera_fps": 10.0, "frame_format": "png"}
+    frames = {}
+    for drop in (0.0, 0.4):
+        plugin, node = make_plugin(Simulator, {**params, "camera_drop_share": drop}, world=registry().worlds["open"](),
+                                   seed=3)
+        _run(plugin, node, 0, 200)
+        frames[drop] = {m.stamp_ns: m.image_bytes() for t, m in node.published if t == "frame"}
+    assert len(frames[0.0]) == 200 and abs(len(frames[0.4]) / 200 - 0.6) < 0.1
+    assert all(frames[0.4][k] == frames[0.0][k] for k in frames[0.4])
+
+
 def test_no_command_means_field_off_and_a_command_moves_the_swarm():
     plugin, node = make_plugin(Simulator, {}, world=registry().worlds["open"](), seed=2)
     _run(plugin, node, 0, 30)

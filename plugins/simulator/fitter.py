@@ -115,16 +115,21 @@ def twin_detector_faults(detector: dict[str, float]) -> dict[str, float]:
     return faults
 
 
-def _faults_note(faults: dict[str, float], det: str | None) -> str:
-    """What the fit says of the recording's detector's faults, and whether the twin's detector has them."""
+def _faults_note(faults: dict[str, float], det: str | None, sim: str) -> str:
+    """What the fit says of the recording's detector's faults, and where the twin has them: a truth detector
+    drops and glitches, a rendered base's camera drops its frames (its blob detector does not glitch)."""
     said = []
     if "dropped_share" in faults:
         said.append(f"dropped {faults['dropped_share']:.1%} of the camera's frames")
     if "glitch_share" in faults:
         said.append(f"took something else for the swarm on {faults['glitch_share']:.1%} of its detections "
                     f"(glitches, typically {faults['glitch_um']:.0f} um off)")
-    where = (f"the twin's detector (nodes.{det}) has them too, so its loop meets them as this rig's does" if det
-             else "the base's detector does neither, so the twin's loop does not meet them")
+    if det:
+        where = f"the twin's detector (nodes.{det}) has them too, so its loop meets them as this rig's does"
+    else:
+        where = (f"the twin's camera drops as many frames (nodes.{sim}.params.camera_drop_share)"
+                 if "dropped_share" in faults else "the twin's camera drops none")
+        where += "; the base's blob detector does not glitch" if "glitch_share" in faults else ""
     return f"the recording's detector {' and '.join(said)}: {where}"
 
 
@@ -153,11 +158,13 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     if det is not None:
         jitter = result.values["detection_jitter_um"]
         read = math.isfinite(result.stderr["detection_jitter_um"])  # else unread: the base's
-        if params := ({"noise_um": round(jitter, 4)} if read else {}) | faults:
-            nodes[det] = params
+        if detector := ({"noise_um": round(jitter, 4)} if read else {}) | faults:
+            nodes[det] = detector
     elif _node_of(base_nodes, ("blob",)) is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
                      f"not set: the base's blob detector gets its jitter from the rendered frames")
+    if opt.rendered and "dropped_share" in faults:
+        params["camera_drop_share"] = faults["dropped_share"]
     if faults:
-        notes.append(_faults_note(faults, det))
+        notes.append(_faults_note(faults, det, sim))
     return FittedPlant(result.values, result.stderr, result.prediction, nodes, notes, twin_stderr)

@@ -380,8 +380,8 @@ def detector_faults(t_s: np.ndarray, flagged: np.ndarray, off_um: np.ndarray) ->
     frames of the camera's grid, from the first detection to the last, that have none."""
     origin, period = frame_grid(t_s)
     frames = np.unique(np.rint((t_s - origin) / period))
-    dropped = 1.0 - len(frames) / (frames[-1] - frames[0] + 1.0) if len(frames) > 1 else 0.0
-    return {"dropped_share": round(dropped, 4), "glitch_share": round(float(flagged.mean()), 4),
+    dropped = 1.0 - len(frames) / float(frames[-1] - frames[0] + 1.0) if len(frames) > 1 else 0.0
+    return {"dropped_share": round(float(dropped), 4), "glitch_share": round(float(flagged.mean()), 4),
             "glitch_um": round(float(np.median(off_um[flagged])), 1) if flagged.any() else 0.0}
 
 

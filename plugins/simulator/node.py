@@ -26,6 +26,10 @@ from swarmbus.contract.frames import coil_angle
 from swarmbus.contract.messages import Command, Frame, Swarm, Target, Truth
 from swarmbus.contract.plugin import Plugin, param
 
+#: Mixed into the node's seed for the camera's dropped frames: a stream of their own, so that dropping frames
+#: leaves the swarm, the targets and every delivered frame as they were.
+FRAME_DROPS = 0xD509
+
 
 @dataclass
 class SimulatorParams:
@@ -120,6 +124,9 @@ class SimulatorParams:
                                     "camera_rotation_rad)")
     camera_mount_mirrored: bool = param(False, "The simulated camera's image is mirrored (its true mount)")
     camera_fps: float = param(10.0, "frame rate of the simulated camera (frames/s); 0 = no frames", ge=0.0)
+    camera_drop_share: float = param(0.0, "share of the camera's frames not delivered, at random (a busy camera "
+                                     "PC or detector, as `swarmbus fit` measures on a rig's recording)",
+                                     ge=0.0, le=0.95)
     um_per_px: float = param(5.0, "camera scale (um/px); the frame images the whole arena", ge=0.1, le=100.0)
     blur_px: float = param(1.0, "optical blur, Gaussian sigma (px)", ge=0.0)
     noise_std: float = param(2.0, "sensor noise, Gaussian std (grey levels)", ge=0.0)
@@ -175,7 +182,8 @@ class Simulator(Plugin):
     remainder carries to the next tick) and publishes ``truth`` (swarm, targets, collisions so far); at
     ``camera_fps`` it renders and publishes a ``frame``: the whole arena at ``um_per_px``, brightfield look
     (see :mod:`swarmbus_plugins.simulator.render`) with ``blur_px``, ``noise_std`` and ``illumination``,
-    encoded as ``frame_format`` (JPEG at ``jpeg_quality``, or PNG). A command received at time t drives the
+    encoded as ``frame_format`` (JPEG at ``jpeg_quality``, or PNG); ``camera_drop_share`` of them, drawn from
+    a stream of their own, are not delivered (a rig's busy detector, so a twin's loop meets it). A command received at time t drives the
     integration from its ``stamp_ns`` + ``command_latency_s`` on: from the first substep that starts then or
     later and is not integrated yet (under the sim clock a command answering the truth of tick t drives the
     interval after t, or from t + command_latency_s on). The stamp is the time of the detection the command
@@ -260,6 +268,8 @@ class Simulator(Plugin):
         self.sim = Simulation(world, model, simulation_setup(p), seed=self.node.seed)
         self.camera = Camera(world, render_options(p), seed=self.node.seed + 1) if p.camera_fps > 0 else None
         self._frame_period_ns = int(round(1e9 / p.camera_fps)) if p.camera_fps > 0 else 0
+        self._frame_drops = np.random.default_rng(np.random.SeedSequence([int(self.node.seed) % 2**63,
+                                                                           FRAME_DROPS]))
         self._next_frame_ns: int | None = None
         self._started = False
         self._command: Command | None = None
@@ -333,6 +343,9 @@ class Simulator(Plugin):
                      length_um=sim.length_um)
         image = mount_image(self.camera.render(pose, [target_message(t) for t in sim.targets], sim.shape),
                             self.params.camera_mount_rad, self.params.camera_mount_mirrored)
+        share = self.params.camera_drop_share
+        if share and self._frame_drops.random() < share:  # after rendering: the sensor noise's draws go on
+            return
         data = encode_frame(image, self.params.frame_format, self.params.jpeg_quality)
         self.node.publish("frame", Frame.from_bytes(now_ns, data, self.params.frame_format), parents)
 
