@@ -73,9 +73,14 @@ def secured_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 viewer.put("swarmbus/lab/command", intruder_command("intruder"), attachment=b"intruder:1")
                 viewer.put("swarmbus/lab/@sys/stop", json.dumps({"node": "intruder", "reason": "hijack"}).encode())
                 time.sleep(0.02)
+            heard: list[str] = []  # commands routed through the hub, as the viewer may read them
+            viewer.declare_subscriber("swarmbus/lab/command",
+                                      lambda s: heard.append(json.loads(s.payload.to_bytes()).get("source", "")))
             with client(port, "lab-rig", "rig-pass-3f9a") as insider:  # the same put with the rig's own user
-                time.sleep(0.5)
-                insider.put("swarmbus/lab/command", intruder_command("insider"), attachment=b"insider:1")
+                until = time.monotonic() + 15  # its route through the hub takes a moment on a busy machine
+                while "insider" not in heard and time.monotonic() < until:
+                    insider.put("swarmbus/lab/command", intruder_command("insider"), attachment=b"insider:1")
+                    time.sleep(0.3)
                 time.sleep(0.5)
             # the doctor, run beside the secured rig, asks through its hub as the rig's own user
             (d / "doctor.toml").write_text(f'extends = "secured.toml"\n[zenoh.listen]\n'
