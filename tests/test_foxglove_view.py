@@ -160,17 +160,35 @@ async def _receive_live(port: int, wanted: set[str], timeout_s: float) -> dict[s
             await asyncio.sleep(0.2)
     got: dict[str, tuple[dict, int, bytes]] = {}
     subscribed: dict[int, dict] = {}
+    advertised: dict[str, dict] = {}
+    tries, asked = 0, time.monotonic()
+
+    async def subscribe(channels: list[dict]) -> None:
+        """Subscribe each channel under a fresh id: a subscription the server refused (a channel it did not know
+        yet, as foxglove-sdk sometimes answers right after advertising it) is asked again under another."""
+        nonlocal tries, asked
+        tries, asked = tries + 1, time.monotonic()
+        subs = [{"id": 1000 * tries + c["id"], "channelId": c["id"]} for c in channels]
+        subscribed.update({1000 * tries + c["id"]: c for c in channels})
+        if subs:
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
     async with ws:
         while set(got) < wanted:
-            raw = await asyncio.wait_for(ws.recv(), max(0.1, deadline - time.monotonic()))
+            if time.monotonic() - asked > 2.0:  # what has not come since is asked again
+                await subscribe([c for topic, c in advertised.items() if topic not in got])
+            try:
+                raw = await asyncio.wait_for(ws.recv(), min(2.0, max(0.1, deadline - time.monotonic())))
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise
+                continue
             if isinstance(raw, str):
                 msg = json.loads(raw)
                 if msg.get("op") == "advertise":
                     fresh = [c for c in msg["channels"] if c["topic"] in wanted]
-                    subs = [{"id": 100 + c["id"], "channelId": c["id"]} for c in fresh]
-                    subscribed.update({100 + c["id"]: c for c in fresh})
-                    if subs:
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    advertised.update({c["topic"]: c for c in fresh})
+                    await subscribe(fresh)
             elif raw[0] == 1:  # message data: opcode, subscription id, log time, payload
                 _, sub_id, log_time = struct.unpack_from("<BIQ", raw)
                 channel = subscribed[sub_id]
