@@ -66,7 +66,6 @@ floor in use.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile
@@ -108,7 +107,7 @@ from swarmbus_plugins.simulator.node import Simulator, simulation_setup, swarm_m
 from swarmbus_plugins.simulator.physics import Simulation, SwarmModel  # noqa: E402
 from swarmbus_plugins.simulator.twin import simulator_params, whole_mobility_law  # noqa: E402
 
-from swarmbus.cli.fit import recorded_arrays  # noqa: E402
+from swarmbus.cli.fit import recorded_arrays, toml_value  # noqa: E402
 from swarmbus.config.profile import load_profile  # noqa: E402
 from swarmbus.contract.hookspecs import FittedPlant  # noqa: E402
 from swarmbus.contract.params import build_params  # noqa: E402
@@ -277,14 +276,6 @@ def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.
     return one_fit
 
 
-def _toml_value(v: object) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return json.dumps(v) if isinstance(v, str) else repr(v)
-
-
 def identification_profile(plant: Plant, seed: int, fps: float = 10.0) -> str:
     """The identification run on ``plant`` as a lab would start it, as a profile: profiles/rig/identify.toml's
     clock, arena and excitation, the simulator node with the plant (the fit's model: every other effect at the
@@ -304,7 +295,7 @@ def identification_profile(plant: Plant, seed: int, fps: float = 10.0) -> str:
     lines = [f'description = "the identification run on random plant {seed} (tools/bench_fit.py --pipeline)"',
              'rig = "sim"', f"seed = {seed}"]
     for name, table in tables.items():
-        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        lines += ["", f"[{name}]"] + [f"{k} = {toml_value(v)}" for k, v in table.items()]
     return "\n".join(lines) + "\n"
 
 

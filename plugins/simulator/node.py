@@ -183,9 +183,9 @@ class Simulator(Plugin):
     ``camera_fps`` it renders and publishes a ``frame``: the whole arena at ``um_per_px``, brightfield look
     (see :mod:`swarmbus_plugins.simulator.render`) with ``blur_px``, ``noise_std`` and ``illumination``,
     encoded as ``frame_format`` (JPEG at ``jpeg_quality``, or PNG); ``camera_drop_share`` of them, drawn from
-    a stream of their own, are not delivered (a rig's busy detector, so a twin's loop meets it). A command received at time t drives the
-    integration from its ``stamp_ns`` + ``command_latency_s`` on: from the first substep that starts then or
-    later and is not integrated yet (under the sim clock a command answering the truth of tick t drives the
+    a stream of their own, are not delivered (a rig's busy detector, so a twin's loop meets it). A command
+    received at time t drives the integration from its ``stamp_ns`` + ``command_latency_s`` on: from the first
+    substep that starts then or later and is not integrated yet (under the sim clock a command answering the truth of tick t drives the
     interval after t, or from t + command_latency_s on). The stamp is the time of the detection the command
     answers, so this is the loop's latency from exposure to field, on top of the sample-and-hold of the
     clock step. On the paper's rig (10 fps camera, 10 Hz rotating field) it is about 0.1-0.2 s (see

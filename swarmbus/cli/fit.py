@@ -73,11 +73,12 @@ def _actuator_plugin(base: Path, nodes: dict[str, Any]) -> str:
     return str(actuators[0])
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """A profile value (bool, number, string or a list of them) as TOML writes it."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     return repr(float(v)) if isinstance(v, float) else str(v)
@@ -97,7 +98,7 @@ def twin_text(run: Path, base: Path, out: Path, fitted: FittedPlant, command: st
         lines.append(f"[nodes.{node}.params]")
         for k, v in params.items():
             se = fitted.twin_stderr.get(k, fitted.stderr.get(k))
-            lines.append(f"{k} = {_toml_value(v)}" + (f"  # +- {se:.3g}" if se is not None else ""))
+            lines.append(f"{k} = {toml_value(v)}" + (f"  # +- {se:.3g}" if se is not None else ""))
         lines.append("")
     return "\n".join(lines)
 
