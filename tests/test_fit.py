@@ -17,7 +17,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support.plants import Plant, busy_detector, draw_plant, excite, glitching_detector, recovery, write_mcap
+from support.plants import (
+    Plant,
+    Record,
+    busy_detector,
+    draw_plant,
+    excite,
+    glitching_detector,
+    recovery,
+    write_mcap,
+)
 from swarmbus_plugins.detectors.truth import TruthDetector
 from swarmbus_plugins.simulator.fitter import (
     base_simulator,
@@ -29,6 +38,7 @@ from swarmbus_plugins.simulator.identify import (
     NOISE,
     Commands,
     FitOptions,
+    FitResult,
     _jitter,
     bound_notes,
     driven_s,
@@ -73,6 +83,13 @@ def recoveries():
     return out
 
 
+def assert_recovered(plant: Plant, rec: Record, r: FitResult) -> None:
+    """Every quantity of one fit within its tolerance (tests/support/plants.TOLERANCES), the misses listed."""
+    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
+                if not err <= limit]
+    assert not failures, "\n".join(failures)
+
+
 @pytest.mark.timeout(600)  # a few fits: some 20 s on an idle machine
 def test_parameters_are_recovered_within_their_tolerances(recoveries):
     failures = []
@@ -94,9 +111,7 @@ def test_a_camera_whose_frame_period_the_substep_does_not_divide_is_fitted_as_we
     plant = draw_plant(PLANTS[0])
     rec = excite(plant, PLANTS[0], RECORDING_S, fps=20.0)
     r = fit(rec.commands, rec.detections)
-    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
-                if not err <= limit]
-    assert not failures, "\n".join(failures)
+    assert_recovered(plant, rec, r)
 
 
 def test_the_frame_grid_holds_every_detection_of_a_busy_detector():
@@ -122,9 +137,7 @@ def test_a_recording_by_a_busy_detector_is_fitted_as_well():
     plant = draw_plant(PLANTS[1])
     rec = busy_detector(excite(plant, PLANTS[1], RECORDING_S), 0.6, 0.005, 5)
     r = fit(rec.commands, rec.detections)
-    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
-                if not err <= limit]
-    assert not failures, "\n".join(failures)
+    assert_recovered(plant, rec, r)
     assert not any(n.startswith("the recording could not tell") for n in r.notes), r.notes
     assert r.detector["dropped_share"] == pytest.approx(0.6, abs=0.03)  # for the twin's detector to drop as many
 
@@ -178,9 +191,7 @@ def test_detections_off_the_swarms_track_are_left_out():
     x[np.random.default_rng(4).random(len(x)) < 0.01] = np.nan
     rec = replace(rec, detections=replace(rec.detections, x_um=x))
     r = fit(rec.commands, rec.detections)
-    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
-                if not err <= limit]
-    assert not failures, "\n".join(failures)
+    assert_recovered(plant, rec, r)
     assert any("jumped off the swarm's track" in n for n in r.notes), r.notes
     assert r.detector["glitch_share"] == pytest.approx(0.05, abs=0.01)  # for the twin's detector to glitch so
     assert r.detector["glitch_um"] == pytest.approx(175.0, abs=25.0)  # the median of 50-300 um
@@ -194,9 +205,7 @@ def test_a_latency_beyond_the_grids_first_span_is_read():
     plant = replace(draw_plant(PLANTS[0]), latency_s=0.8)
     rec = excite(plant, PLANTS[0], RECORDING_S)
     r = fit(rec.commands, rec.detections)
-    failures = [f"{name}: error {err:.3g} > {limit:.3g}" for name, (err, limit) in recovery(plant, rec, r).items()
-                if not err <= limit]
-    assert not failures, "\n".join(failures)
+    assert_recovered(plant, rec, r)
 
 
 def test_a_twins_detector_gets_the_faults_the_recording_showed_within_what_it_allows():
