@@ -39,6 +39,9 @@ from swarmbus_plugins.simulator.identify import (
     Commands,
     FitOptions,
     FitResult,
+    _diffusion,
+    _diffusion_error,
+    _Growth,
     _jitter,
     bound_notes,
     driven_s,
@@ -46,6 +49,7 @@ from swarmbus_plugins.simulator.identify import (
     frame_grid,
     glitches,
     grid_substep,
+    heading_share_doubt,
     latency_block_spread,
     latency_trade,
     mobility_path,
@@ -301,6 +305,27 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
     assert not [n for n in r.notes if "known noise" in n]
 
 
+def test_a_diffusion_read_beside_a_heading_share_is_known_no_better_than_that_share():
+    """Where the heading noise's share is most of the errors' growth (a fast swarm with a noisy heading), a
+    share drawn 10 % under the recording's moves the diffusion far beyond the bootstrap's error: the error must
+    count the heading noise's doubt (0.2 +- 0.01 rad/sqrt(s), its floor counted: the share +-16 %)."""
+    assert heading_share_doubt(None, {}) == 0.0
+    assert heading_share_doubt((0.2, math.inf), {"heading_noise_rad_sqrt_s": 0.2}) == 1.0
+    doubt = heading_share_doubt((0.2, 0.01), {"heading_noise_rad_sqrt_s": 0.2})
+    assert doubt == pytest.approx(0.156, abs=0.001)
+    rng = np.random.default_rng(0)
+    windows, steps, period = 600, 20, 0.1
+    k = np.tile(np.arange(1, steps + 1), windows)
+    window = np.repeat(np.arange(windows), steps)
+    share = 30.0 * (k * period) ** 3  # um^2: the heading noise's, drawn at the read noise
+    x = np.column_stack([np.full(k.shape, 4.0), 2.0 * k * period, np.zeros(k.shape), np.zeros(k.shape)])
+    mean = 4.0 + 2.0 * k * period + 1.1 * share  # 1 um of jitter, 1 um/sqrt(s) of diffusion
+    growth = _Growth(x, mean * rng.chisquare(2, mean.shape) / 2, share, share, window // 40, window)
+    q = _diffusion(growth, 0.0)
+    assert abs(q - 1.0) > 4 * _diffusion_error(growth, 0.0, q)
+    assert abs(q - 1.0) < _diffusion_error(replace(growth, known_doubt=doubt), 0.0, q)
+
+
 @pytest.mark.timeout(300)
 def test_a_base_that_over_states_the_heading_noise_and_slip_gets_the_swarms_in_the_twin(recoveries):
     """A base's heading noise and slip are a guess at the lab's ribbon; taken as known and too large, they made
@@ -370,26 +395,39 @@ def test_a_recording_shorter_than_the_identification_runs_is_told_so(recoveries)
     assert short_recording_notes(300.0, FitOptions()) == []
 
 
-@pytest.mark.parametrize("slow_um", [0.0, 1.0])
-def test_the_jitter_is_read_beside_a_share_of_the_errors_that_drifts_over_seconds(slow_um):
-    """One-step errors of 1 um of white jitter (n_{k+1} - n_k), 2 um/sqrt(s) of diffusion at 10 Hz and, as a
-    mobility off the model makes it, an along-track error drifting over 20 s: the jitter must read within 6 %
-    either way. Read from the lag-1 covariance alone, the 1-um drift (a share like plant 6273's) took it to 0.72 um."""
-    rng = np.random.default_rng(3)
-    n, period = 3000, 0.1
-    jitter = rng.standard_normal((n + 1, 2))
+def _interval_errors(seed: int, dropped: float, slow_um: float, gaps: int = 3, n: int = 3000,
+                     period: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Errors of predictions from each detection to the ones 1..``gaps`` frames later (the model predicting
+    only the start): 1 um of white jitter, 2 um/sqrt(s) of diffusion at 10 Hz and, as a mobility off the model
+    makes it, an along-track speed error drifting over 20 s, ``slow_um`` um per frame; a share ``dropped`` of
+    the frames not detected. Returns the errors (W, gaps, 2), where they are detected, and the start frames."""
+    rng = np.random.default_rng(seed)
+    total = n + gaps
+    walk = np.cumsum(2.0 * np.sqrt(period) * rng.standard_normal((total, 2)), axis=0)
     a = np.exp(-period / 20.0)
-    slow = np.zeros(n)
-    for k in range(1, n):
+    slow = np.zeros(total)
+    for k in range(1, total):
         slow[k] = a * slow[k - 1] + np.sqrt(1 - a * a) * rng.standard_normal()
-    heading = np.cumsum(0.05 * rng.standard_normal(n))
-    d = np.diff(jitter, axis=0) + 2.0 * np.sqrt(period) * rng.standard_normal((n, 2))
-    d += slow_um * slow[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
-    frame = np.arange(n)
-    frame[1001:] += 1  # a frame missed
-    j, se = position_jitter(d, np.ones(n, bool), frame)
-    assert j == pytest.approx(1.0, rel=0.06)
-    assert 0.005 < se < 0.06
+    heading = np.cumsum(0.05 * rng.standard_normal(total))
+    along = np.column_stack([np.cos(heading), np.sin(heading)])
+    x = walk + np.cumsum(slow_um * slow[:, None] * along, axis=0) + rng.standard_normal((total, 2))
+    seen = rng.random(total) >= dropped
+    starts = np.flatnonzero(seen[:n])
+    later = starts[:, None] + np.arange(1, gaps + 1)
+    return x[later] - x[starts][:, None], seen[later], starts
+
+
+@pytest.mark.parametrize(("slow_um", "dropped", "within"), [(0.0, 0.0, 0.06), (1.0, 0.0, 0.06), (1.0, 0.6, 0.1)])
+def test_the_jitter_is_read_beside_a_share_of_the_errors_that_drifts_over_seconds(slow_um, dropped, within):
+    """The jitter must read within 6 % either way beside a drifting share of the errors (read from the pairs of
+    consecutive frames alone, a 1-um drift, a share like plant 6273's, took it to 0.72 um), and within 10 %
+    with 60 % of the frames dropped, on every one of 6 recordings: from consecutive frames alone, these read
+    0.74 to 1.02 um."""
+    for seed in range(6):
+        d, ok, frame = _interval_errors(seed, dropped, slow_um)
+        j, se = position_jitter(d, ok, frame)
+        assert j == pytest.approx(1.0, rel=within), seed
+        assert 0.005 < se < within, seed
 
 
 def test_the_jitter_leaves_out_the_detections_after_a_flip_decided_near_its_threshold():

@@ -78,16 +78,22 @@ DIFFUSION_BOOTSTRAP = 100
 DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
 #: The lags (detection periods) whose mean autocovariance of the one-step position errors stands for the
-#: errors' slow share at lag 1 (:func:`position_jitter`). An even count: the sample autocovariances of
+#: errors' slow share at lag 1 (:func:`position_jitter`; for longer intervals, the pairs that start as far
+#: after the first one ends as these do after a one-frame interval ends: 1 to 4 frames). An even count: the sample autocovariances of
 #: differenced jitter alternate in sign from lag to lag, and a pair of lags cancels most of that. Chosen on
 #: plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst 8.9 %; lag 1 alone 4.6 %, 41 %).
 SLOW_LAGS = range(2, 6)
+#: The longest interval (detection periods) between two detections whose prediction error the jitter is read
+#: from (:func:`position_jitter`): where the detector drops frames, the pairs of intervals 1 to 3 frames long
+#: that meet at a detection are some nine times as many as those of consecutive frames.
+JITTER_GAPS = 3
 #: The noise the fit reads beside the motion.
 NOISE = ("detection_jitter_um", "noise_um_sqrt_s", "mobility_std")
-#: What the fit says where the detections lie too seldom on consecutive frames to read the noise.
+#: What the fit says where the detections lie too seldom a few frames apart to read the noise.
 NOISE_UNREAD = ("the recording could not tell {names} from the motion (reported as 0 with an unknown error): "
-                "they are read from the errors of detections on consecutive frames, the jitter from pairs 1 to "
-                f"{SLOW_LAGS[-1]} frames apart, and too few lie on them (the detector dropped most frames); the "
+                "they are read from the errors of detections a few frames apart, the jitter from intervals of 1 "
+                f"to {JITTER_GAPS} frames that meet at a detection, and too few lie on them (the detector dropped "
+                "most frames); the "
                 "twin keeps the base's values of these; for a twin with this swarm's noise, record with the "
                 "camera at a rate the detector keeps up with")
 #: How far off (as a fraction) the base's known share may be where the detections are of a ribbon as a camera
@@ -951,8 +957,8 @@ def latency_trade(grid: np.ndarray, thetas: np.ndarray, best: int) -> np.ndarray
 def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, latency: float, t_from: float,
             t_to: float) -> tuple[float, float, float]:
     """The detection jitter (um per axis) and its standard error (:func:`position_jitter`), and the detected
-    axis's jitter (rad; nan where no axis is detected), from the one-step prediction errors of consecutive
-    detections.
+    axis's jitter (rad; nan where no axis is detected), from the prediction errors of detections 1 to
+    ``JITTER_GAPS`` frames apart.
 
     The position jitter leaves out the windows after a flip the model decided near its threshold (within
     JITTER_FLIP_SLACK_RAD, in the three speed lags before the window or in it): a flip reverses the speed
@@ -963,74 +969,113 @@ def _jitter(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptions, 
     windows -10.5 %; 6326, alike: -14.4 %, now -4.3 %; on 24 other plants the mean absolute error stayed at
     2.1-2.2 %)."""
     period = _period(det)
-    win = _windows(cmd, det, opt, t_from, t_to, period, period)
+    win = _windows(cmd, det, opt, t_from, t_to, JITTER_GAPS * period, period)
     if len(win.t0) < 10:
         return 0.0, math.inf, math.nan
     drives = _drives(cmd, win, latency, opt.substep_s)
-    traj = trajectory(theta, drives, win, opt)[:, 0]
-    d = win.obs[:, 0] - traj[:, :2]  # (W, 2): x_{k+1} - predicted, the start being x_k as detected
+    traj = trajectory(theta, drives, win, opt)
+    d = win.obs - traj[..., :2]  # (W, G, 2): x_{k+g} - predicted, the start being x_k as detected
     frame = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     near = np.zeros(len(win.t0), bool)
     if opt.base.head_tail_symmetric:
         back = int(round(3.0 * float(theta[4]) / opt.substep_s))
         _trajectory(theta, drives, win, opt, near, near_from=max(0, win.burn - back), slack=JITTER_FLIP_SLACK_RAD)
-    j, se_j = position_jitter(d, win.mask[:, 0] & ~near, frame)
-    return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 2], frame)
+    block = max(8, int(round(DIFFUSION_BLOCK_S / period)))
+    j, se_j = position_jitter(d, win.mask & ~near[:, None], frame, block)
+    return j, se_j, _axis_jitter(theta, drives, win, opt, traj[:, 0, 2], frame)
 
 
-def position_jitter(d: np.ndarray, ok: np.ndarray, frame: np.ndarray) -> tuple[float, float]:
-    """The detection jitter (um per axis) and its standard error from one-step position errors ``d`` (W, 2;
-    detected where ``ok``, starting at frames ``frame``; 0 and inf with too few). White jitter n gives one-step
-    errors n_{k+1} - n_k, whose lag-1 covariance is -jitter^2; the diffusion adds to the lag 0 only. A share
-    of the errors that drifts over seconds (a mobility or a speed off the model's) adds to every lag alike, so
-    the lag 1 is read against the mean of SLOW_LAGS: taken alone, it read 0.41 um for 0.69 on plant 6273
-    (mobility std 0.17)."""
-    covariances = _lag_covariances(d, ok, frame, SLOW_LAGS[-1])
-    if covariances is None:
+def position_jitter(d: np.ndarray, ok: np.ndarray, frame: np.ndarray,
+                    block_frames: int = 40) -> tuple[float, float]:
+    """The detection jitter (um per axis) and its standard error from position errors ``d`` (W, G, 2): from
+    each window's start detection (at frame ``frame``, increasing) to the one g = 1..G frames later, detected
+    where ``ok`` (W, G); 0 and inf with too few.
+
+    White jitter n gives the error of an interval [a, b] n_b - n_a, so two intervals that meet ([a, b], [b, c])
+    covary by -jitter^2; the diffusion adds only to an interval with itself. A share of the errors that drifts
+    over seconds (a mobility or a speed off the model's) adds to every pair alike, so per pair of interval
+    lengths the meeting pairs are read against the mean of pairs that start 1 to 4 frames after the first one
+    ends (SLOW_LAGS; taken alone, the meeting pairs of consecutive frames read 0.41 um for 0.69 on plant 6273,
+    mobility std 0.17). The lengths' readings are pooled by their inverse variance. Where the detector drops
+    frames, few runs of consecutive frames are whole, and the longer intervals hold most of the meeting pairs
+    (60 % of the frames dropped: 0.064 pairs of consecutive frames per frame, 0.58 of intervals up to 3 frames).
+    The error is a bootstrap over blocks of ``block_frames`` of window starts (pairs that share a detection
+    covary), or with fewer than 5 blocks the pooled inverse variance."""
+    gaps = d.shape[1]
+    ok = ok.copy()
+    for g in range(gaps):
+        if ok[:, g].any():
+            ok[:, g] &= _inliers(d[:, g], d[ok[:, g], g])
+    z = np.where(ok[..., None], d - np.array([d[ok[:, g], g].mean(axis=0) if ok[:, g].any() else np.zeros(2)
+                                              for g in range(gaps)])[None], 0.0)
+    c0 = np.array([float(np.mean(z[ok[:, g], g] ** 2)) if ok[:, g].any() else math.inf for g in range(gaps)])
+    block = frame // block_frames
+    n_blocks = int(block.max()) + 1 if len(block) else 0
+    sums, counts, weights = [], [], []  # per pair of lengths: per block, the meeting and the slow pairs' sums
+    for g1 in range(1, gaps + 1):
+        for g2 in range(1, gaps + 1):
+            s_c, n_c = [], []
+            for lag in (g1, *(g1 - 1 + slow for slow in SLOW_LAGS)):
+                later = np.searchsorted(frame, frame + lag).clip(max=len(frame) - 1)
+                pair = ok[:, g1 - 1] & ok[later, g2 - 1] & (frame[later] == frame + lag)
+                product = np.sum(z[:, g1 - 1] * z[later, g2 - 1], axis=-1)
+                s_c.append(np.bincount(block[pair], product[pair], n_blocks))
+                n_c.append(2.0 * np.bincount(block[pair], minlength=n_blocks))
+            pairs = np.array([n.sum() for n in n_c]) / 2.0
+            if pairs.min() < 10:
+                continue
+            sums.append(np.array(s_c))
+            counts.append(np.array(n_c))
+            weights.append(1.0 / (c0[g1 - 1] * c0[g2 - 1]
+                                  * (1.0 / pairs[0] + float(np.mean(1.0 / pairs[1:])) / len(SLOW_LAGS)) / 2.0))
+    if not weights:
         return 0.0, math.inf
-    c0, lags, pairs = covariances
-    slow = slice(SLOW_LAGS[0] - 1, None)
-    j = math.sqrt(max(0.0, float(np.mean(lags[slow])) - lags[0]))
-    # a sample covariance of n Gaussian errors has a std of about c0 / sqrt(2 n); the slow lags' mean adds its
-    # own (a quarter where the lags hold as many pairs; where frames were dropped, the farther lags hold fewer)
-    se_j2 = c0 * math.sqrt((1.0 / pairs[0] + float(np.mean(1.0 / pairs[slow])) / len(SLOW_LAGS)) / 2.0)
+    w = np.array(weights) / np.sum(weights)
+    sums_b, counts_b = np.array(sums), np.array(counts)  # (C, 1 + slow lags, blocks)
+
+    def square(times: np.ndarray) -> float:
+        """The pooled jitter^2 with each block taken ``times`` times."""
+        mean = (sums_b @ times) / np.maximum(counts_b @ times, 1.0)
+        return float(w @ (mean[:, 1:].mean(axis=1) - mean[:, 0]))
+
+    j2 = square(np.ones(n_blocks))
+    if n_blocks >= 5:
+        rng = np.random.default_rng(DIFFUSION_SEED)
+        draws = [square(np.bincount(rng.integers(n_blocks, size=n_blocks), minlength=n_blocks).astype(float))
+                 for _ in range(DIFFUSION_BOOTSTRAP)]
+        se_j2 = float(np.std(draws, ddof=1))
+    else:
+        se_j2 = 1.0 / math.sqrt(float(np.sum(weights)))
+    j = math.sqrt(max(0.0, j2))
     return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
 
-def _lag_covariances(d: np.ndarray, ok: np.ndarray, frame: np.ndarray,
-                     lags: int = 1) -> tuple[float, np.ndarray, np.ndarray] | None:
-    """The lag-0 and the lag-1..``lags`` autocovariances of one-step errors ``d`` (W, D; detected where ``ok``,
-    starting at frames ``frame``, increasing), without wall contacts and glitches (:func:`_inliers`), and how
-    many pairs each lag holds (None: fewer than 10 at some lag). A pair at lag L is any two errors L frames apart,
-    whatever the frames between them: where the detector dropped frames, few runs of L + 2 frames are whole."""
+def _lag1_covariance(d: np.ndarray, ok: np.ndarray, frame: np.ndarray) -> float | None:
+    """The lag-1 autocovariance of one-step errors ``d`` (W, D; detected where ``ok``, starting at frames
+    ``frame``, increasing) over the pairs on consecutive frames, without wall contacts and glitches
+    (:func:`_inliers`; None: fewer than 10 pairs)."""
     if not ok.any():
         return None
     ok = ok & _inliers(d, d[ok])
     z = d - d[ok].mean(axis=0)
-    pairs, covariances = [], []
-    for lag in range(1, lags + 1):
-        later = np.searchsorted(frame, frame + lag).clip(max=len(frame) - 1)
-        pair = ok & ok[later] & (frame[later] == frame + lag)
-        if pair.sum() < 10:
-            return None
-        pairs.append(pair)
-        covariances.append(float(np.mean(z[pair] * z[later[pair]])))
-    return float(np.mean(z[pairs[0]] ** 2)), np.array(covariances), np.array([int(p.sum()) for p in pairs])
+    later = np.searchsorted(frame, frame + 1).clip(max=len(frame) - 1)
+    pair = ok & ok[later] & (frame[later] == frame + 1)
+    return float(np.mean(z[pair] * z[later[pair]])) if pair.sum() >= 10 else None
 
 
 def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
                  axis: np.ndarray, frame: np.ndarray) -> float:
-    """The detected axis's jitter (rad) from one-step windows' axis errors: white axis jitter a gives errors
+    """The detected axis's jitter (rad) from the windows' first step's axis errors: white axis jitter a gives errors
     a_{k+1} - c a_k, c the model's answer to its start axis, whose lag-1 covariance is -c a^2."""
     if win.axis is None:
         return math.nan
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
     answer = float(np.median(_axis_difference(turned - axis) / 0.01))
     d = _axis_difference(win.axis[:, 0] - axis)
-    covariances = _lag_covariances(np.nan_to_num(d)[:, None], ~np.isnan(d), frame) if answer > 0 else None
-    if covariances is None:
+    covariance = _lag1_covariance(np.nan_to_num(d)[:, None], ~np.isnan(d), frame) if answer > 0 else None
+    if covariance is None:
         return math.nan
-    return math.sqrt(max(0.0, -covariances[1][0] / answer))
+    return math.sqrt(max(0.0, -covariance / answer))
 
 
 class _Prediction(NamedTuple):
@@ -1100,7 +1145,8 @@ class _Growth:
     known_for_weights: np.ndarray
     block: np.ndarray
     window: np.ndarray
-    #: How far off (a fraction) the known share may be (SEEN_SHARE_DOUBT for a seen ribbon, else 0).
+    #: How far off (a fraction) the known share may be: SEEN_SHARE_DOUBT for a seen ribbon and the heading
+    #: noise's doubt (:func:`heading_share_doubt`) in quadrature.
     known_doubt: float = 0.0
 
     def scaled(self, factor: float) -> _Growth:
@@ -1121,7 +1167,7 @@ class _Growth:
 
 
 def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
-            predicted: _Prediction) -> _Growth | None:
+            predicted: _Prediction, heading_doubt: float = 0.0) -> _Growth | None:
     """How the windows' errors grow with the step k = 1..H, as a regression (None: too few errors).
 
     Per window and step, the squared position error (both axes) has the mean 4 j^2 (the detection jitter at
@@ -1130,7 +1176,8 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     mobility) + c_h |d pred / d h0|^2 (an error of the detected start axis). These are regressed with
     non-negative coefficients, the jitter free; the one-step split of 2 j^2 + q^2 T could not see q where the
     jitter dominates a step, and the growth without the heading noise took it for diffusion. ``predicted`` is
-    :func:`_predicted`'s."""
+    :func:`_predicted`'s; ``heading_doubt`` how far off (a fraction) the known share may be for the heading
+    noise's error (:func:`heading_share_doubt`), beside a seen ribbon's ``SEEN_SHARE_DOUBT``."""
     traj, axis, still, _ = predicted
     pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
@@ -1151,7 +1198,20 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
             np.sum(((turned - traj) / 0.01) ** 2, axis=-1))
     which = np.broadcast_to(np.arange(len(win.t0))[:, None], use.shape)[use]
     return _Growth(np.stack([c[use] for c in cols], axis=1), np.sum(r ** 2, axis=-1)[use], known[0][use],
-                   known[1][use], _blocks(win, use), which, SEEN_SHARE_DOUBT if opt.rendered else 0.0)
+                   known[1][use], _blocks(win, use), which,
+                   math.hypot(SEEN_SHARE_DOUBT if opt.rendered else 0.0, heading_doubt))
+
+
+def heading_share_doubt(heading: tuple[float, float] | None, values: dict[str, float]) -> float:
+    """How far off (a fraction) the known share may be for the measured heading noise's error: the share grows
+    as the noise's square, so twice the noise's relative error, its model-error floor counted (at most 1). The
+    diffusion is read beside that share, and where the share dominates the errors' growth (a fast swarm with a
+    noisy heading), a share off by this much moves the diffusion by more than its bootstrap sees: plant 5155's
+    0.83 um/sqrt(s) read 1.47 +- 0.32 beside 0.076 +- 0.005 rad/sqrt(s) at 28 um/s."""
+    if heading is None or heading[0] <= 0:
+        return 0.0
+    relative = math.hypot(heading[1], model_error_floor("heading_noise_rad_sqrt_s", values)) / heading[0]
+    return min(1.0, 2.0 * relative)
 
 
 def _used_errors(r: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -1971,6 +2031,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
     measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
                 if found is not None}
+    doubt = heading_share_doubt(heading, {"heading_noise_rad_sqrt_s": heading[0]} if heading else {})
 
     Read = tuple[_Growth | None, float | np.ndarray]
 
@@ -1983,7 +2044,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         known."""
         if predicted is None:
             predicted = _predicted(theta, drives, plain, opt)
-        growth = _growth(theta, drives, plain, opt, period, predicted)
+        growth = _growth(theta, drives, plain, opt, period, predicted, doubt)
         *found, mobility_var = _diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter)
         return (predicted, *found, (growth, mobility_var))
 
@@ -2021,7 +2082,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     smoothed = path(theta, drives, predicted, diff, mob, opt.horizon_s) if mob > 0 else None
     if smoothed is not None:
         scaled = replace(plain, scale=smoothed[0])
-        growth = _growth(theta, drives, scaled, opt, period, _predicted(theta, drives, scaled, opt))
+        growth = _growth(theta, drives, scaled, opt, period, _predicted(theta, drives, scaled, opt), doubt)
         if growth is not None:
             diff = _diffusion(growth, smoothed[1])
             se_diff = _diffusion_error(growth, smoothed[1], diff)
