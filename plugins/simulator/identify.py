@@ -132,14 +132,15 @@ SENSE_Z = 2.0
 #: brought the 90th percentile to 1.64, the nineteenth raised the heading lag's, the speed lag's, the motion
 #: bias's, the exponent's and v_max's to their medians' need and left the others; the twentieth lowered v_max's
 #: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
-#: most of the heading lag's into HEADING_NOISE_SHARE). A real swarm's misfit is at least this. The diffusion's
+#: most of the heading lag's into HEADING_NOISE_SHARE; the twenty-sixth lowered the jitter's from 0.035 to its
+#: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames). A real swarm's misfit is at least this. The diffusion's
 #: and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
 #: already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "tau_heading_s": (0.02, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
     "speed_exponent": (0.051, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
-    "detection_jitter_um": (0.035, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
+    "detection_jitter_um": (0.029, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
 
 
 #: The heading noise's share of a parameter's model error, per rad/sqrt(s) of the fitted heading noise: a
