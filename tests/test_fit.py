@@ -57,6 +57,7 @@ from swarmbus_plugins.simulator.identify import (
     model_theta,
     noisy_turn_notes,
     position_jitter,
+    sample_std_error,
     short_recording_notes,
     speed_curve_mobility_share,
 )
@@ -303,6 +304,18 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
     assert 0.1 <= se <= 2.0, f"diffusion {q:.2f} +- {se:.2f} um/sqrt(s)"
     # a diffusion of 0 beside the base's true known noise is no sign that the base over-states it
     assert not [n for n in r.notes if "known noise" in n]
+
+
+def test_a_std_read_from_a_few_values_has_an_error_that_covers_its_long_run():
+    """The mobility std's printed error is that of the swarm's long-run std, read from the recording's few
+    independent values of the factor (a 5-minute recording spans about 6 of a 20-s mobility's). The truth must
+    lie within one error of the reading at least as often as a normal's 68 %: a large sample's 1 / sqrt(2 n)
+    covered it 64-67 % of the time from 3 to 8 values (plant 6838's 0.145 read 0.062 +- 0.019)."""
+    rng = np.random.default_rng(1)
+    for n in (3, 5, 8):
+        read = np.sqrt(rng.chisquare(n, 20000) / n)  # a unit std read from n values
+        assert np.mean(np.abs(read - 1.0) <= sample_std_error(n) * read) >= 0.683, n
+    assert sample_std_error(1000) == pytest.approx(1 / math.sqrt(2000), rel=0.02)
 
 
 def test_a_diffusion_read_beside_a_heading_share_is_known_no_better_than_that_share():

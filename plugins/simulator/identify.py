@@ -52,6 +52,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import brentq, least_squares, lsq_linear, nnls
 from scipy.signal import lfilter
+from scipy.stats import chi2
 from swarmbus_plugins.simulator.physics import SwarmModel
 from threadpoolctl import threadpool_limits
 
@@ -1350,8 +1351,9 @@ def _root_error(root: float, se_square: float) -> float:
 def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
                             predicted: _Prediction,
                             jitter: float) -> tuple[float, float, float, float, float]:
-    """The diffusion and the mobility std with their errors, each taking the other's share as known, and the
-    mobility's variance the last diffusion took as known.
+    """The diffusion and the mobility std with their errors (the mobility's of its long run, see
+    :func:`_mobility`), each taking the other's share as known, and the mobility's variance the last diffusion
+    took as known.
 
     The mobility's error grows with the displacement as the errors of a fit that is off do, so the growth
     regression's own speed-factor column took only part of it (two thirds of the realised mobility variance on
@@ -1363,19 +1365,20 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
     the regression's own column takes it, as before (on development plants 1002 and 1009, 4.7 um of jitter and
     little mobility, the loop drove the diffusion from 1.5 and 0.8 to 0, true 1.9 and 1.0)."""
     if growth is None:
-        return 0.0, math.inf, *_mobility(theta, win, opt, predicted, 0.0, jitter), 0.0
+        mob, _, se_long_run = _mobility(theta, win, opt, predicted, 0.0, jitter)
+        return 0.0, math.inf, mob, se_long_run, 0.0
     mob = 0.0
     for i in range(NOISE_ROUNDS):
         diff = _diffusion(growth, mob ** 2)
-        new, se_mob = _mobility(theta, win, opt, predicted, diff, jitter)
+        new, se_mob, se_long_run = _mobility(theta, win, opt, predicted, diff, jitter)
         if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
-            return diff, _diffusion_error(growth, 0.0, diff), new, se_mob, 0.0
+            return diff, _diffusion_error(growth, 0.0, diff), new, se_long_run, 0.0
         settled = abs(new - mob) < 1e-3
         mob = new
         if settled:
             break
     diff = _diffusion(growth, mob ** 2)
-    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_mob, mob ** 2
+    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_long_run, mob ** 2
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -1751,20 +1754,34 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Pred
 
 
 def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Prediction,
-              diffusion: float, jitter: float) -> tuple[float, float]:
+              diffusion: float, jitter: float) -> tuple[float, float, float]:
     """Relative std of the speed factor across windows beyond what the windows' noise explains (the
-    :func:`_factors`' null), and its standard error: it counts the recording's about T / (2 mobility_tau_s)
-    independent values of the factor and the null's spread across copies."""
+    :func:`_factors`' null), and two standard errors: they count the recording's about T / (2 mobility_tau_s)
+    independent values of the factor and the null's spread across copies. The first takes the values' share
+    as a large sample's, 1 / sqrt(2 n) of the std, the std standing for the recording's own spread (what the
+    diffusion is read beside, and what the loop in :func:`_diffusion_and_mobility` weighs); the second is the
+    error of the swarm's long-run std, which the twin takes (:func:`sample_std_error`)."""
     f = _factors(theta, win, opt, predicted, diffusion, jitter)
     if f is None:
-        return 0.0, math.inf
+        return 0.0, math.inf, math.inf
     std = math.sqrt(max(0.0, _robust_spread(f.values) - f.null_mean))
     n_eff = _mobility_values(win, opt)
     # the error: the mobility's few independent values (as a sample std), beside the noise's own share of the
     # observed spread (one copy's worth of the null's spread across copies) and the null mean's (over the copies)
     se_noise = f.null_sd * math.sqrt(1.0 + 1.0 / f.null_copies)
-    se_values = max(std, math.sqrt(f.null_mean)) / math.sqrt(2.0 * n_eff)
-    return std, math.hypot(se_values, se_noise / (2.0 * max(std, math.sqrt(se_noise))))
+    scale, se_null = max(std, math.sqrt(f.null_mean)), se_noise / (2.0 * max(std, math.sqrt(se_noise)))
+    return (std, math.hypot(scale / math.sqrt(2.0 * n_eff), se_null),
+            math.hypot(scale * sample_std_error(n_eff), se_null))
+
+
+def sample_std_error(n: float) -> float:
+    """The standard error, relative to it, of a std read from ``n`` independent values: half the one-sigma
+    interval of the std that could have given it (a chi-square's with n degrees of freedom). Over a few values
+    the interval reaches far above the reading and little below it, and 1 / sqrt(2 n), a large sample's error,
+    under-covered there: plant 6838's 0.145 read 0.062 +- 0.019 from about 5.6 of the mobility's values (the
+    recording's own spread was 0.065), where half the interval is 0.36 of the reading against 0.30."""
+    n = max(n, 1.0)
+    return 0.5 * (math.sqrt(n / chi2.ppf(0.158655, n)) - math.sqrt(n / chi2.ppf(0.841345, n)))
 
 
 def mobility_path(t_s: np.ndarray, factors: np.ndarray, at_s: np.ndarray, std: float, tau_s: float,
@@ -2087,7 +2104,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         if growth is not None:
             diff = _diffusion(growth, smoothed[1])
             se_diff = _diffusion_error(growth, smoothed[1], diff)
-            mob, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
+            mob, _, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
             read = (growth, smoothed[1])
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
