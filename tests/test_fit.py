@@ -322,9 +322,9 @@ def test_a_diffusion_read_beside_a_heading_share_is_known_no_better_than_that_sh
     """Where the heading noise's share is most of the errors' growth (a fast swarm with a noisy heading), a
     share drawn 10 % under the recording's moves the diffusion far beyond the bootstrap's error: the error must
     count the heading noise's doubt (0.2 +- 0.01 rad/sqrt(s), its floor counted: the share +-16 %)."""
-    assert heading_share_doubt(None, {}) == 0.0
-    assert heading_share_doubt((0.2, math.inf), {"heading_noise_rad_sqrt_s": 0.2}) == 1.0
-    doubt = heading_share_doubt((0.2, 0.01), {"heading_noise_rad_sqrt_s": 0.2})
+    assert heading_share_doubt(None) == 0.0
+    assert heading_share_doubt((0.2, math.inf)) == 1.0
+    doubt = heading_share_doubt((0.2, 0.01))
     assert doubt == pytest.approx(0.156, abs=0.001)
     rng = np.random.default_rng(0)
     windows, steps, period = 600, 20, 0.1

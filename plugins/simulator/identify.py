@@ -80,8 +80,9 @@ DIFFUSION_BLOCK_S = 4.0
 DIFFUSION_SEED = 17
 #: The lags (detection periods) whose mean autocovariance of the one-step position errors stands for the
 #: errors' slow share at lag 1 (:func:`position_jitter`; for longer intervals, the pairs that start as far
-#: after the first one ends as these do after a one-frame interval ends: 1 to 4 frames). An even count: the sample autocovariances of
-#: differenced jitter alternate in sign from lag to lag, and a pair of lags cancels most of that. Chosen on
+#: after the first one ends as these do after a one-frame interval ends: 1 to 4 frames). An even count: the
+#: sample autocovariances of differenced jitter alternate in sign from lag to lag, and a pair of lags cancels
+#: most of that. Chosen on
 #: plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst 8.9 %; lag 1 alone 4.6 %, 41 %).
 SLOW_LAGS = range(2, 6)
 #: The longest interval (detection periods) between two detections whose prediction error the jitter is read
@@ -134,8 +135,8 @@ SENSE_Z = 2.0
 #: bias's, the exponent's and v_max's to their medians' need and left the others; the twentieth lowered v_max's
 #: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
 #: most of the heading lag's into HEADING_NOISE_SHARE; the twenty-sixth lowered the jitter's from 0.035 to its
-#: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames). A real swarm's misfit is at least this. The diffusion's
-#: and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
+#: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames). A real swarm's misfit is at least
+#: this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
 #: already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "tau_heading_s": (0.02, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
@@ -1004,13 +1005,12 @@ def position_jitter(d: np.ndarray, ok: np.ndarray, frame: np.ndarray,
     The error is a bootstrap over blocks of ``block_frames`` of window starts (pairs that share a detection
     covary), or with fewer than 5 blocks the pooled inverse variance."""
     gaps = d.shape[1]
-    ok = ok.copy()
-    for g in range(gaps):
+    ok, z, c0 = ok.copy(), np.zeros_like(d), np.full(gaps, math.inf)
+    for g in range(gaps):  # each length without wall contacts and glitches, about its mean
         if ok[:, g].any():
             ok[:, g] &= _inliers(d[:, g], d[ok[:, g], g])
-    z = np.where(ok[..., None], d - np.array([d[ok[:, g], g].mean(axis=0) if ok[:, g].any() else np.zeros(2)
-                                              for g in range(gaps)])[None], 0.0)
-    c0 = np.array([float(np.mean(z[ok[:, g], g] ** 2)) if ok[:, g].any() else math.inf for g in range(gaps)])
+            z[ok[:, g], g] = d[ok[:, g], g] - d[ok[:, g], g].mean(axis=0)
+            c0[g] = float(np.mean(z[ok[:, g], g] ** 2))
     block = frame // block_frames
     n_blocks = int(block.max()) + 1 if len(block) else 0
     sums, counts, weights = [], [], []  # per pair of lengths: per block, the meeting and the slow pairs' sums
@@ -1067,8 +1067,8 @@ def _lag1_covariance(d: np.ndarray, ok: np.ndarray, frame: np.ndarray) -> float 
 
 def _axis_jitter(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
                  axis: np.ndarray, frame: np.ndarray) -> float:
-    """The detected axis's jitter (rad) from the windows' first step's axis errors: white axis jitter a gives errors
-    a_{k+1} - c a_k, c the model's answer to its start axis, whose lag-1 covariance is -c a^2."""
+    """The detected axis's jitter (rad) from the windows' first-step axis errors: white axis jitter a gives
+    errors a_{k+1} - c a_k, c the model's answer to its start axis, whose lag-1 covariance is -c a^2."""
     if win.axis is None:
         return math.nan
     turned = trajectory(theta, drives, replace(win, h0=win.h0 + 0.01), opt)[:, 0, 2]
@@ -1204,16 +1204,17 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
                    math.hypot(SEEN_SHARE_DOUBT if opt.rendered else 0.0, heading_doubt))
 
 
-def heading_share_doubt(heading: tuple[float, float] | None, values: dict[str, float]) -> float:
-    """How far off (a fraction) the known share may be for the measured heading noise's error: the share grows
-    as the noise's square, so twice the noise's relative error, its model-error floor counted (at most 1). The
-    diffusion is read beside that share, and where the share dominates the errors' growth (a fast swarm with a
-    noisy heading), a share off by this much moves the diffusion by more than its bootstrap sees: plant 5155's
-    0.83 um/sqrt(s) read 1.47 +- 0.32 beside 0.076 +- 0.005 rad/sqrt(s) at 28 um/s."""
+def heading_share_doubt(heading: tuple[float, float] | None) -> float:
+    """How far off (a fraction) the known share may be for the measured heading noise (value, standard error):
+    the share grows as the noise's square, so twice the noise's relative error, its model-error floor counted
+    (at most 1). The diffusion is read beside that share, and where the share dominates the errors' growth (a
+    fast swarm with a noisy heading), a share off by this much moves the diffusion by more than its bootstrap
+    sees: plant 6798's 0.64 um/sqrt(s), read at its true parameters, is 2.39, 1.62 and 0.16 with the heading
+    noise at 0.9, 1 and 1.1 times its own 0.25 rad/sqrt(s)."""
     if heading is None or heading[0] <= 0:
         return 0.0
-    relative = math.hypot(heading[1], model_error_floor("heading_noise_rad_sqrt_s", values)) / heading[0]
-    return min(1.0, 2.0 * relative)
+    floor = model_error_floor("heading_noise_rad_sqrt_s", {"heading_noise_rad_sqrt_s": heading[0]})
+    return min(1.0, 2.0 * math.hypot(heading[1], floor) / heading[0])
 
 
 def _used_errors(r: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -2049,7 +2050,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
     measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
                 if found is not None}
-    doubt = heading_share_doubt(heading, {"heading_noise_rad_sqrt_s": heading[0]} if heading else {})
+    doubt = heading_share_doubt(heading)
 
     Read = tuple[_Growth | None, float | np.ndarray]
 
