@@ -59,6 +59,7 @@ from swarmbus_plugins.simulator.identify import (
     position_jitter,
     sample_std_error,
     short_recording_notes,
+    span_variance_share,
     speed_curve_mobility_share,
 )
 from swarmbus_plugins.simulator.node import Simulator, swarm_model
@@ -304,6 +305,27 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
     assert 0.1 <= se <= 2.0, f"diffusion {q:.2f} +- {se:.2f} um/sqrt(s)"
     # a diffusion of 0 beside the base's true known noise is no sign that the base over-states it
     assert not [n for n in r.notes if "known noise" in n]
+
+
+@pytest.mark.parametrize("span_s", [114.0, 227.0])
+def test_a_drifting_mobilitys_spread_over_a_recording_is_the_share_of_its_long_run_that_is_allowed_for(span_s):
+    """A mobility drifting with a 20-s correlation time, seen as 2-s windows' means about the recording's own
+    mean, shows only part of its long-run variance (the twin's): the share must be the one the fit divides
+    out, within 5 %. Before, the fit reported the recording's spread, 10 % (5 minutes) to 16 % (150 s) under
+    the long run's std."""
+    rng = np.random.default_rng(4)
+    dt, tau, window = 0.1, 20.0, 2.0
+    n, runs = int(span_s / dt), 600
+    a = math.exp(-dt / tau)
+    z = np.empty((runs, n))
+    z[:, 0] = rng.standard_normal(runs)
+    for k in range(1, n):
+        z[:, k] = a * z[:, k - 1] + math.sqrt(1 - a * a) * rng.standard_normal(runs)
+    per = int(window / dt)
+    means = z[:, : n // per * per].reshape(runs, -1, per).mean(axis=2)
+    shown = float(np.mean(np.var(means, axis=1)))
+    assert shown == pytest.approx(span_variance_share(span_s, window, tau), rel=0.05)
+    assert span_variance_share(span_s, window, 0.0) == 1.0
 
 
 def test_a_std_read_from_a_few_values_has_an_error_that_covers_its_long_run():

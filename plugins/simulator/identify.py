@@ -1775,6 +1775,23 @@ def _mobility(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Pre
             math.hypot(scale * sample_std_error(n_eff), se_null))
 
 
+def mean_variance_share(x: float) -> float:
+    """The variance of a unit Ornstein-Uhlenbeck process's mean over ``x`` correlation times (1 at 0)."""
+    return 1.0 if x <= 1e-9 else 2.0 / x * (1.0 - (1.0 - math.exp(-x)) / x)
+
+
+def span_variance_share(span_s: float, window_s: float, tau_s: float) -> float:
+    """The share of a drifting factor's long-run variance (an Ornstein-Uhlenbeck process of correlation time
+    ``tau_s``; 0: constant) that its means over windows of ``window_s`` show about their mean over a recording
+    of ``span_s``: the windows' own averaging and the recording's mean take the rest. The fit reads the
+    mobility from the windows' spread about the recording's speed scale, so a 5-minute recording of a 20-s
+    mobility showed 0.78 of its long-run variance (34 plants of 6000-6059; this gives 0.81) and a 150-s one
+    0.70 (0.68); the twin draws the long run. At least 0.25, where a recording spans hardly more than a window."""
+    if tau_s <= 0:
+        return 1.0
+    return max(0.25, mean_variance_share(window_s / tau_s) - mean_variance_share(span_s / tau_s))
+
+
 def sample_std_error(n: float) -> float:
     """The standard error, relative to it, of a std read from ``n`` independent values: half the one-sigma
     interval of the std that could have given it (a chi-square's with n degrees of freedom). Over a few values
@@ -2107,6 +2124,11 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
             se_diff = _diffusion_error(growth, smoothed[1], diff)
             mob, _, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
             read = (growth, smoothed[1])
+    # the windows' factors spread about the recording's own speed scale, which the diffusion is read beside;
+    # the twin and the speed curve's share take the long run's std
+    long_run = math.sqrt(span_variance_share(float(win.t0[-1] - win.t0[0]) + opt.horizon_s, opt.horizon_s,
+                                             opt.base.mobility_tau_s))
+    mob, se_mob = mob / long_run, se_mob / long_run
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2
