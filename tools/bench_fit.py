@@ -3,6 +3,7 @@
     .venv/bin/python tools/bench_fit.py [--minutes 5] [--fresh 5]        # fit time (target < 60 s)
     .venv/bin/python tools/bench_fit.py --recovery 20 [--dev] [--skip K] # parameter recovery
     .venv/bin/python tools/bench_fit.py --corner 10 [--skip K]           # the same where turns are noisy
+    .venv/bin/python tools/bench_fit.py --beyond 10 [--skip K]           # the same beyond the ranges
     .venv/bin/python tools/bench_fit.py --pipeline 10 [--skip K]         # the same through swarmbus up
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
     .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
@@ -22,6 +23,10 @@ recorded under the excite law for as long as profiles/rig/identify.toml records 
 for the shorter case the fit was developed on; ``--fps`` for another camera rate than the paper's 10 frames/s)
 and fitted; prints the per-quantity table of tests/support/plants.TOLERANCES (worst
 case, plants within) and exits 1 if any quantity misses its tolerance on any plant.
+
+``--beyond N``: recovery on N plants (seeds 12000 + K..) drawn as the others are but from ranges widened by half
+their width on both sides (within tests/support/plants.PHYSICAL): the fit on swarms beyond those it was
+developed and documented for, with the same tolerances.
 
 ``--corner N``: recovery on the N plants after the first K (``--skip K``), from seed 8000 on, that fall where
 the heading noise is at least 0.6 of the turn cap (in sqrt(s)), drawn as the others are: about 4 % of plants,
@@ -121,6 +126,8 @@ VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
 CORNER_FROM, CORNER_RATIO = 8000, 0.6
 #: --pipeline: its fresh seeds
 PIPELINE_FRESH = 10000
+#: --beyond: its fresh seeds, and how far each documented range is widened on both sides (of its width)
+BEYOND_FRESH, BEYOND_WIDEN = 12000, 0.5
 PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
 IDENTIFY = PAPER.with_name("identify.toml")
 #: The length (s) of the recording the identification profile makes: what a lab fits, so recovery's default.
@@ -258,13 +265,13 @@ class Fitted(NamedTuple):
 
 
 def fitted_in_process(recording_s: float, fps: float = 10.0, dropped: float = 0.0, stamp_s: float = 0.0,
-                      glitch: float = 0.0) -> Callable[[int], Fitted]:
+                      glitch: float = 0.0, widen: float = 0.0) -> Callable[[int], Fitted]:
     """Recovery's cases as tests/support/plants.excite records them: the plant driven in-process, detected
     (and commanded) at ``fps``; with ``dropped`` or ``stamp_s``, as a busy detector records them, and with
     ``glitch``, a detector taking something else for the swarm (tests/support/plants.busy_detector,
-    glitching_detector)."""
+    glitching_detector); with ``widen``, the plant drawn beyond the documented ranges (draw_plant's)."""
     def one_fit(seed: int) -> Fitted:
-        plant = draw_plant(seed)
+        plant = draw_plant(seed, widen)
         rec = excite(plant, seed, recording_s, fps=fps)
         if glitch:  # drawn apart from the dropped frames (with one seed, the same draws chose both)
             rec = glitching_detector(rec, glitch, [seed, 2])
@@ -458,6 +465,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=5.0, help="recording length (min) for the fit time")
     ap.add_argument("--fresh", type=int, default=5, help="fit time: plants drawn fresh (seeds 3000..)")
     ap.add_argument("--recovery", type=int, default=0, help="parameter recovery on N fresh plants (seeds 6000..)")
+    ap.add_argument("--beyond", type=int, default=0,
+                    help="parameter recovery on N plants drawn beyond the documented ranges (seeds 12000..)")
     ap.add_argument("--corner", type=int, default=0,
                     help="recovery on N plants whose heading noise is at least 0.6 of their turn cap (seeds 8000..)")
     ap.add_argument("--pipeline", type=int, default=0,
@@ -507,6 +516,13 @@ def main(argv: list[str] | None = None) -> int:
         fresh = range(RECOVERY_FRESH + args.skip, RECOVERY_FRESH + args.skip + args.recovery)
         if not recovery_table("recovery, fresh plants", fresh, in_process, recorded):
             status = 1
+    if args.beyond:
+        fresh = range(BEYOND_FRESH + args.skip, BEYOND_FRESH + args.skip + args.beyond)
+        beyond = fitted_in_process(args.recovery_s, args.fps, args.dropped, args.stamp_jitter_s, args.glitches,
+                                   BEYOND_WIDEN)
+        if not recovery_table(f"recovery beyond the documented ranges (each widened by {BEYOND_WIDEN:.0%} of its "
+                              "width on both sides)", fresh, beyond, recorded):
+            status = 1
     if args.corner and not recovery_table("recovery, plants with noisy turns", corner_seeds(args.corner, args.skip),
                                           in_process, recorded):
         status = 1
@@ -528,7 +544,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.paper_variants and not args.dev_only:
         fresh = range(VARIANTS_FRESH + args.skip, VARIANTS_FRESH + args.skip + args.paper_variants)
         paper_variant_table("paper-rig variants, fresh", fresh, args.seeds, 5.0)
-    if not (args.recovery or args.corner or args.pipeline or args.predictive or args.paper_variants):
+    if not (args.recovery or args.beyond or args.corner or args.pipeline or args.predictive or args.paper_variants):
         fit_time(args.minutes, args.fresh)
     return status
 

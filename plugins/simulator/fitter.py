@@ -23,7 +23,6 @@ from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_mod
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
 from swarmbus_plugins.simulator.twin import (
-    has_mobility_structure,
     simulator_params,
     twin_mobility_stderr,
     whole_mobility_law,
@@ -144,7 +143,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     nodes: dict[str, dict[str, Any]] = {sim: params}
     notes = list(result.notes)
     twin_stderr: dict[str, float] = {}
-    if has_mobility_structure(opt.base):
+    if opt.base.mobility_structured:
         twin_stderr = twin_mobility_stderr(result, opt.base)
         notes.append(_mobility_note(result, opt.base, params))
     if opt.rendered:

@@ -2125,10 +2125,13 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
             mob, _, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
             read = (growth, smoothed[1])
     # the windows' factors spread about the recording's own speed scale, which the diffusion is read beside;
-    # the twin and the speed curve's share take the long run's std
-    long_run = math.sqrt(span_variance_share(float(win.t0[-1] - win.t0[0]) + opt.horizon_s, opt.horizon_s,
-                                             opt.base.mobility_tau_s))
-    mob, se_mob = mob / long_run, se_mob / long_run
+    # the twin and the speed curve's share take the long run's std. Where the base has a mobility map or a
+    # ceiling, the spread is the whole factor's, whose share over a recording depends on where the swarm went:
+    # left as the recording showed it (paper-rig variant 380's twin went from +17 % / +22 % to +26 % / +42 %)
+    if not opt.base.mobility_structured:
+        long_run = math.sqrt(span_variance_share(float(win.t0[-1] - win.t0[0]) + opt.horizon_s, opt.horizon_s,
+                                                 opt.base.mobility_tau_s))
+        mob, se_mob = mob / long_run, se_mob / long_run
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
     z = (resid / opt.f_scale_um) ** 2

@@ -136,6 +136,11 @@ class SwarmModel:
         return min(factor, self.mobility_ceiling) if self.mobility_ceiling > 0 else factor
 
     @property
+    def mobility_structured(self) -> bool:
+        """True when the mobility is spread or capped beyond its time factor (a map or a ceiling)."""
+        return self.mobility_patch_std > 0 or self.mobility_ceiling > 0
+
+    @property
     def varies(self) -> bool:
         """True when a random plant variation (mobility or slip) is on, which draws from its own stream."""
         return self.mobility_std > 0 or self.slip_max_um_s > 0

@@ -39,11 +39,6 @@ def twin_latency(delay_s: float, substep_s: float = 0.01) -> float:
     return max(0.0, round(round((delay_s + 0.5 * substep_s) / substep_s) * substep_s, 6))
 
 
-def has_mobility_structure(base: SwarmModel) -> bool:
-    """True when the base's simulator spreads or caps the mobility beyond its time factor (map or ceiling)."""
-    return base.mobility_patch_std > 0 or base.mobility_ceiling > 0
-
-
 def whole_mobility_law(time_std: float, base: SwarmModel) -> tuple[float, float]:
     """The mean and relative std of the simulator's whole mobility factor: a time factor of std ``time_std``
     times the base's spatial map, each floored at 0.1 as the simulator floors them, capped at its ceiling. Both
@@ -61,7 +56,7 @@ def twin_mobility(spread: float, base: SwarmModel) -> tuple[float, float]:
     """The time mobility std that gives the base's whole factor the relative std ``spread`` (the fitted
     ``mobility_std``) and that factor's mean, which the twin's v_max divides out. Where the map alone spreads
     the factor more than ``spread``, the time std is 0; it is at most MAX_TIME_STD."""
-    if not has_mobility_structure(base):
+    if not base.mobility_structured:
         return min(spread, MAX_TIME_STD), 1.0
     if spread <= whole_mobility_law(0.0, base)[1]:
         time_std = 0.0
@@ -92,7 +87,7 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
         time_std, mean = twin_mobility(v["mobility_std"], base)
     else:  # unread (identify.NOISE_UNREAD): the base's
         time_std = base.mobility_std
-        mean = whole_mobility_law(time_std, base)[0] if has_mobility_structure(base) else 1.0
+        mean = whole_mobility_law(time_std, base)[0] if base.mobility_structured else 1.0
     return {
         "command_latency_s": twin_latency(v["command_latency_s"], substep_s),
         "tau_heading_s": round(v["tau_heading_s"], 4),

@@ -66,10 +66,23 @@ class Plant:
                 "heading_noise_rad_sqrt_s": m.heading_noise_rad_sqrt_s}
 
 
-def draw_plant(seed: int) -> Plant:
-    """A plant drawn uniformly within RANGES."""
+#: The physical limits of RANGES' values, for plants drawn beyond them (``draw_plant``'s ``widen``): a delay,
+#: lag, speed, noise or mobility is not negative, a turn cap not near 0, a speed curve not flat.
+PHYSICAL: dict[str, tuple[float, float]] = {
+    "command_latency_s": (0.0, math.inf), "tau_heading_s": (0.05, math.inf), "max_turn_rate_rad_s": (0.15, math.inf),
+    "v_max_um_s": (5.0, math.inf), "speed_exponent": (0.4, math.inf), "tau_speed_s": (0.05, math.inf),
+    "noise_um_sqrt_s": (0.0, math.inf), "detection_jitter_um": (0.1, math.inf), "mobility_std": (0.0, 0.35),
+    "heading_noise_rad_sqrt_s": (0.0, math.inf)}
+
+
+def draw_plant(seed: int, widen: float = 0.0) -> Plant:
+    """A plant drawn uniformly within RANGES, each range widened by ``widen`` of its width on both sides
+    (within PHYSICAL): plants beyond the documented ranges, for ``tools/bench_fit.py --beyond``."""
     rng = np.random.default_rng(seed)
-    v = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in RANGES.items()}
+    v = {}
+    for k, (lo, hi) in RANGES.items():
+        low, high = PHYSICAL.get(k, (-math.inf, math.inf))
+        v[k] = float(rng.uniform(max(low, lo - widen * (hi - lo)), min(high, hi + widen * (hi - lo))))
     model = SwarmModel(tau_heading_s=v["tau_heading_s"], max_turn_rate_rad_s=v["max_turn_rate_rad_s"],
                        v_max_um_s=v["v_max_um_s"], speed_exponent=v["speed_exponent"], tau_speed_s=v["tau_speed_s"],
                        motion_bias_rad=v["motion_bias_rad"], drift_um_s=(v["drift_x_um_s"], v["drift_y_um_s"]),
