@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import msgspec
-import numpy as np
 
 from swarmbus.contract.messages import Swarm, Target, Targets, Truth
 from swarmbus.contract.plugin import Plugin, param
+from swarmbus.contract.streams import stream_rng
 
 #: Mixed into the node's seed so the detection noise is a stream of its own (not the simulator's).
 NOISE_STREAM = 0x7A17
@@ -30,7 +30,7 @@ class DetectionNoise:
     def __init__(self, noise_um: float, heading_noise_rad: float, seed: int) -> None:
         self.noise_um = noise_um
         self.heading_noise_rad = heading_noise_rad
-        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed) % 2**63, NOISE_STREAM]))
+        self.rng = stream_rng(seed, NOISE_STREAM)
 
     def swarm(self, x_um: float, y_um: float, heading_rad: float) -> tuple[float, float, float]:
         """The detected centre and heading of a swarm at this true pose."""
@@ -54,7 +54,7 @@ class DetectorFaults:
 
     def __init__(self, dropped_share: float, glitch_share: float, glitch_um: float, seed: int) -> None:
         self.dropped_share, self.glitch_share, self.glitch_um = dropped_share, glitch_share, glitch_um
-        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed) % 2**63, FAULT_STREAM]))
+        self.rng = stream_rng(seed, FAULT_STREAM)
 
     def dropped(self) -> bool:
         """Whether this frame is dropped."""

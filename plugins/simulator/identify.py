@@ -82,8 +82,8 @@ DIFFUSION_SEED = 17
 #: errors' slow share at lag 1 (:func:`position_jitter`; for longer intervals, the pairs that start as far
 #: after the first one ends as these do after a one-frame interval ends: 1 to 4 frames). An even count: the
 #: sample autocovariances of differenced jitter alternate in sign from lag to lag, and a pair of lags cancels
-#: most of that. Chosen on
-#: plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst 8.9 %; lag 1 alone 4.6 %, 41 %).
+#: most of that. Chosen on plants 6240-6279 (docs/twin.md, section 5: the jitter's mean error 3.6 %, worst
+#: 8.9 %; lag 1 alone 4.6 %, 41 %).
 SLOW_LAGS = range(2, 6)
 #: The longest interval (detection periods) between two detections whose prediction error the jitter is read
 #: from (:func:`position_jitter`): where the detector drops frames, the pairs of intervals 1 to 3 frames long
@@ -136,8 +136,8 @@ SENSE_Z = 2.0
 #: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
 #: most of the heading lag's into HEADING_NOISE_SHARE; the twenty-sixth lowered the jitter's from 0.035 to its
 #: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames). A real swarm's misfit is at least
-#: this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors' growth and of the factors' spread)
-#: already cover their truth, and their tolerances are counted in them.
+#: this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors' growth and
+#: of the factors' spread) already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "tau_heading_s": (0.02, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
     "speed_exponent": (0.051, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
@@ -1041,13 +1041,10 @@ def position_jitter(d: np.ndarray, ok: np.ndarray, frame: np.ndarray,
         return float(w @ (mean[:, 1:].mean(axis=1) - mean[:, 0]))
 
     j2 = square(np.ones(n_blocks))
-    if n_blocks >= 5:
-        rng = np.random.default_rng(DIFFUSION_SEED)
-        draws = [square(np.bincount(rng.integers(n_blocks, size=n_blocks), minlength=n_blocks).astype(float))
-                 for _ in range(DIFFUSION_BOOTSTRAP)]
-        se_j2 = float(np.std(draws, ddof=1))
-    else:
-        se_j2 = 1.0 / math.sqrt(float(np.sum(weights)))
+    # the blocks resampled as the growth's are (each block a row of its own)
+    draws = _block_draws(np.arange(n_blocks), lambda drawn: square(np.bincount(drawn, minlength=n_blocks)
+                                                                       .astype(float)))
+    se_j2 = 1.0 / math.sqrt(float(np.sum(weights))) if draws is None else float(np.std(draws, ddof=1))
     j = math.sqrt(max(0.0, j2))
     return j, se_j2 / (2.0 * max(j, math.sqrt(se_j2)))
 
@@ -1709,11 +1706,15 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     return found, math.inf if draws is None else _root_error(found, float(np.std(draws, ddof=1)))
 
 
+def _span_s(win: _Windows, opt: FitOptions) -> float:
+    """How long the windows span, from the first one's start to the last one's end (s)."""
+    return float(win.t0[-1] - win.t0[0]) + opt.horizon_s
+
+
 def _mobility_values(win: _Windows, opt: FitOptions) -> float:
     """How many independent values of the mobility factor the fitted windows span (at least 1): one per two
     correlation times (``mobility_tau_s``)."""
-    span = float(win.t0[-1] - win.t0[0]) + opt.horizon_s
-    return max(span / (2.0 * opt.base.mobility_tau_s), 1.0)
+    return max(_span_s(win, opt) / (2.0 * opt.base.mobility_tau_s), 1.0)
 
 
 @dataclass(frozen=True)
@@ -2129,8 +2130,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # ceiling, the spread is the whole factor's, whose share over a recording depends on where the swarm went:
     # left as the recording showed it (paper-rig variant 380's twin went from +17 % / +22 % to +26 % / +42 %)
     if not opt.base.mobility_structured:
-        long_run = math.sqrt(span_variance_share(float(win.t0[-1] - win.t0[0]) + opt.horizon_s, opt.horizon_s,
-                                                 opt.base.mobility_tau_s))
+        long_run = math.sqrt(span_variance_share(_span_s(win, opt), opt.horizon_s, opt.base.mobility_tau_s))
         mob, se_mob = mob / long_run, se_mob / long_run
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich

@@ -25,6 +25,7 @@ from swarmbus_plugins.simulator.render import Camera, RenderOptions, encode_fram
 from swarmbus.contract.frames import coil_angle
 from swarmbus.contract.messages import Command, Frame, Swarm, Target, Truth
 from swarmbus.contract.plugin import Plugin, param
+from swarmbus.contract.streams import stream_rng
 
 #: Mixed into the node's seed for the camera's dropped frames: a stream of their own, so that dropping frames
 #: leaves the swarm, the targets and every delivered frame as they were.
@@ -268,8 +269,7 @@ class Simulator(Plugin):
         self.sim = Simulation(world, model, simulation_setup(p), seed=self.node.seed)
         self.camera = Camera(world, render_options(p), seed=self.node.seed + 1) if p.camera_fps > 0 else None
         self._frame_period_ns = int(round(1e9 / p.camera_fps)) if p.camera_fps > 0 else 0
-        self._frame_drops = np.random.default_rng(np.random.SeedSequence([int(self.node.seed) % 2**63,
-                                                                           FRAME_DROPS]))
+        self._frame_drops = stream_rng(self.node.seed, FRAME_DROPS)
         self._next_frame_ns: int | None = None
         self._started = False
         self._command: Command | None = None
