@@ -3,12 +3,13 @@ mobility map and ceiling (plugins/simulator/twin.py)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from swarmbus_plugins.simulator.identify import FitResult
-from swarmbus_plugins.simulator.physics import MobilityMap, SwarmModel
+from swarmbus_plugins.simulator.identify import FitResult, MobilityTrack
+from swarmbus_plugins.simulator.physics import MobilityMap, SwarmModel, _ou
 from swarmbus_plugins.simulator.twin import simulator_params, twin_mobility, twin_mobility_stderr
 
 PAPER_LIKE = replace(SwarmModel(), v_max_um_s=36.0, mobility_std=0.2, mobility_patch_std=0.25, mobility_ceiling=1.0)
@@ -63,3 +64,33 @@ def test_the_errors_written_beside_the_twins_mapped_values_are_mapped_with_them(
     assert se["v_max_um_s"] / params["v_max_um_s"] == pytest.approx(fitted.stderr["v_max_um_s"] / 30.0, rel=0.01)
     # near the map's own spread the time std moves faster than the spread it makes
     assert se["mobility_std"] > fitted.stderr["mobility_std"]
+
+
+def _recording_spread(model: SwarmModel, t_s: np.ndarray, xy_um: np.ndarray, arenas: int = 100) -> float:
+    """The spread of 2-s windows' mean mobility factor (every 1 s) about their mean along a path sampled every
+    0.5 s, as the simulator's own map and drifting factor make it, over ``arenas`` seeded arenas and days."""
+    rel_var = []
+    for k in range(arenas):
+        rng = np.random.default_rng([7, k])
+        field = MobilityMap(model.mobility_patch_std, model.mobility_patch_um, rng)
+        z = [rng.standard_normal()]
+        for _ in t_s[1:]:
+            z.append(_ou(z[-1], model.mobility_tau_s, 0.5, rng.standard_normal()))
+        factor = np.array([model.whole_mobility(z[i], field(*xy_um[i])) for i in range(len(t_s))])
+        windows = np.array([factor[i:i + 5].mean() for i in range(0, len(t_s) - 4, 2)])
+        rel_var.append(windows.var() / windows.mean() ** 2)
+    return math.sqrt(float(np.mean(rel_var)))
+
+
+def test_a_twins_time_mobility_counts_only_the_share_of_the_map_and_of_its_drift_the_recordings_path_showed():
+    # 5 minutes over about a 1000-um patch of a 600-um map: the windows saw part of the map's variance and of a
+    # 20-s factor's, so the whole law (over the arena and all time) would take the map for too much of it
+    plant = replace(PAPER_LIKE, mobility_ceiling=0.0)
+    t = np.arange(0.0, 300.01, 0.5)
+    xy = np.stack([2000.0 + 500.0 * np.sin(2 * np.pi * t / 70.0), 2000.0 + 450.0 * np.sin(2 * np.pi * t / 53.0)], axis=1)
+    starts = np.arange(0, len(t) - 4, 2)
+    points = starts[:, None] + np.array([0, 2, 4])[None, :]
+    track = MobilityTrack(t[points], xy[points])
+    spread = _recording_spread(plant, t, xy)
+    assert twin_mobility(spread, plant, track)[0] == pytest.approx(0.2, abs=0.015)
+    assert twin_mobility(spread, plant)[0] < 0.18

@@ -22,11 +22,7 @@ from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions
 from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
-from swarmbus_plugins.simulator.twin import (
-    simulator_params,
-    twin_mobility_stderr,
-    whole_mobility_law,
-)
+from swarmbus_plugins.simulator.twin import seen_spread_law, simulator_params, twin_mobility_stderr
 
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.hookspecs import FittedPlant
@@ -74,11 +70,11 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
             f"swarm's whole mobility, which the twin makes of its time factor, the base's mobility map "
             f"({base.mobility_patch_std:g}) and its ceiling ({base.mobility_ceiling:g}): so the twin's v_max_um_s is "
             f"{params['v_max_um_s']:.1f} and its mobility_std {params['mobility_std']:.3f}")
-    map_alone = whole_mobility_law(0.0, base)[1]
+    map_alone = seen_spread_law(base, result.track)(0.0)
     if params["mobility_std"] > 0.0 or map_alone <= v["mobility_std"]:
-        return f"{note}, which give the fitted mean and spread (docs/twin.md, section 3)"
-    note = (f"{note}; the map alone spreads the speed by {map_alone:.3f}, more than this recording showed "
-            f"({v['mobility_std']:.3f} +- {result.stderr['mobility_std']:.2g}), so the twin's spread is the map's")
+        return f"{note}, which give the fitted mean, and the fitted spread over this recording's path (docs/twin.md, section 3)"
+    note = (f"{note}; over this recording's path the map alone spreads the speed by {map_alone:.3f}, more than it "
+            f"showed ({v['mobility_std']:.3f} +- {result.stderr['mobility_std']:.2g}), so the twin's spread is the map's")
     if map_alone > v["mobility_std"] + 2.0 * result.stderr["mobility_std"]:
         note += " (more than 2 errors above it: if the substrate is more uniform, lower the base's mobility_patch_std)"
     return f"{note} (docs/twin.md, section 3)"

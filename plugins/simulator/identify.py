@@ -290,6 +290,18 @@ class FitResult:
     #: dropped (``dropped_share``), of its detections that were glitches (``glitch_share``) and their median
     #: distance off the swarm's track (``glitch_um``).
     detector: dict[str, float] = field(default_factory=dict)
+    #: Where and when the fitted windows ran (None: not known), which decides how much of a drifting or
+    #: spatially varying mobility their spread could show.
+    track: MobilityTrack | None = None
+
+
+@dataclass(frozen=True)
+class MobilityTrack:
+    """The start, middle and end of each fitted window: times (s, shape (W, 3)) and detected positions (um,
+    (W, 3, 2)). Each window's speed factor is the mobility averaged over its stretch of the track."""
+
+    t_s: np.ndarray
+    xy_um: np.ndarray
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -1711,6 +1723,19 @@ def _span_s(win: _Windows, opt: FitOptions) -> float:
     return float(win.t0[-1] - win.t0[0]) + opt.horizon_s
 
 
+def mobility_track(win: _Windows, period_s: float) -> MobilityTrack:
+    """The windows' track: each one's start and its middle and last detection (where undetected, the nearest
+    detection before it within the window, else the start)."""
+    steps = win.steps
+    xy = np.stack([win.x0, win.y0], axis=-1)[:, None, :].repeat(3, axis=1)
+    for col, step in ((1, max(steps // 2, 1)), (2, steps)):
+        for i in range(step):  # the latest detection at or before the step
+            seen = win.mask[:, i]
+            xy[seen, col] = win.obs[seen, i]
+    t = win.t0[:, None] + np.array([0.0, max(steps // 2, 1), steps])[None, :] * period_s
+    return MobilityTrack(t, xy)
+
+
 def _mobility_values(win: _Windows, opt: FitOptions) -> float:
     """How many independent values of the mobility factor the fitted windows span (at least 1): one per two
     correlation times (``mobility_tau_s``)."""
@@ -2180,4 +2205,4 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
-    return FitResult(values, stderr, prediction, len(win.t0), notes, faults)
+    return FitResult(values, stderr, prediction, len(win.t0), notes, faults, mobility_track(win, period))

@@ -225,6 +225,11 @@ class MobilityMap:
         wave = float(np.cos(self.kx * x_um + self.ky * y_um + self.phase).sum()) / 2.0
         return max(0.1, 1.0 + self.std * wave)
 
+    def unit_wave(self, x_um: np.ndarray, y_um: np.ndarray) -> np.ndarray:
+        """The map's unit-variance wave (before its std and floor) at arrays of points."""
+        x, y = np.asarray(x_um, float)[..., None], np.asarray(y_um, float)[..., None]
+        return np.cos(self.kx * x + self.ky * y + self.phase).sum(axis=-1) / 2.0
+
 
 @dataclass
 class SwarmState:

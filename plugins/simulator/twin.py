@@ -7,18 +7,21 @@ The simulator multiplies its time factor (``mobility_std``) by the base's spatia
 (``mobility_patch_std``) and caps the product at ``mobility_ceiling``. Both are inherited by the twin, so
 taking the fitted values as they are would count the map and the ceiling twice: on paper-rig plants the
 twin's mean speed came out 14 % slow (docs/twin.md, section 3). :func:`twin_mobility` picks the twin's time
-std and v_max so that its whole factor has the fitted spread and mean.
+std and v_max so that its whole factor has the fitted mean over the long run and, over a recording like the
+one fitted, its fitted spread: the recording's windows show only part of the map's and the time factor's
+variance, as much as its track covers (:func:`seen_spread_law`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import brentq
 from scipy.stats import norm
-from swarmbus_plugins.simulator.identify import UNLIMITED_TURN_RATE, FitResult
-from swarmbus_plugins.simulator.physics import SwarmModel
+from swarmbus_plugins.simulator.identify import UNLIMITED_TURN_RATE, FitResult, MobilityTrack
+from swarmbus_plugins.simulator.physics import MobilityMap, SwarmModel
 
 #: The twin's time mobility std is at most this (as the simulator's factor is floored at 0.1, a larger std
 #: hardly spreads it further).
@@ -26,6 +29,10 @@ MAX_TIME_STD = 1.0
 #: Normal quantiles per factor on which the whole factor's law is integrated: deterministic, and within
 #: 1e-3 of a million-draw Monte Carlo for the paper rig's mobility.
 _QUANTILES = norm.ppf((np.arange(400) + 0.5) / 400)
+#: Draws of the map and of the time factor over a recording's track (the same for every time std tried, so
+#: the spread it gives is smooth in the std and deterministic) and their seed.
+SEEN_DRAWS = 200
+SEEN_SEED = 16
 
 
 def twin_latency(delay_s: float, substep_s: float = 0.01) -> float:
@@ -52,18 +59,69 @@ def whole_mobility_law(time_std: float, base: SwarmModel) -> tuple[float, float]
     return mean, float(y.std()) / mean
 
 
-def twin_mobility(spread: float, base: SwarmModel) -> tuple[float, float]:
+def _unit_process(t_s: np.ndarray, tau_s: float, rng: np.random.Generator, draws: int) -> np.ndarray:
+    """``draws`` paths of a unit Ornstein-Uhlenbeck process of correlation time ``tau_s`` at the times
+    ``t_s`` (any shape; each path starts from the stationary law), exact at any spacing."""
+    flat = t_s.ravel()
+    order = np.argsort(flat, kind="stable")
+    keep = np.exp(-np.diff(flat[order]) / tau_s)
+    e = rng.standard_normal((draws, len(flat)))
+    z = np.empty_like(e)
+    z[:, 0] = e[:, 0]
+    for k in range(1, len(flat)):
+        z[:, k] = keep[k - 1] * z[:, k - 1] + math.sqrt(1.0 - keep[k - 1] ** 2) * e[:, k]
+    out = np.empty_like(z)
+    out[:, order] = z
+    return out.reshape((draws, *t_s.shape))
+
+
+def seen_spread_law(base: SwarmModel, track: MobilityTrack | None) -> Callable[[float], float]:
+    """The relative spread of the whole mobility factor that the windows of a recording along ``track`` show
+    about their mean, for a time factor of std s, expected over the map's and the time factor's draws (None: the
+    whole factor's over the arena and all time, :func:`whole_mobility_law`).
+
+    The fit reads the mobility from how the windows' speed factors spread about the recording's own speed
+    scale. Over a 5-minute identification run the windows saw about 0.79 of a 600-um map's variance and 0.81
+    of a 20-s factor's (the paper rig), so the whole law took the map alone for more than the recording showed
+    and left the twin no time mobility (docs/twin.md, section 3)."""
+    if track is None or len(track.t_s) < 2 or base.mobility_tau_s <= 0:
+        return lambda s: whole_mobility_law(s, base)[1]
+    rng = np.random.default_rng(SEEN_SEED)
+    x, y = track.xy_um[..., 0], track.xy_um[..., 1]
+    space = np.ones((SEEN_DRAWS, *x.shape))
+    if base.mobility_patch_std > 0:
+        for r in range(SEEN_DRAWS):
+            wave = MobilityMap(1.0, base.mobility_patch_um, rng).unit_wave(x, y)
+            space[r] = np.maximum(0.1, 1.0 + base.mobility_patch_std * wave)
+    z = _unit_process(track.t_s, base.mobility_tau_s, rng, SEEN_DRAWS)
+
+    def spread(time_std: float) -> float:
+        factor = np.maximum(0.1, 1.0 + time_std * z) * space
+        if base.mobility_ceiling > 0:
+            factor = np.minimum(factor, base.mobility_ceiling)
+        windows = factor.mean(axis=2)
+        return float(np.sqrt((windows.var(axis=1) / windows.mean(axis=1) ** 2).mean()))
+
+    return spread
+
+
+def _time_std(spread: float, law: Callable[[float], float]) -> float:
+    """The time std whose factor ``law`` spreads by ``spread``: 0 where the rest spreads it more, at most
+    MAX_TIME_STD."""
+    if spread <= law(0.0):
+        return 0.0
+    if spread >= law(MAX_TIME_STD):
+        return MAX_TIME_STD
+    return float(brentq(lambda s: law(s) - spread, 0.0, MAX_TIME_STD, xtol=1e-5))
+
+
+def twin_mobility(spread: float, base: SwarmModel, track: MobilityTrack | None = None) -> tuple[float, float]:
     """The time mobility std that gives the base's whole factor the relative std ``spread`` (the fitted
-    ``mobility_std``) and that factor's mean, which the twin's v_max divides out. Where the map alone spreads
-    the factor more than ``spread``, the time std is 0; it is at most MAX_TIME_STD."""
+    ``mobility_std``) over a recording along ``track`` (:func:`seen_spread_law`), and that factor's mean over
+    the long run, which the twin's v_max divides out."""
     if not base.mobility_structured:
         return min(spread, MAX_TIME_STD), 1.0
-    if spread <= whole_mobility_law(0.0, base)[1]:
-        time_std = 0.0
-    elif spread >= whole_mobility_law(MAX_TIME_STD, base)[1]:
-        time_std = MAX_TIME_STD
-    else:
-        time_std = brentq(lambda s: whole_mobility_law(s, base)[1] - spread, 0.0, MAX_TIME_STD, xtol=1e-5)
+    time_std = _time_std(spread, seen_spread_law(base, track))
     return time_std, whole_mobility_law(time_std, base)[0]
 
 
@@ -71,9 +129,10 @@ def twin_mobility_stderr(result: FitResult, base: SwarmModel) -> dict[str, float
     """The standard errors of the twin's v_max and time mobility std, mapped from the fitted values' by
     :func:`twin_mobility` (the spread's by the difference over +-1 error)."""
     v, se = result.values, result.stderr
-    _, mean = twin_mobility(v["mobility_std"], base)
+    law = seen_spread_law(base, result.track)
+    mean = whole_mobility_law(_time_std(v["mobility_std"], law), base)[0]
     spread_se = se["mobility_std"] if math.isfinite(se["mobility_std"]) else MAX_TIME_STD
-    low, high = (twin_mobility(max(0.0, v["mobility_std"] + d), base)[0] for d in (-spread_se, spread_se))
+    low, high = (_time_std(max(0.0, v["mobility_std"] + d), law) for d in (-spread_se, spread_se))
     return {"v_max_um_s": se["v_max_um_s"] / mean, "mobility_std": 0.5 * (high - low)}
 
 
@@ -84,7 +143,7 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
     read = {k: math.isfinite(result.stderr.get(k, 0.0)) for k in ("noise_um_sqrt_s", "mobility_std")}
     turn = v["max_turn_rate_rad_s"]
     if read["mobility_std"]:
-        time_std, mean = twin_mobility(v["mobility_std"], base)
+        time_std, mean = twin_mobility(v["mobility_std"], base, result.track)
     else:  # unread (identify.NOISE_UNREAD): the base's
         time_std = base.mobility_std
         mean = whole_mobility_law(time_std, base)[0] if base.mobility_structured else 1.0
