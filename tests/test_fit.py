@@ -303,8 +303,6 @@ def test_a_diffusion_fitted_at_zero_keeps_an_uncertainty():
     q, se = r.values["noise_um_sqrt_s"], r.stderr["noise_um_sqrt_s"]
     assert q <= 3 * se
     assert 0.1 <= se <= 2.0, f"diffusion {q:.2f} +- {se:.2f} um/sqrt(s)"
-    # a diffusion of 0 beside the base's true known noise is no sign that the base over-states it
-    assert not [n for n in r.notes if "known noise" in n]
 
 
 @pytest.mark.parametrize("span_s", [114.0, 227.0])
@@ -377,7 +375,6 @@ def test_a_base_that_over_states_the_heading_noise_and_slip_gets_the_swarms_in_t
     assert v["slip_max_um_s"] <= 3 * se["slip_max_um_s"] and se["slip_max_um_s"] < 2.0  # the plant has none
     assert "slip_max_um_s" not in r.values  # a base without slip gets none
     assert abs(v["noise_um_sqrt_s"] - plant.model.noise_um_sqrt_s) <= 3 * se["noise_um_sqrt_s"]
-    assert not [n for n in over.notes if "known noise" in n]  # nothing left that the base guessed
 
 
 @pytest.mark.timeout(300)

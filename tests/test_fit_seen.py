@@ -28,6 +28,7 @@ from swarmbus_plugins.simulator.identify import (
     fit,
     model_theta,
     seen_offset,
+    seen_shift_gain,
     trajectory,
 )
 from swarmbus_plugins.simulator.physics import Drive, RibbonShape, Setup, Simulation, SwarmModel
@@ -60,6 +61,19 @@ def test_the_seen_offset_is_the_mean_of_the_drawn_arc(kappa):
     ox, oy = seen_offset(np.array([kappa]), np.array([0.7]), 196.0)
     assert math.hypot(*drawn) > 1.5  # a bend the camera sees
     assert math.hypot(ox[0] - drawn[0], oy[0] - drawn[1]) < 0.03 * math.hypot(*drawn)
+
+
+@pytest.mark.parametrize("kappa", [0.0, 0.004, -1.5 / 196.0])
+def test_an_end_exchange_moves_a_bent_ribbons_seen_centre_along_its_axis_by_the_arcs_gain(kappa):
+    # the ends' exchange shifts the ribbon along its arc: on a bent arc its drawn centre moves along the axis by
+    # less than the shift (0.91 of it at the shape's limit), which the end exchange's share and read draw
+    pose = Swarm(stamp_ns=0, x_um=500.0, y_um=700.0, heading_rad=0.7, length_um=196.0)
+    centre = {shift: ribbon_centreline(pose, RibbonShape(curvature_per_um=kappa, end_shift_um=shift), 4000).mean(axis=0)
+              for shift in (-4.0, 4.0)}
+    moved = (centre[4.0] - centre[-4.0]) / 8.0
+    along, across = moved @ (math.cos(0.7), math.sin(0.7)), moved @ (-math.sin(0.7), math.cos(0.7))
+    assert along == pytest.approx(float(seen_shift_gain(np.array(kappa), 196.0)), abs=0.002)
+    assert abs(across) < 0.01
 
 
 def test_the_seen_centre_of_a_bent_ribbon_is_predicted_and_the_reference_point_is_not_needed():
@@ -223,21 +237,21 @@ def test_the_heading_noise_of_a_seen_ribbon_bends_it_as_its_corrections_turn_it(
 
 
 @pytest.mark.timeout(300)
-def test_a_base_that_over_states_a_seen_ribbons_end_exchange_is_told_so_and_a_true_one_is_not():
-    # The end exchange of a seen ribbon is the base's guess the fit cannot read apart from the diffusion; a guess
-    # larger than the swarm's makes the diffusion read 0 and the twin noisier than the swarm, so the fit says so,
-    # naming the guess. The heading noise it fits (an exchange-free ribbon, 0.1 rad/sqrt(s)) stands beside it.
+@pytest.mark.parametrize("exchange_um", [0.0, 12.0])
+def test_a_seen_ribbons_end_exchange_is_read_from_the_recording_whatever_the_base_guessed(exchange_um):
+    # The end exchange moves a seen ribbon's centre along its axis, and its share saturates within its correlation
+    # time where the diffusion's keeps growing; the slip moves it across. So the fit reads it beside them, where
+    # it had taken the base's guess: a guess of 25 um for none made the diffusion read 0 and the twin noisier than
+    # the swarm. The heading noise it fits (0.1 rad/sqrt(s)) stands beside it.
     model = replace(SwarmModel(), length_um=196.0, tau_heading_s=0.5, max_turn_rate_rad_s=0.6, v_max_um_s=36.0,
-                    tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.1, end_exchange_um=0.0)
+                    tau_speed_s=0.5, noise_um_sqrt_s=0.0, heading_noise_rad_sqrt_s=0.1, end_exchange_um=exchange_um)
     rec = excite(Plant(model, 0.2, 1.0), 7, 120.0, seen=True)
-    notes = {}
     for guess in (0.0, 25.0):
         r = fit(rec.commands, rec.detections, FitOptions(base=replace(model, end_exchange_um=guess), rendered=True))
-        notes[guess] = [n for n in r.notes if "known noise" in n]
+        read, error = r.values["end_exchange_um"], r.stderr["end_exchange_um"]
+        assert read == pytest.approx(exchange_um, abs=max(0.2 * exchange_um, 1.0)), (guess, read)
+        assert abs(read - exchange_um) < 2.5 * error + 0.5
         assert 0.05 < r.values["heading_noise_rad_sqrt_s"] < 0.15
-    assert not notes[0.0]
-    assert len(notes[25.0]) == 1 and "guess end_exchange_um = 25" in notes[25.0][0]
-    assert "lower it in the base" in notes[25.0][0]
 
 
 @pytest.mark.parametrize("off", [0.8, 1.2])

@@ -104,7 +104,7 @@ def noise_at_truth(commands: Arrays, swarm: Arrays, opt: FitOptions, latency_s: 
     drives = _drives(cmd, win, latency_s + 0.5 * opt.substep_s, opt.substep_s)
     predicted = _predicted(theta, drives, win, opt)
     growth = _growth(theta, drives, win, opt, _period(det), predicted)
-    diffusion, _, mobility, _, _ = _diffusion_and_mobility(growth, theta, win, opt, predicted, 0.0)
+    diffusion, _, mobility, _ = _diffusion_and_mobility(growth, theta, win, opt, predicted, 0.0)
     return diffusion, mobility
 
 

@@ -37,7 +37,8 @@ PLANT_BASE = ROOT / "profiles" / "ab" / "paper-fig8-sm.toml"
 IDENTIFY = ROOT / "profiles" / "rig" / "identify.toml"
 METRICS = (("error_mean_um", "mean (truth)"), ("error_p95_um", "p95 (truth)"),
            ("error_detected_mean_um", "mean (detected)"), ("error_detected_p95_um", "p95 (detected)"))
-SHOWN = ("command_latency_s", "v_max_um_s", "noise_um_sqrt_s", "mobility_std", "heading_noise_rad_sqrt_s", "slip_max_um_s")
+SHOWN = ("command_latency_s", "v_max_um_s", "noise_um_sqrt_s", "mobility_std", "heading_noise_rad_sqrt_s", "slip_max_um_s",
+         "end_exchange_um")
 
 
 def _layer(values: dict[str, object]) -> str:

@@ -6,7 +6,7 @@ heading noise, shape, the mobility map and ceiling), runs the fit and names what
 node's plant parameters (:mod:`.twin`) and, when the base detects with the ``truth`` detector, its noise as the
 identified jitter. Any other detector sees the ribbon (the ``blob`` detector on rendered frames, a camera on a
 rig): the fit then models the seen centre's bend (as much of it as the blob detector finds on the base's
-frames) and end exchange, and the jitter, which comes from the picture, is only reported.
+frames), reads its end exchange, and the jitter, which comes from the picture, is only reported.
 """
 
 from __future__ import annotations
@@ -144,7 +144,8 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
         notes.append(_mobility_note(result, opt.base, params))
     if opt.rendered:
         notes.append("the detections are taken as a camera's view of the ribbon (the base has no truth "
-                     "detector): its bend and end exchange are modelled as the base's shape has them")
+                     "detector): its bend is modelled as the base's shape has it (bend_follow, bend_tau_s) and its "
+                     "end exchange read from the errors along its axis (end_tau_s the base's)")
         notes += detection_rate_notes(swarm["t_s"], sim_params.camera_fps, f"nodes.{sim}.params.camera_fps")
     else:  # the truth detector passes the simulator's every tick on
         rate = base_nodes[sim].get("rate_hz", Simulator.default_rate_hz)

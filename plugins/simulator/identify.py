@@ -50,7 +50,7 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import brentq, least_squares, lsq_linear, nnls
+from scipy.optimize import least_squares, lsq_linear, nnls
 from scipy.signal import lfilter
 from scipy.stats import chi2
 from swarmbus_plugins.simulator.physics import SwarmModel
@@ -89,6 +89,11 @@ SLOW_LAGS = range(2, 6)
 #: from (:func:`position_jitter`): where the detector drops frames, the pairs of intervals 1 to 3 frames long
 #: that meet at a detection are some nine times as many as those of consecutive frames.
 JITTER_GAPS = 3
+#: The end exchange (um) at which a seen ribbon's share is drawn for its read where the base has none (the
+#: share scales as its square, so only its correlation time, the base's, shapes it).
+END_REFERENCE_UM = 8.0
+#: The heading noise is read again where the end exchange read is this far (um) from the base's guess.
+END_REREAD_UM = 1.0
 #: The noise the fit reads beside the motion.
 NOISE = ("detection_jitter_um", "noise_um_sqrt_s", "mobility_std")
 #: What the fit says where the detections lie too seldom a few frames apart to read the noise.
@@ -104,9 +109,6 @@ NOISE_UNREAD = ("the recording could not tell {names} from the motion (reported 
 #: share missed the recorded errors by -22 % to +5 % on the paper rig and three perturbed rigs (docs/twin.md,
 #: section 5); the diffusion's error counts the diffusion this moves.
 SEEN_SHARE_DOUBT = 0.2
-#: The fit notes that the base's known noise over-states the recording's where the diffusion's unbounded square
-#: is more than this many of its errors below 0 (:func:`known_noise_excess`).
-KNOWN_NOISE_EXCESS_Z = 2.0
 #: At most this many rounds of the diffusion given the mobility and the mobility given the diffusion, which
 #: run only where the first round's mobility std is at least this many of its standard errors.
 NOISE_ROUNDS = 12
@@ -135,14 +137,16 @@ SENSE_Z = 2.0
 #: bias's, the exponent's and v_max's to their medians' need and left the others; the twentieth lowered v_max's
 #: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
 #: most of the heading lag's into HEADING_NOISE_SHARE; the twenty-sixth lowered the jitter's from 0.035 to its
-#: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames). A real swarm's misfit is at least
+#: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames; the twenty-seventh set the end
+#: exchange's from 7 rendered paper rigs, which it read 5-15 % low). A real swarm's misfit is at least
 #: this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors' growth and
 #: of the factors' spread) already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
     "tau_heading_s": (0.02, True), "max_turn_rate_rad_s": (0.02, True), "v_max_um_s": (0.026, True),
     "speed_exponent": (0.051, False), "tau_speed_s": (0.1, True), "motion_bias_rad": (0.01, False),
     "drift_x_um_s": (0.3, False), "drift_y_um_s": (0.3, False), "command_latency_s": (0.008, False),
-    "detection_jitter_um": (0.029, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True)}
+    "detection_jitter_um": (0.029, True), "heading_noise_rad_sqrt_s": (0.06, True), "slip_max_um_s": (0.15, True),
+    "end_exchange_um": (0.1, True)}
 
 
 #: The heading noise's share of a parameter's model error, per rad/sqrt(s) of the fitted heading noise: a
@@ -1098,6 +1102,8 @@ class _Prediction(NamedTuple):
     #: (KNOWN_NOISE_COPIES, W, H, 2) draws of what the base's heading noise adds to the positions
     #: (:func:`_heading_shares`); None without one, or for a seen ribbon, whose share :func:`_window_noise` draws
     heading: np.ndarray | None
+    #: (W, H + 1) a seen ribbon's predicted curvature at the windows' start and steps (None: not a seen ribbon)
+    curvature: np.ndarray | None = None
 
     def heading_draw(self, i: int) -> np.ndarray | None:
         """The ``i``-th draw of the heading noise's share (None: :func:`_window_noise` draws it)."""
@@ -1105,10 +1111,13 @@ class _Prediction(NamedTuple):
 
 
 def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
-               full: np.ndarray | None = None) -> _Prediction:
+               full: np.ndarray | None = None, curvature: np.ndarray | None = None) -> _Prediction:
     """The windows' predictions at ``theta`` (windows without doubtful flips; ``full``: their trajectory, where
-    already made)."""
-    if full is None:
+    already made, and a seen ribbon's ``curvature`` with it)."""
+    if opt.rendered and opt.base.bend_follow > 0 and curvature is None:
+        curvature = np.zeros((len(win.t0), win.steps + 1))
+        full = _trajectory(theta, drives, win, opt, curvature=curvature)
+    elif full is None:
         full = trajectory(theta, drives, win, opt)
     zero = theta.copy()
     zero[2] = 1e-9
@@ -1116,7 +1125,7 @@ def _predicted(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows,
     heading = None
     if sigma > 0 and not (opt.rendered and opt.base.bend_follow > 0):
         heading = _heading_shares(theta, drives, win, opt, sigma, full)[..., :2]
-    return _Prediction(full[..., :2], full[..., 2], simulate(zero, drives, win, opt), heading)
+    return _Prediction(full[..., :2], full[..., 2], simulate(zero, drives, win, opt), heading, curvature)
 
 
 def _growth_fit(x: np.ndarray, y: np.ndarray, offset: np.ndarray, weight_offset: np.ndarray,
@@ -1189,7 +1198,7 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
     jitter dominates a step, and the growth without the heading noise took it for diffusion. ``predicted`` is
     :func:`_predicted`'s; ``heading_doubt`` how far off (a fraction) the known share may be for the heading
     noise's error (:func:`heading_share_doubt`), beside a seen ribbon's ``SEEN_SHARE_DOUBT``."""
-    traj, axis, still, _ = predicted
+    traj, axis, still, *_ = predicted
     pred = traj - still  # the displacement the speed makes (drift removed)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     r = win.obs - traj
@@ -1202,7 +1211,8 @@ def _growth(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, op
         rng = np.random.default_rng(DIFFUSION_SEED)
         capped = _capped(axis, win, float(theta[1]), period)
         for i in range(KNOWN_NOISE_COPIES):
-            draw = _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i))
+            draw = _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i),
+                                 predicted.curvature)
             known[i % 2] += np.sum(draw ** 2, axis=-1) / (KNOWN_NOISE_COPIES // 2)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :], use.shape)
     cols = (np.full(use.shape, 4.0), 2.0 * k * period, np.sum(pred ** 2, axis=-1),
@@ -1239,24 +1249,34 @@ def _used_errors(r: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return use
 
 
-def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions, period: float,
-          predicted: _Prediction) -> tuple[float, float] | None:
-    """The lateral slip's bound (um/s) and its standard error, for a base that has a slip (its correlation time
-    taken as known), read from how the windows' errors grow across the predicted axis beside along it (None: too
-    few errors).
+def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions,
+                  period: float, predicted: _Prediction) -> dict[str, tuple[float, float]]:
+    """The lateral slip's bound (um/s, where the base has a slip) and a seen ribbon's end exchange (um), each with
+    its standard error, read from how the windows' errors grow along and across the predicted axis (their
+    correlation times taken as the base's; empty: nothing to read, or too few errors).
 
     The growth regression of :func:`_growth`, each error split into its components along and across the axis:
     the jitter (2 j^2 each), the diffusion (q^2 k T each) and the model errors are in both, a speed factor off 1
-    (the mobility) in the predicted displacement's, an error of the start axis across it, and so is the slip,
-    whose share (simulated at the base's bound, as the known noise is, and scaling as its square) gets a free
-    coefficient here; the heading noise and the end exchange stay known. The isotropic diffusion, pinned along
-    the axis, is what tells the slip from it across. The error is a block bootstrap over the windows."""
-    traj, axis, still, _ = predicted
+    (the mobility) in the predicted displacement's, an error of the start axis across it. The slip moves the
+    swarm across its axis and the end exchange its seen centre along it: each one's share (simulated at a
+    reference amplitude, as the known noise is, and scaling as its square) gets a free coefficient, and the
+    heading noise stays known. The isotropic diffusion, pinned along the axis where the slip is not and across
+    it where the end exchange is not, is what tells them from it; the end exchange's share also saturates
+    within its correlation time, where the diffusion's keeps growing. Taken as the base's guess, a ribbon's exchange of 16 um for a guessed 8
+    read the slip 0 for 10 um/s (docs/twin.md, section 5). The error is a block bootstrap over the windows."""
+    b = opt.base
+    free = ([("slip_max_um_s", _Noise(slip_um_s=b.slip_max_um_s, slip_tau_s=b.slip_tau_s), b.slip_max_um_s)]
+            if b.slip_max_um_s > 0 else [])
+    if opt.rendered:
+        reference = b.end_exchange_um if b.end_exchange_um > 0 else END_REFERENCE_UM
+        free.append(("end_exchange_um", _Noise(end_um=reference, end_tau_s=b.end_tau_s, length_um=b.length_um),
+                     reference))
+    traj, axis, still, *_ = predicted
     pred = traj - still
     r = win.obs - traj
     use = _used_errors(r, win.mask)
-    if use.sum() < 50:
-        return None
+    if not free or use.sum() < 50:
+        return {}
     along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
     across = np.stack([-np.sin(axis), np.cos(axis)], axis=-1)
 
@@ -1264,31 +1284,43 @@ def _slip(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windows, opt:
         """(W, H, 2) the components of ``v`` along and across the predicted axis."""
         return np.stack([np.sum(v * along, axis=-1), np.sum(v * across, axis=-1)], axis=-1)
 
-    b = opt.base
-    noise = _known_noise(opt, float(theta[0]))
-    fixed, reference = replace(noise, slip_um_s=0.0), _Noise(slip_um_s=b.slip_max_um_s, slip_tau_s=b.slip_tau_s)
+    fixed = replace(_known_noise(opt, float(theta[0])), slip_um_s=0.0, end_um=0.0)
     rng = np.random.default_rng(DIFFUSION_SEED)
     capped = _capped(axis, win, float(theta[1]), period)
-    known, slipped = np.zeros((2, *use.shape, 2)), np.zeros((*use.shape, 2))
+    known, shares = np.zeros((2, *use.shape, 2)), np.zeros((len(free), *use.shape, 2))
     for i in range(KNOWN_NOISE_COPIES):
-        if fixed.heading > 0 or fixed.end_um > 0:
+        if fixed.heading > 0:
             share = predicted.heading_draw(i)
             known[i % 2] += split(_window_noise(rng, win, pred, axis, period, fixed, capped, share)) ** 2 / (
                 KNOWN_NOISE_COPIES // 2)
-        slipped += split(_window_noise(rng, win, pred, axis, period, reference)) ** 2 / KNOWN_NOISE_COPIES
+        for j, (_, noise, amplitude) in enumerate(free):
+            shares[j] += split(_window_noise(rng, win, pred, axis, period, noise, curvature=predicted.curvature)) ** 2 / (
+                KNOWN_NOISE_COPIES * amplitude ** 2)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :, None], (*use.shape, 2))
-    cols = (np.full(k.shape, 2.0), k * period, split(pred) ** 2, split((turned - traj) / 0.01) ** 2,
-            slipped / b.slip_max_um_s ** 2)
+    cols = (np.full(k.shape, 2.0), k * period, split(pred) ** 2, split((turned - traj) / 0.01) ** 2, *shares)
     rows = np.broadcast_to(use[..., None], k.shape)
     x = np.stack([c[rows] for c in cols], axis=1)
     y, offset, weight_offset = split(r)[rows] ** 2, known[0][rows], known[1][rows]
+    columns = 4 + np.arange(len(free))
+    # the end exchange's error from its square left unbounded in the replicates (bounded, a read of 0 had none)
+    end = int(columns[-1]) if opt.rendered else None
 
-    def read(sel: np.ndarray | slice = slice(None)) -> float:
-        return math.sqrt(float(_growth_fit(x[sel], y[sel], offset[sel], weight_offset[sel])[4]))
+    def squares(sel: np.ndarray | slice = slice(None), unbounded: int | None = None) -> np.ndarray:
+        return _growth_fit(x[sel], y[sel], offset[sel], weight_offset[sel], unbounded)[columns]
 
-    draws = _block_draws(_blocks(win, rows), read)
-    return read(), math.inf if draws is None else float(np.std(draws, ddof=1))
+    found = np.sqrt(squares())
+    draws = _block_draws(_blocks(win, rows), lambda sel: squares(sel, end))
+    out = {}
+    for j, (name, _, _) in enumerate(free):
+        if draws is None:
+            error = math.inf
+        elif columns[j] == end:
+            error = _root_error(float(found[j]), float(np.std(draws[:, j], ddof=1)))
+        else:
+            error = float(np.std(np.sqrt(np.maximum(draws[:, j], 0.0)), ddof=1))
+        out[name] = (float(found[j]), error)
+    return out
 
 
 def _diffusion(growth: _Growth, mobility_var: float | np.ndarray) -> float:
@@ -1304,7 +1336,7 @@ def _blocks(win: _Windows, use: np.ndarray) -> np.ndarray:
     return np.floor((win.t0 - win.t0[0]) / DIFFUSION_BLOCK_S).astype(int)[window]
 
 
-def _block_draws(block: np.ndarray, read: Callable[[np.ndarray], float]) -> np.ndarray | None:
+def _block_draws(block: np.ndarray, read: Callable[[np.ndarray], float | np.ndarray]) -> np.ndarray | None:
     """``read`` of DIFFUSION_BOOTSTRAP block-bootstrap resamples of the rows (overlapping windows share errors,
     so whole blocks of windows are drawn; a fixed seed), None with fewer than 5 blocks."""
     n_blocks = int(block.max()) + 1
@@ -1320,16 +1352,6 @@ def _unbounded_squares(growth: _Growth, mobility_var: float | np.ndarray) -> np.
     """A block bootstrap over the windows of the squared diffusion without its bound (None: fewer than 5
     blocks)."""
     return _block_draws(growth.block, lambda rows: float(growth.fit(mobility_var, rows, free=1)[1]))
-
-
-def known_noise_excess(growth: _Growth, mobility_var: float | np.ndarray) -> tuple[float, float] | None:
-    """The squared diffusion (um^2/s) the growth regression reads without its bound, and its bootstrap error
-    (None: too few blocks). Well below 0, the base's known noise alone grows the errors more than the recording's
-    grow: it over-states the swarm's noise, and the twin, which inherits it, is noisier than the swarm."""
-    draws = _unbounded_squares(growth, mobility_var)
-    if draws is None:
-        return None
-    return float(growth.fit(mobility_var, free=1)[1]), float(np.std(draws, ddof=1))
 
 
 def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusion: float) -> float:
@@ -1360,10 +1382,9 @@ def _root_error(root: float, se_square: float) -> float:
 
 def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Windows, opt: FitOptions,
                             predicted: _Prediction,
-                            jitter: float) -> tuple[float, float, float, float, float]:
+                            jitter: float) -> tuple[float, float, float, float]:
     """The diffusion and the mobility std with their errors (the mobility's of its long run, see
-    :func:`_mobility`), each taking the other's share as known, and the mobility's variance the last diffusion
-    took as known.
+    :func:`_mobility`), each taking the other's share as known.
 
     The mobility's error grows with the displacement as the errors of a fit that is off do, so the growth
     regression's own speed-factor column took only part of it (two thirds of the realised mobility variance on
@@ -1376,19 +1397,19 @@ def _diffusion_and_mobility(growth: _Growth | None, theta: np.ndarray, win: _Win
     little mobility, the loop drove the diffusion from 1.5 and 0.8 to 0, true 1.9 and 1.0)."""
     if growth is None:
         mob, _, se_long_run = _mobility(theta, win, opt, predicted, 0.0, jitter)
-        return 0.0, math.inf, mob, se_long_run, 0.0
+        return 0.0, math.inf, mob, se_long_run
     mob = 0.0
     for i in range(NOISE_ROUNDS):
         diff = _diffusion(growth, mob ** 2)
         new, se_mob, se_long_run = _mobility(theta, win, opt, predicted, diff, jitter)
         if i == 0 and new < MOBILITY_KNOWN_Z * se_mob:
-            return diff, _diffusion_error(growth, 0.0, diff), new, se_long_run, 0.0
+            return diff, _diffusion_error(growth, 0.0, diff), new, se_long_run
         settled = abs(new - mob) < 1e-3
         mob = new
         if settled:
             break
     diff = _diffusion(growth, mob ** 2)
-    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_long_run, mob ** 2
+    return diff, _diffusion_error(growth, mob ** 2, diff), mob, se_long_run
 
 
 def _inliers(values: np.ndarray, sample: np.ndarray, floor: float = 1e-9) -> np.ndarray:
@@ -1473,7 +1494,8 @@ def _capped(axis: np.ndarray, win: _Windows, max_turn_rate: float, period: float
 
 
 def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axis: np.ndarray, period: float,
-                  noise: _Noise, capped: np.ndarray | None = None, heading: np.ndarray | None = None) -> np.ndarray:
+                  noise: _Noise, capped: np.ndarray | None = None, heading: np.ndarray | None = None,
+                  curvature: np.ndarray | None = None) -> np.ndarray:
     """One synthetic draw (W, H, 2) of what the windows' observations hold beside the model's prediction, drawn
     once along the recording's detection grid so that overlapping windows share it, as they do in a recording:
     the diffusion as a random walk since the window's start, the detection jitter at each step minus that of
@@ -1483,7 +1505,8 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
     lateral slip (across the predicted ``axis``, integrated since the start) and the end exchange (along the
     axis, minus the start's). With ``heading`` (W, H, 2), one of :func:`_heading_shares`' draws, that is the
     heading noise's share instead (the linear deviation above stays for a seen ribbon, whose corrections bend
-    it)."""
+    it). With ``curvature`` (W, H + 1), the predicted bend at the start and each step, the end exchange moves
+    the seen centre along the bent arc (:func:`seen_shift_gain`)."""
     s = np.rint((win.t0 - win.t0[0]) / period).astype(int)
     n = int(s[-1]) + win.steps + 1
     walk = np.cumsum(noise.diffusion * math.sqrt(period) * rng.standard_normal((n, 2)), axis=0)
@@ -1513,8 +1536,19 @@ def _window_noise(rng: np.random.Generator, win: _Windows, pred: np.ndarray, axi
         # cancelling it
         _, flip = _predicted_turns(axis)
         body = np.stack([np.cos(axis), np.sin(axis)], axis=-1) * np.where(np.cumsum(flip, axis=1) % 2, -1.0, 1.0)[..., None]
-        out = out + e[idx][..., None] * body - (e[s][:, None] * body[:, 0])[:, None, :]
+        now, start = e[idx], e[s]
+        if curvature is not None:
+            gain = seen_shift_gain(curvature, noise.length_um)
+            now, start = now * gain[:, 1:], start * gain[:, 0]
+        out = out + now[..., None] * body - (start[:, None] * body[:, 0])[:, None, :]
     return out
+
+
+def seen_shift_gain(curvature: np.ndarray, length_um: float) -> np.ndarray:
+    """How far a bent ribbon's seen centre moves along its axis per um its ends' exchange shifts it along its
+    arc: sin(kappa L / 2) / (kappa L / 2), the mean of an arc of length L shifted along itself (the move across
+    is second order). At the shape's limit, kappa L = 1.5, it is 0.91."""
+    return np.sinc(np.asarray(curvature) * length_um / (2.0 * np.pi))
 
 
 def _predicted_turns(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1764,7 +1798,7 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Pred
     with a fixed seed, their factors estimated the very same way. Inside a window the diffusion accumulates, so
     its residuals are correlated; an analytic variance that treats them as white takes the excess for mobility.
     ``predicted`` is :func:`_predicted`'s at the fitted latency."""
-    base, axis, still, _ = predicted
+    base, axis, still, *_ = predicted
     pred = base - still
     use = _moved_squares(predicted, win) > (0.5 * theta[2] * opt.horizon_s) ** 2 * win.steps * 0.2
     if use.sum() < 10:
@@ -1775,7 +1809,8 @@ def _factors(theta: np.ndarray, win: _Windows, opt: FitOptions, predicted: _Pred
     noise = _known_noise(opt, float(theta[0]), diffusion, jitter)
     capped = _capped(axis, win, float(theta[1]), period)
     null = np.array([_robust_spread(_speed_factors(
-        pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i)), win.mask,
+        pred, pred + _window_noise(rng, win, pred, axis, period, noise, capped, predicted.heading_draw(i),
+                                   predicted.curvature), win.mask,
         use)) for i in range(MOBILITY_NULL_COPIES)])
     return _Factors(use, values, float(null.mean()), float(null.std(ddof=1)), len(null))
 
@@ -1941,36 +1976,6 @@ def _prediction(theta: np.ndarray, cmd: Commands, det: Detections, opt: FitOptio
     return out
 
 
-def _known_noise_notes(growth: _Growth | None, mobility_var: float | np.ndarray, opt: FitOptions,
-                       measured: dict[str, tuple[float, float]]) -> list[str]:
-    """A note when the known noise over-states the recording's (:func:`known_noise_excess` more than
-    KNOWN_NOISE_EXCESS_Z errors below 0), naming the base's guesses in it (a seen ribbon's end exchange) beside
-    the values the fit ``measured`` (value, error); none without a guess, which the lab could lower. Only for a diffusion read as 0: a
-    square well below 0 unbounded is 0 with its bound."""
-    b = opt.base
-    guessed = [f"end_exchange_um = {b.end_exchange_um:g}"] if opt.rendered and b.end_exchange_um > 0 else []
-    if not guessed:
-        return []
-    excess = known_noise_excess(growth, mobility_var) if growth is not None and np.any(growth.known > 0) else None
-    if excess is None or excess[0] >= -KNOWN_NOISE_EXCESS_Z * excess[1]:
-        return []
-
-    # the share's variance grows as the square of the noise's amplitudes: the largest common factor on them
-    # that leaves no excess
-    def square(factor: float) -> float:
-        return float(growth.scaled(factor ** 2).fit(mobility_var, free=1)[1])
-
-    factor = brentq(square, 0.0, 1.0, xtol=1e-3) if square(0.0) > 0 else 0.0
-    values = ", ".join(f"{name} = {value:.3g}" for name, (value, _) in measured.items())
-    beside = f", beside the fitted {values}" if values else ""
-    return [f"the known noise (the base's guess {', '.join(guessed)}{beside}) alone "
-            f"grows the prediction errors more than the recording's grow (the diffusion's square, unbounded, reads "
-            f"{excess[0]:+.2f} +- {excess[1]:.2f} um^2/s), so the diffusion reads 0 and the twin, which inherits "
-            f"that noise, will be noisier than the swarm: if the guess is too large, lower it in the base and fit "
-            f"again (the errors' growth allows the known noise at most {factor:.2f} of its share's amplitude; "
-            f"docs/twin.md, section 3)"]
-
-
 #: The heading noise over the turn cap (sqrt(s)) from which the fit says that the turns' delay is not split
 #: between the latency and the heading lag (NOISY_TURN_SHARE): fitted 0.75 and 0.85 on plants 6582 and 6662,
 #: whose latency read 0.23 and 0.17 s long and heading lag 1.1 s for 0.47.
@@ -2075,40 +2080,43 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     period = _period(det)
     plain = replace(win, doubtful=None)
     # the noise the base guesses where the recording measures it: the heading noise from the detected axis, the
-    # slip's bound from the errors across it; the known share, the mobility's null and the twin draw these
-    # (the predictions do not depend on either, so the first noise() below takes them too, with the heading
-    # noise's share drawn at its read value; a doubtful window's best outcome differs from its threshold's, but
-    # the heading noise leaves doubtful windows out)
-    # a seen ribbon's bent, shifted arc moves its seen axis: the clean run's curvature gives that share
-    b = opt.base
-    seen_axis = opt.rendered and b.bend_follow > 0 and b.end_exchange_um > 0
-    kappa = np.zeros((len(win.t0), win.steps + 1)) if seen_axis else None
-    clean = _trajectory(theta, drives, plain, opt, curvature=kappa)
-    heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter, kappa)
-    if heading is not None:
-        opt = replace(opt, base=replace(opt.base, heading_noise_rad_sqrt_s=heading[0]))
-    first = _predicted(theta, drives, plain, opt, clean)
-    slip = _slip(theta, drives, plain, opt, period, first) if opt.base.slip_max_um_s > 0 else None
-    if slip is not None:
-        opt = replace(opt, base=replace(opt.base, slip_max_um_s=slip[0]))
-    measured = {name: found for name, found in (("heading_noise_rad_sqrt_s", heading), ("slip_max_um_s", slip))
-                if found is not None}
+    # slip's bound and a seen ribbon's end exchange from the errors across and along it; the known share, the
+    # mobility's null and the twin draw these (the predictions do not depend on them, so the first noise()
+    # below takes them too, with the heading noise's share drawn at its read value; a doubtful window's best
+    # outcome differs from its threshold's, but the heading noise leaves doubtful windows out)
+
+    def read_heading(opt: FitOptions) -> tuple[FitOptions, tuple[float, float] | None, _Prediction]:
+        """The heading noise read, taken into the base, and the windows' predictions; a seen ribbon's bent,
+        shifted arc moves its seen axis, which the clean run's curvature gives."""
+        b = opt.base
+        kappa = np.zeros((len(win.t0), win.steps + 1)) if opt.rendered and b.bend_follow > 0 else None
+        clean = _trajectory(theta, drives, plain, opt, curvature=kappa)
+        heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter,
+                                 kappa if b.end_exchange_um > 0 else None)
+        if heading is not None:
+            opt = replace(opt, base=replace(b, heading_noise_rad_sqrt_s=heading[0]))
+        return opt, heading, _predicted(theta, drives, plain, opt, clean, kappa)
+
+    guessed_end = opt.base.end_exchange_um
+    opt, heading, first = read_heading(opt)
+    shape = _slip_and_end(theta, drives, plain, opt, period, first)
+    opt = replace(opt, base=replace(opt.base, **{name: value for name, (value, _) in shape.items()}))
+    if "end_exchange_um" in shape and abs(shape["end_exchange_um"][0] - guessed_end) > END_REREAD_UM:
+        # the heading noise's seen-axis share was drawn at the guess: read it again at the ribbon's own
+        opt, heading, first = read_heading(opt)
+    measured = {**({"heading_noise_rad_sqrt_s": heading} if heading is not None else {}), **shape}
     doubt = heading_share_doubt(heading)
 
-    Read = tuple[_Growth | None, float | np.ndarray]
-
     def noise(theta: np.ndarray, drives: tuple[np.ndarray, ...],
-              predicted: _Prediction | None = None) -> tuple[_Prediction, float, float, float, float, Read]:
+              predicted: _Prediction | None = None) -> tuple[_Prediction, float, float, float, float]:
         """The windows' predictions at ``theta`` (``predicted`` where already made), and the diffusion and
         mobility std they leave, with errors (with every flip at its threshold: the twin draws its own heading
         noise, and picking each doubtful window's best outcome would take part of the diffusion for the flips'
-        timing), and the growth regression the diffusion was read from with the mobility's variance it took as
-        known."""
+        timing)."""
         if predicted is None:
             predicted = _predicted(theta, drives, plain, opt)
         growth = _growth(theta, drives, plain, opt, period, predicted, doubt)
-        *found, mobility_var = _diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter)
-        return (predicted, *found, (growth, mobility_var))
+        return (predicted, *_diffusion_and_mobility(growth, theta, plain, opt, predicted, jitter))
 
     mid = win.t0 + 0.5 * opt.horizon_s
 
@@ -2123,7 +2131,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
                              factors.null_mean, opt.horizon_s, _pitch_regressors(drives, win, opt)[factors.use],
                              leave_out_s)
 
-    predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives, first)
+    predicted, diff, se_diff, mob, se_mob = noise(theta, drives, first)
     fitted = win
     for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
@@ -2135,7 +2143,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         fitted = replace(win, scale=smoothed[0])
         theta, latency, jac = _solve_with_latency(theta, latency, cmd, fitted, opt, 40)
         drives = _drives(cmd, win, latency, opt.substep_s)
-        predicted, diff, se_diff, mob, se_mob, read = noise(theta, drives)
+        predicted, diff, se_diff, mob, se_mob = noise(theta, drives)
     # the diffusion once more, from the windows with the mobility's path taken as known and only the path's own
     # variance as the mobility's share: one mobility std for every window took the recording's own drift of the
     # mobility partly for diffusion (plant 2001: 3.32 um/sqrt(s) for 2.60). Each window's path leaves out the
@@ -2149,7 +2157,6 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
             diff = _diffusion(growth, smoothed[1])
             se_diff = _diffusion_error(growth, smoothed[1], diff)
             mob, _, se_mob = _mobility(theta, plain, opt, predicted, diff, jitter)
-            read = (growth, smoothed[1])
     # the windows' factors spread about the recording's own speed scale, which the diffusion is read beside;
     # the twin and the speed curve's share take the long run's std. Where the base has a mobility map or a
     # ceiling, the spread is the whole factor's, whose share over a recording depends on where the swarm went:
@@ -2166,7 +2173,6 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
     notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
              "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    notes += _known_noise_notes(*read, opt, measured) if diff == 0.0 else []
     # the model moves each substep with the heading and speed at its end, so it acts half a substep early: its
     # latency is the delay from stamp to action plus half its substep (the 0.01-s plant matched best 0.005 s
     # late by the 0.02-s model on plants 2001, 5012); reported is the delay itself (simulator_params maps it onto

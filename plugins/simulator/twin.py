@@ -160,5 +160,6 @@ def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.0
         "noise_um_sqrt_s": round(v["noise_um_sqrt_s"] if read["noise_um_sqrt_s"] else base.noise_um_sqrt_s, 4),
         "heading_noise_rad_sqrt_s": round(v.get("heading_noise_rad_sqrt_s", base.heading_noise_rad_sqrt_s), 4),
         "slip_max_um_s": round(v.get("slip_max_um_s", base.slip_max_um_s), 4),
+        "end_exchange_um": round(v.get("end_exchange_um", base.end_exchange_um), 4),
         "mobility_std": round(time_std, 4),
     }

@@ -213,7 +213,8 @@ def twin_plant(values: dict[str, float], params: dict[str, object], base: Plant)
                     motion_bias_rad=float(params["motion_bias_rad"]), drift_um_s=(float(drift[0]), float(drift[1])),
                     noise_um_sqrt_s=float(params["noise_um_sqrt_s"]), mobility_std=float(params["mobility_std"]),
                     heading_noise_rad_sqrt_s=float(params["heading_noise_rad_sqrt_s"]),
-                    slip_max_um_s=float(params["slip_max_um_s"]))
+                    slip_max_um_s=float(params["slip_max_um_s"]),
+                    end_exchange_um=float(params.get("end_exchange_um", m.end_exchange_um)))
     return Plant(model, float(params["command_latency_s"]), float(values["detection_jitter_um"]))
 
 
