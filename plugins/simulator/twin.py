@@ -81,9 +81,9 @@ def seen_spread_law(base: SwarmModel, track: MobilityTrack | None) -> Callable[[
     whole factor's over the arena and all time, :func:`whole_mobility_law`).
 
     The fit reads the mobility from how the windows' speed factors spread about the recording's own speed
-    scale. Over a 5-minute identification run the windows saw about 0.79 of a 600-um map's variance and 0.81
-    of a 20-s factor's (the paper rig), so the whole law took the map alone for more than the recording showed
-    and left the twin no time mobility (docs/twin.md, section 3)."""
+    scale. Over the rendered paper rig's 5-minute identification run the windows saw about 0.91 of its 600-um
+    map's variance and 0.81 of a 20-s factor's: without a ceiling the whole law took a time std of 0.2 for
+    0.17; under the paper rig's ceiling the two laws differ by 0.004 (docs/twin.md, section 3)."""
     if track is None or len(track.t_s) < 2 or base.mobility_tau_s <= 0:
         return lambda s: whole_mobility_law(s, base)[1]
     rng = np.random.default_rng(SEEN_SEED)
