@@ -72,9 +72,11 @@ def _mobility_note(result: FitResult, base: SwarmModel, params: dict[str, Any]) 
             f"{params['v_max_um_s']:.1f} and its mobility_std {params['mobility_std']:.3f}")
     map_alone = seen_spread_law(base, result.track)(0.0)
     if params["mobility_std"] > 0.0 or map_alone <= v["mobility_std"]:
-        return f"{note}, which give the fitted mean, and the fitted spread over this recording's path (docs/twin.md, section 3)"
+        return (f"{note}, which give the fitted mean, and the fitted spread over this recording's path "
+                f"(docs/twin.md, section 3)")
     note = (f"{note}; over this recording's path the map alone spreads the speed by {map_alone:.3f}, more than it "
-            f"showed ({v['mobility_std']:.3f} +- {result.stderr['mobility_std']:.2g}), so the twin's spread is the map's")
+            f"showed ({v['mobility_std']:.3f} +- {result.stderr['mobility_std']:.2g}), so the twin's spread is the "
+            f"map's")
     if map_alone > v["mobility_std"] + 2.0 * result.stderr["mobility_std"]:
         note += " (more than 2 errors above it: if the substrate is more uniform, lower the base's mobility_patch_std)"
     return f"{note} (docs/twin.md, section 3)"

@@ -1262,8 +1262,9 @@ def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windo
     reference amplitude, as the known noise is, and scaling as its square) gets a free coefficient, and the
     heading noise stays known. The isotropic diffusion, pinned along the axis where the slip is not and across
     it where the end exchange is not, is what tells them from it; the end exchange's share also saturates
-    within its correlation time, where the diffusion's keeps growing. Taken as the base's guess, a ribbon's exchange of 16 um for a guessed 8
-    read the slip 0 for 10 um/s (docs/twin.md, section 5). The error is a block bootstrap over the windows."""
+    within its correlation time, where the diffusion's keeps growing. Taken as the base's guess, a ribbon's
+    exchange of 16 um for a guessed 8 read the slip 0 for 10 um/s (docs/twin.md, section 5). The error is a
+    block bootstrap over the windows."""
     b = opt.base
     free = ([("slip_max_um_s", _Noise(slip_um_s=b.slip_max_um_s, slip_tau_s=b.slip_tau_s), b.slip_max_um_s)]
             if b.slip_max_um_s > 0 else [])
@@ -1294,8 +1295,8 @@ def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windo
             known[i % 2] += split(_window_noise(rng, win, pred, axis, period, fixed, capped, share)) ** 2 / (
                 KNOWN_NOISE_COPIES // 2)
         for j, (_, noise, amplitude) in enumerate(free):
-            shares[j] += split(_window_noise(rng, win, pred, axis, period, noise, curvature=predicted.curvature)) ** 2 / (
-                KNOWN_NOISE_COPIES * amplitude ** 2)
+            draw = _window_noise(rng, win, pred, axis, period, noise, curvature=predicted.curvature)
+            shares[j] += split(draw) ** 2 / (KNOWN_NOISE_COPIES * amplitude ** 2)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :, None], (*use.shape, 2))
     cols = (np.full(k.shape, 2.0), k * period, split(pred) ** 2, split((turned - traj) / 0.01) ** 2, *shares)
