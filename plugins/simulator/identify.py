@@ -2086,12 +2086,13 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # below takes them too, with the heading noise's share drawn at its read value; a doubtful window's best
     # outcome differs from its threshold's, but the heading noise leaves doubtful windows out)
 
+    # a seen ribbon's bent, shifted arc moves its seen axis, which the clean run's curvature gives
+    kappa = np.zeros((len(win.t0), win.steps + 1)) if opt.rendered and opt.base.bend_follow > 0 else None
+    clean = _trajectory(theta, drives, plain, opt, curvature=kappa)
+
     def read_heading(opt: FitOptions) -> tuple[FitOptions, tuple[float, float] | None, _Prediction]:
-        """The heading noise read, taken into the base, and the windows' predictions; a seen ribbon's bent,
-        shifted arc moves its seen axis, which the clean run's curvature gives."""
+        """The heading noise read, taken into the base, and the windows' predictions."""
         b = opt.base
-        kappa = np.zeros((len(win.t0), win.steps + 1)) if opt.rendered and b.bend_follow > 0 else None
-        clean = _trajectory(theta, drives, plain, opt, curvature=kappa)
         heading = _heading_noise(theta, drives, win, opt, clean, axis_jitter,
                                  kappa if b.end_exchange_um > 0 else None)
         if heading is not None:
