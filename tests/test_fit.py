@@ -59,6 +59,7 @@ from swarmbus_plugins.simulator.identify import (
     position_jitter,
     sample_std_error,
     short_recording_notes,
+    slip_bias_share,
     span_variance_share,
     speed_curve_mobility_share,
 )
@@ -553,6 +554,30 @@ def test_the_speed_curves_mobility_share_is_the_spread_of_the_drift_a_fit_takes_
     day, _ = speed_curve_mobility_share(t, np.stack([np.ones(len(t)), np.sin(t)], axis=1), std ** 2, tau)
     assert day == pytest.approx(std ** 2 * 2 * tau / 240.0, rel=0.25)
     assert speed_curve_mobility_share(t, x, 0.0, tau) == (0.0, 0.0)
+
+
+def test_the_slips_share_of_the_motion_bias_is_the_spread_of_its_mean_as_the_windows_weigh_it():
+    """slip_bias_share: a slip moves the swarm across its axis as a bias does at its speed, so the bias takes
+    the slip's mean over the recording, each window weighed by its speed; its variance is that of drawn slips
+    (tanh of an Ornstein-Uhlenbeck process), larger where the slip turns slowly, 0 without one. On the paper
+    rig's slip alone (12 recordings) the bias spread by 0.09 over seeds, and its printed error with this share
+    is 0.066 (the rendered rig's was 0.03 without it)."""
+    rng = np.random.default_rng(12)
+    t = np.arange(0.0, 225.0, 0.5)
+    speed = 5.0 + 30.0 * np.abs(np.sin(t / 7.0))
+    slip, draws = 10.0, 3000
+    shares = {}
+    for tau in (1.0, 3.0):
+        a = np.exp(-0.5 / tau)
+        z = np.empty((draws, len(t)))
+        z[:, 0] = rng.standard_normal(draws)
+        for i in range(1, len(t)):
+            z[:, i] = a * z[:, i - 1] + np.sqrt(1 - a * a) * rng.standard_normal(draws)
+        read = (slip * np.tanh(z)) @ speed / (speed @ speed)
+        shares[tau] = slip_bias_share(t, speed, slip, tau)
+        assert shares[tau] == pytest.approx(np.var(read), rel=0.12)
+    assert shares[3.0] > 2 * shares[1.0]
+    assert slip_bias_share(t, speed, 0.0, 3.0) == 0.0
 
 
 @pytest.mark.timeout(300)

@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
+from support.cli import swarmbus
 from support.plants import ARENA, Plant, excite
+from support.rendered import identify_rendered
 from swarmbus_plugins.simulator.identify import (
     SEEN_SHARE_DOUBT,
     FitOptions,
@@ -34,6 +37,7 @@ from swarmbus_plugins.simulator.identify import (
 from swarmbus_plugins.simulator.physics import Drive, RibbonShape, Setup, Simulation, SwarmModel
 from swarmbus_plugins.simulator.render import ribbon_centreline
 
+from swarmbus.cli.fit import recorded_arrays
 from swarmbus.contract.messages import Swarm
 
 #: The true parameters of the plants below, in identify.NAMES order.
@@ -274,3 +278,27 @@ def test_a_seen_ribbons_diffusion_error_counts_a_known_share_off_by_its_doubt(of
         q = _diffusion(growth, 0.0)
         z[doubt] = abs(q - 1.0) / _diffusion_error(growth, 0.0, q)
     assert z[SEEN_SHARE_DOUBT] <= 2.0 and z[0.0] > 3.0, z
+
+
+@pytest.mark.timeout(300)
+def test_the_benchmarks_rendered_identification_run_is_the_one_swarmbus_up_records(tmp_path, port):
+    # tools/bench_fit.py --seen fits rendered recordings made in one process (tests/support/rendered.py), twenty
+    # times faster than through the bus; its figures are the rig's only if those are the rig's own messages,
+    # the frames a busy camera drops included.
+    identify = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "identify.toml"
+    profile = tmp_path / "identify-busy.toml"
+    profile.write_text(f'extends = "{identify}"\n[nodes.sim.params]\ncamera_drop_share = 0.2\n')
+    run = tmp_path / "identify.mcap"
+    swarmbus("up", str(profile), "--duration", "20", "--record", str(run), "--port", str(port), check=True,
+             timeout=240)
+    commands, swarm = recorded_arrays(run)
+    _, rec, _ = identify_rendered(profile, duration_s=20.0)
+    n = len(swarm["t_s"])
+    assert 120 <= n <= 180 and rec.detections.lost.sum() == 0
+    det, cmd = rec.detections, rec.commands
+    for name, mine in (("t_s", det.t_s), ("x_um", det.x_um), ("y_um", det.y_um), ("heading_rad", det.heading_rad)):
+        np.testing.assert_array_equal(mine[:n], swarm[name], err_msg=name)
+    m = len(commands["t_s"])
+    for name, mine in (("t_s", cmd.t_s), ("alpha_rad", cmd.alpha_rad), ("gamma_rad", cmd.gamma_rad),
+                       ("enabled", cmd.enabled)):
+        np.testing.assert_array_equal(mine[:m], commands[name], err_msg=name)

@@ -66,6 +66,18 @@ def test_the_errors_written_beside_the_twins_mapped_values_are_mapped_with_them(
     assert se["mobility_std"] > fitted.stderr["mobility_std"]
 
 
+def test_a_time_mobility_bounded_by_the_maps_own_spread_keeps_an_error_up_to_where_the_spread_may_reach():
+    # a spread read at 0 +- 0.11 where the map alone spreads the factor by some 0.18: the time std is 0, and
+    # the data allow spreads up to 0.22 (two errors), so a time std that large must not lie beyond two errors
+    fitted = _fitted(30.0, 0.0)
+    fitted.stderr["mobility_std"] = 0.11
+    reach = 0.22
+    se = twin_mobility_stderr(fitted, PAPER_LIKE)["mobility_std"]
+    allowed = twin_mobility(reach, PAPER_LIKE)[0]
+    assert twin_mobility(0.0, PAPER_LIKE)[0] == 0.0 and allowed > 0.1
+    assert 2.0 * se == pytest.approx(allowed, rel=0.05)
+
+
 def _recording_spread(model: SwarmModel, t_s: np.ndarray, xy_um: np.ndarray, arenas: int = 100) -> float:
     """The spread of 2-s windows' mean mobility factor (every 1 s) about their mean along a path sampled every
     0.5 s, as the simulator's own map and drifting factor make it, over ``arenas`` seeded arenas and days."""

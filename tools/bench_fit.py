@@ -7,6 +7,7 @@
     .venv/bin/python tools/bench_fit.py --pipeline 10 [--skip K]         # the same through swarmbus up
     .venv/bin/python tools/bench_fit.py --predictive 6 [--dev] [--skip K]  # the twin's closed-loop error
     .venv/bin/python tools/bench_fit.py --paper-variants 8 [--dev]       # the same on paper-rig variants
+    .venv/bin/python tools/bench_fit.py --seen 16 [--skip K]             # recovery on rendered paper rigs
     .venv/bin/python tools/bench_fit.py --recovery 1 --dev-only          # development seeds only
     .venv/bin/python tools/bench_fit.py --floors                         # the model-error floors
 
@@ -62,6 +63,14 @@ The recovery and predictive modes end with the printed standard errors' calibrat
 the noise's share alone (the printed error without the model error's floor, identify.MODEL_ERROR_FLOOR,
 HEADING_NOISE_SHARE and NOISY_TURN_SHARE).
 
+``--seen N``: recovery where the detections come from the camera, as on a lab's rig: the paper rig as shipped
+(hand-made) and N fresh variants of it (tools/paper_rig_variant.py, seeds 600 + K..; every plant value within
++-30 %), each run as profiles/rig/identify.toml runs it (tests/support/rendered.py: the simulator's physics
+and camera, the blob detector and the excite controller in one process, message for message the run `swarmbus
+up` records) and fitted on its own profile, so the structure taken as known is the plant's. The tolerances are
+tests/support/plants.SEEN_TOLERANCES: the detection jitter is the frames' own, not checked; the slip and the end
+exchange are; the speed scale against the one the recording saw, and the mobility as the twin's time std. About
+45 s per plant.
 ``--floors``: the model-error floors of identify.MODEL_ERROR_FLOOR measured again on the development plants
 alone (1000-1019 at 150 s, 2000-2003 and 7000-7007 at 5 minutes): per length and parameter the printed
 errors' median |z| and share beyond 2, and the smallest floor that brings the median to 0.67, beside the
@@ -88,7 +97,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from paper_rig_variant import variant  # noqa: E402
 from support.plants import (  # noqa: E402
+    SEEN_TOLERANCES,
     TOLERANCES,
+    Check,
     Plant,
     busy_detector,
     checked,
@@ -99,7 +110,8 @@ from support.plants import (  # noqa: E402
     twin_plant,
     write_mcap,
 )
-from swarmbus_plugins.simulator.fitter import fit_simulator  # noqa: E402
+from support.rendered import identify_rendered  # noqa: E402
+from swarmbus_plugins.simulator.fitter import fit_options, fit_simulator  # noqa: E402
 from swarmbus_plugins.simulator.identify import (  # noqa: E402
     MODEL_ERROR_FLOOR,
     FitOptions,
@@ -110,7 +122,12 @@ from swarmbus_plugins.simulator.identify import (  # noqa: E402
 )
 from swarmbus_plugins.simulator.node import Simulator, simulation_setup, swarm_model  # noqa: E402
 from swarmbus_plugins.simulator.physics import Simulation, SwarmModel  # noqa: E402
-from swarmbus_plugins.simulator.twin import simulator_params, whole_mobility_law  # noqa: E402
+from swarmbus_plugins.simulator.twin import (  # noqa: E402
+    simulator_params,
+    twin_mobility,
+    twin_mobility_stderr,
+    whole_mobility_law,
+)
 
 from swarmbus.cli.fit import recorded_arrays, toml_value  # noqa: E402
 from swarmbus.config.profile import load_profile  # noqa: E402
@@ -126,6 +143,9 @@ VARIANTS_FRESH, VARIANTS_DEV = 300, range(200, 204)
 CORNER_FROM, CORNER_RATIO = 8000, 0.6
 #: --pipeline: its fresh seeds
 PIPELINE_FRESH = 10000
+#: --seen: its fresh paper-rig variants (tools/paper_rig_variant.py seeds; 101-116, 200-203 and 300-385 are
+#: the twin's and the paper variants' benches')
+SEEN_FRESH = 600
 #: --beyond: its fresh seeds, and how far each documented range is widened on both sides (of its width)
 BEYOND_FRESH, BEYOND_WIDEN = 12000, 0.5
 PAPER = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "paper.toml"
@@ -182,6 +202,8 @@ def calibration_table(label: str, fits: list[tuple[dict[str, float], FitResult]]
     print(f"  {label}: median |z| (a normal: 0.67) / share |z| > 2 (0.05), {len(fits)} fits")
     print(f"    {'parameter':<22} {'printed errors':>14}   {'noise share alone':>17}")
     for name in fits[0][1].stderr:
+        if not all(np.isfinite(truth.get(name, np.nan)) for truth, _ in fits):
+            continue  # not a plant value (a rendered rig's detection jitter is its frames')
         err = np.array([abs(r.values[name] - truth[name]) for truth, r in fits])
         se = np.array([max(r.stderr[name], 1e-12) for _, r in fits])
         floor = np.array([model_error_floor(name, r.values) for _, r in fits])
@@ -341,25 +363,62 @@ def fitted_through_the_pipeline(folder: Path, fps: float = 10.0) -> Callable[[in
     return one_fit
 
 
-def recovery_table(label: str, seeds: Sequence[int], one_fit: Callable[[int], Fitted], recorded: str) -> bool:
-    """Fit every plant (``one_fit``), print the per-quantity table; True when every quantity is within on every
-    plant. ``recorded`` says how the recordings were made."""
-    shown = f"{seeds.start}-{seeds.stop - 1}" if isinstance(seeds, range) else ", ".join(map(str, seeds))
+def seen_profile(folder: Path, seed: int | None) -> Path:
+    """profiles/rig/identify.toml with the paper rig's variant ``seed`` (tools/paper_rig_variant.py, every value
+    within +-30 %) as a layer, or as it is (None)."""
+    if seed is None:
+        return IDENTIFY
+    path = folder / f"identify-variant-{seed}.toml"
+    path.write_text(f'extends = "{IDENTIFY}"\n\n[nodes.sim.params]\n'
+                    + "".join(f"{k} = {toml_value(v)}\n" for k, v in variant(seed, 0.3).items()))
+    return path
+
+
+def fitted_seen(folder: Path) -> Callable[[int | None], Fitted]:
+    """Recovery's cases on a rendered rig (tests/support/rendered.identify_rendered: the identification profile's
+    simulator, camera, blob detector and excitation in one process), each fitted on its own profile as the base,
+    so the structure taken as known is the plant's. The speed scale is checked against the one the recording
+    saw (SeenPlant.day), and the mobility as the twin takes it: its time std (twin.twin_mobility), of which the
+    map and the ceiling make the rest of the fitted spread."""
+    def one_fit(seed: int | None) -> Fitted:
+        profile = seen_profile(folder, seed)
+        plant, rec, params = identify_rendered(profile, seed)
+        c0 = time.process_time()
+        r = fit(rec.commands, rec.detections, fit_options(params, load_profile(profile).data["nodes"], {}))
+        cpu = time.process_time() - c0
+        model = plant.model
+        as_twin = replace(r, values={**r.values, "mobility_std": twin_mobility(r.values["mobility_std"], model,
+                                                                               r.track)[0]},
+                          stderr={**r.stderr, "mobility_std": twin_mobility_stderr(r, model)["mobility_std"]})
+        return Fitted(replace(plant, day=rec.fitted_mobility()), as_twin, 1.0, cpu)
+    return one_fit
+
+
+def _plant_name(seed: int | None) -> str:
+    return "as shipped" if seed is None else str(seed)
+
+
+def recovery_table(label: str, seeds: Sequence[int | None], one_fit: Callable[[int], Fitted], recorded: str,
+                   tolerances: dict[str, Check] = TOLERANCES) -> bool:
+    """Fit every plant (``one_fit``), print the per-quantity table of ``tolerances``; True when every quantity is
+    within on every plant. ``recorded`` says how the recordings were made."""
+    shown = f"{seeds.start}-{seeds.stop - 1}" if isinstance(seeds, range) else ", ".join(map(_plant_name, seeds))
     print(f"{label}: seeds {shown}, {recorded}", flush=True)
-    rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in TOLERANCES}
+    rows: dict[str, list[tuple[float, float, int]]] = {name: [] for name in tolerances}
     fits, noted = [], []
     for seed in seeds:
         case = one_fit(seed)
         result = case.result
         fits.append((case.plant.truth(), result))
         misses = []
-        for name, (err, limit) in checked(case.plant, result.values, result.stderr, case.mean_mobility).items():
+        for name, (err, limit) in checked(case.plant, result.values, result.stderr, case.mean_mobility,
+                                          tolerances).items():
             rows[name].append((err, limit, seed))
             if not err <= limit:
                 misses.append(name)
         if noisy_turn_notes(result.values):
             noted.append(seed)
-        print(f"  plant {seed}: fit {case.cpu_s:.1f} s CPU; "
+        print(f"  plant {_plant_name(seed)}: fit {case.cpu_s:.1f} s CPU; "
               + ("all within" if not misses else "MISSED " + ", ".join(misses))
               + ("; noted: noisy turns" if seed in noted else ""), flush=True)
     print(f"  {'quantity (tolerance)':<36} {'within':>8} {'worst error / limit (plant)':>30}")
@@ -368,7 +427,7 @@ def recovery_table(label: str, seeds: Sequence[int], one_fit: Callable[[int], Fi
         within = sum(err <= limit for err, limit, _ in vals)
         err, limit, seed = max(vals, key=lambda v: v[0] / v[1])
         ok &= within == len(vals)
-        print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({seed})")
+        print(f"  {name:<36} {within:>3}/{len(vals):<4} {err:>10.3g} / {limit:<8.3g} ({_plant_name(seed)})")
     plant_within = [all(vals[i][0] <= vals[i][1] for vals in rows.values()) for i in range(len(seeds))]
     plants_ok = sum(plant_within)
     calibration_table(label, fits)
@@ -474,9 +533,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--predictive", type=int, default=0, help="predictive check on N fresh plants (seeds 5000..)")
     ap.add_argument("--paper-variants", type=int, default=0,
                     help="predictive check on N fresh variants of the paper rig (seeds 300..), base the nominal rig")
+    ap.add_argument("--seen", type=int, default=0,
+                    help="recovery on the paper rig and N fresh variants of it (seeds 600..), rendered and detected "
+                         "by the blob detector")
     ap.add_argument("--skip", type=int, default=0,
                     help="start K seeds into the fresh set (recovery 6000 + K.., pipeline 10000 + K.., predictive "
-                         "5000 + K.., variants 300 + K..)")
+                         "5000 + K.., variants 300 + K.., seen 600 + K..)")
     ap.add_argument("--recovery-s", type=float, default=IDENTIFY_S,
                     help=f"recovery: recording length (s); by default what profiles/rig/identify.toml records "
                          f"({IDENTIFY_S:g} s); 150 is the shorter case the fit was developed on")
@@ -534,6 +596,18 @@ def main(argv: list[str] | None = None) -> int:
                                   f"`swarmbus up` of each plant's identification profile ({IDENTIFY_S:g} s at "
                                   f"{args.fps:g} frames/s), recorded to MCAP"):
                 status = 1
+    if args.seen:
+        with tempfile.TemporaryDirectory() as tmp:
+            seen = fitted_seen(Path(tmp))
+            rendered = (f"the identification profile's {IDENTIFY_S:g} s, rendered and detected in one process, each "
+                        f"fitted on its own profile")
+            if not recovery_table("recovery on the rendered paper rig, hand-made", [None], seen, rendered,
+                                  SEEN_TOLERANCES):
+                status = 1
+            fresh = range(SEEN_FRESH + args.skip, SEEN_FRESH + args.skip + args.seen)
+            if not recovery_table("recovery on rendered paper-rig variants, fresh", fresh, seen, rendered,
+                                  SEEN_TOLERANCES):
+                status = 1
     if args.predictive and dev:
         predictive_table("predictive, development plants", PREDICTIVE_DEV, args.seeds, 5.0, args.noise_floor)
     if args.predictive and not args.dev_only:
@@ -544,7 +618,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.paper_variants and not args.dev_only:
         fresh = range(VARIANTS_FRESH + args.skip, VARIANTS_FRESH + args.skip + args.paper_variants)
         paper_variant_table("paper-rig variants, fresh", fresh, args.seeds, 5.0)
-    if not (args.recovery or args.beyond or args.corner or args.pipeline or args.predictive or args.paper_variants):
+    if not (args.recovery or args.beyond or args.corner or args.pipeline or args.predictive or args.paper_variants
+            or args.seen):
         fit_time(args.minutes, args.fresh)
     return status
 

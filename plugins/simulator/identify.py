@@ -1940,6 +1940,26 @@ def speed_curve_mobility_share(t_s: np.ndarray, regressors: np.ndarray, mobility
     return float(share[0, 0]), float(share[1, 1])
 
 
+_NORMAL_NODES, _NORMAL_WEIGHTS = np.polynomial.hermite_e.hermegauss(41)
+#: E[tanh(z)^2] for a standard normal z: the mean square of the slip's unit law, tanh of its unit process.
+SLIP_MEAN_SQUARE = float(_NORMAL_WEIGHTS @ np.tanh(_NORMAL_NODES) ** 2 / _NORMAL_WEIGHTS.sum())
+
+
+def slip_bias_share(t_s: np.ndarray, speed_um_s: np.ndarray, slip_max_um_s: float, slip_tau_s: float) -> float:
+    """The variance (rad^2) a lateral slip lends the motion bias: both move the swarm across its axis, the bias
+    by its angle times the speed, so the slip's mean over the recording, weighted as the windows at ``t_s``
+    with their predicted speeds weigh the bias, is read as bias. The slip (bound ``slip_max_um_s``, tanh of an
+    Ornstein-Uhlenbeck process of correlation time ``slip_tau_s``) correlates windows a few seconds apart, and
+    the sandwich saw a third of its share: on the rendered paper rig, five recordings read the bias at -0.11 to
+    0.17 rad (std 0.11) for 0.06, with printed errors of 0.03; with this share 0.06 (docs/twin.md, section 5)."""
+    v = np.asarray(speed_um_s, float)
+    norm = float(v @ v)
+    if slip_max_um_s <= 0 or len(v) < 2 or norm <= 0:
+        return 0.0
+    corr = np.exp(-np.abs(t_s[:, None] - t_s[None, :]) / slip_tau_s)
+    return slip_max_um_s ** 2 * SLIP_MEAN_SQUARE * float(v @ corr @ v) / norm ** 2
+
+
 def _pitch_regressors(drives: tuple[np.ndarray, ...], win: _Windows, opt: FitOptions) -> np.ndarray:
     """(W, 2): per window a constant and the mean log pitch ratio min(|gamma| / gamma_m, 1) of its driven
     substeps, the directions in which v_max and the speed exponent move a window's speed factor."""
@@ -2210,6 +2230,9 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         _moved_squares(predicted, plain)[driven])
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
+    speed = np.hypot(*(predicted.traj - predicted.still)[:, -1].T) / opt.horizon_s
+    stderr["motion_bias_rad"] = math.hypot(stderr["motion_bias_rad"], math.sqrt(slip_bias_share(
+        mid[driven], speed[driven], values.get("slip_max_um_s", 0.0), opt.base.slip_tau_s)))
     for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)

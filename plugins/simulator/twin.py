@@ -127,13 +127,21 @@ def twin_mobility(spread: float, base: SwarmModel, track: MobilityTrack | None =
 
 def twin_mobility_stderr(result: FitResult, base: SwarmModel) -> dict[str, float]:
     """The standard errors of the twin's v_max and time mobility std, mapped from the fitted values' by
-    :func:`twin_mobility` (the spread's by the difference over +-1 error)."""
+    :func:`twin_mobility` (the spread's by the difference over +-1 error). Where the spread's lower error
+    falls to the map's own spread the time std is bounded by 0 and its error is one-sided: half the time std
+    of the spread two errors up, so that 0 +- e says the truth lies below 2 e. Mapped over +-1 error alone, a
+    spread read at 0 +- 0.11 under a map of 0.18 gave a time std of 0 +- 0, for a true 0.23 (a rendered paper-rig
+    variant, tools/bench_fit.py --seen)."""
     v, se = result.values, result.stderr
     law = seen_spread_law(base, result.track)
-    mean = whole_mobility_law(_time_std(v["mobility_std"], law), base)[0]
+    time_std = _time_std(v["mobility_std"], law)
+    mean = whole_mobility_law(time_std, base)[0]
     spread_se = se["mobility_std"] if math.isfinite(se["mobility_std"]) else MAX_TIME_STD
     low, high = (_time_std(max(0.0, v["mobility_std"] + d), law) for d in (-spread_se, spread_se))
-    return {"v_max_um_s": se["v_max_um_s"] / mean, "mobility_std": 0.5 * (high - low)}
+    error = 0.5 * (high - low)
+    if low == 0.0:
+        error = max(error, 0.5 * (_time_std(v["mobility_std"] + 2.0 * spread_se, law) - time_std))
+    return {"v_max_um_s": se["v_max_um_s"] / mean, "mobility_std": error}
 
 
 def simulator_params(result: FitResult, base: SwarmModel, substep_s: float = 0.01) -> dict[str, object]:

@@ -297,14 +297,25 @@ TOLERANCES: dict[str, Check] = {
 }
 
 
+#: A rendered rig's (tests/support/rendered.py): its jitter is the frames' own, not a plant value, and a seen
+#: ribbon's slip and end exchange are read too, each in the noise terms' form (3 stderr + a floor).
+SEEN_TOLERANCES: dict[str, Check] = {
+    **{name: check for name, check in TOLERANCES.items() if not name.startswith("detection_jitter_um")},
+    "slip_max_um_s (3 stderr + 1 um/s)": lambda t, f, se, m: (abs(f["slip_max_um_s"] - t["slip_max_um_s"]),
+                                                              3 * se["slip_max_um_s"] + 1.0),
+    "end_exchange_um (3 stderr + 1 um)": lambda t, f, se, m: (abs(f["end_exchange_um"] - t["end_exchange_um"]),
+                                                              3 * se["end_exchange_um"] + 1.0),
+}
+
+
 def recovery(plant: Plant, rec: Record, result: FitResult,
              holdout: float = FitOptions.holdout) -> dict[str, tuple[float, float]]:
     """(error, limit) of every quantity in TOLERANCES for one fit of ``rec``."""
     return checked(plant, result.values, result.stderr, rec.fitted_mobility(holdout))
 
 
-def checked(plant: Plant, values: dict[str, float], stderr: dict[str, float],
-            mean_mobility: float) -> dict[str, tuple[float, float]]:
-    """(error, limit) of every quantity in TOLERANCES for fitted ``values`` and ``stderr``, the fitted part of
-    the recording having had the whole mobility factor's mean ``mean_mobility``."""
-    return {name: check(plant.truth(), values, stderr, mean_mobility) for name, check in TOLERANCES.items()}
+def checked(plant: Plant, values: dict[str, float], stderr: dict[str, float], mean_mobility: float,
+            tolerances: dict[str, Check] = TOLERANCES) -> dict[str, tuple[float, float]]:
+    """(error, limit) of every quantity in ``tolerances`` for fitted ``values`` and ``stderr``, the fitted part
+    of the recording having had the whole mobility factor's mean ``mean_mobility``."""
+    return {name: check(plant.truth(), values, stderr, mean_mobility) for name, check in tolerances.items()}
