@@ -2232,7 +2232,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
     speed = np.hypot(*(predicted.traj - predicted.still)[:, -1].T) / opt.horizon_s
     stderr["motion_bias_rad"] = math.hypot(stderr["motion_bias_rad"], math.sqrt(slip_bias_share(
-        mid[driven], speed[driven], values.get("slip_max_um_s", 0.0), opt.base.slip_tau_s)))
+        mid[driven], speed[driven], opt.base.slip_max_um_s, opt.base.slip_tau_s)))
     for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
         stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
