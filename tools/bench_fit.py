@@ -363,14 +363,14 @@ def fitted_through_the_pipeline(folder: Path, fps: float = 10.0) -> Callable[[in
     return one_fit
 
 
-def seen_profile(folder: Path, seed: int | None) -> Path:
+def seen_profile(folder: Path, seed: int | None, sets: dict[str, float] | None = None) -> Path:
     """profiles/rig/identify.toml with the paper rig's variant ``seed`` (tools/paper_rig_variant.py, every value
-    within +-30 %) as a layer, or as it is (None)."""
+    within +-30 %) and ``sets`` (plant fields) as a layer, or as it is (None)."""
     if seed is None:
         return IDENTIFY
     path = folder / f"identify-variant-{seed}.toml"
     path.write_text(f'extends = "{IDENTIFY}"\n\n[nodes.sim.params]\n'
-                    + "".join(f"{k} = {toml_value(v)}\n" for k, v in variant(seed, 0.3).items()))
+                    + "".join(f"{k} = {toml_value(v)}\n" for k, v in {**variant(seed, 0.3), **(sets or {})}.items()))
     return path
 
 
