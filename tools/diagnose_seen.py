@@ -8,7 +8,8 @@ with the ``truth`` detector) predicts the recording's 2-s windows at the plant p
 profile with a simulator node: a twin, or the plant of a simulated run; by default the base itself, the
 truth for a run of the base's plant). ``--variant N`` instead records the rendered identification run of the
 paper rig's variant N in one process (tools/bench_fit.py --seen's plant; ``--set`` changes plant fields, in
-the plant and the structure alike) and takes its plant as the truth.
+the plant and the structure alike) and takes its plant as the truth, each window at the plant's own speed
+(its whole mobility factor over the window, where a fit reads the mobility's path).
 
 Per step it prints the mean squared error along the predicted axis and across it, beside the known share
 drawn as the fit draws it (the heading noise with a seen ribbon's bend of its corrections, the slip, the end
@@ -59,6 +60,13 @@ COPIES = 8
 PARTS = ("heading", "slip", "end", "diffusion")
 
 
+def window_mobility(t_s: np.ndarray, factor: np.ndarray, t0: np.ndarray, horizon_s: float) -> np.ndarray:
+    """(W,) the plant's whole mobility factor (one per detection at ``t_s``) averaged over each window."""
+    first, last = np.searchsorted(t_s, t0), np.searchsorted(t_s, t0 + horizon_s)
+    total = np.concatenate([[0.0], np.cumsum(factor)])
+    return (total[last] - total[first]) / np.maximum(last - first, 1)
+
+
 def known_parts(predicted: _Prediction, win: _Windows, full: _Noise, max_turn_rate: float,
                 period: float) -> dict[str, np.ndarray]:
     """Each part of the known noise ``full`` alone, its share (W, H, 2: along and across the predicted axis)
@@ -101,10 +109,10 @@ def main(argv: list[str] | None = None) -> int:
             sets = {k: float(v) for k, v in (item.split("=") for item in args.set)}
             base = seen_profile(Path(folder), args.variant, sets)
             _, rec, _ = identify_rendered(base, args.variant)
-            cmd, det = rec.commands, rec.detections
+            cmd, det, mobility = rec.commands, rec.detections, rec.mobility
             label = f"variant {args.variant}" + "".join(f", {item}" for item in args.set)
         else:
-            base, label = args.base, str(args.run)
+            base, label, mobility = args.base, str(args.run), None
             cmd, det = recorded_inputs(*recorded_arrays(args.run))
         nodes = load_raw(base)["nodes"]
         opt = fit_options(base_simulator(nodes)[1], nodes, {"horizon_s": args.horizon})
@@ -113,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     theta = model_theta(opt.base)
     period = _period(det)
     win = _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon, args.horizon, 0.5)
-    win = replace(win, doubtful=None)
+    # a variant's windows go at the plant's own speed, its whole mobility factor over each (the fit reads a path)
+    scale = None if mobility is None else window_mobility(det.t_s, mobility, win.t0, args.horizon)
+    win = replace(win, doubtful=None, scale=scale)
     # the model acts half a substep early (see identify.fit): its latency is the delay plus half a substep
     drives = _drives(cmd, win, at.command_latency_s + 0.5 * opt.substep_s, opt.substep_s)
     predicted = _predicted(theta, drives, win, opt)
