@@ -67,13 +67,17 @@ def window_mobility(t_s: np.ndarray, factor: np.ndarray, t0: np.ndarray, horizon
     return (total[last] - total[first]) / np.maximum(last - first, 1)
 
 
+def along_across(v: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(W, H, 2) the components of ``v`` (W, H, 2) along and across ``axis`` (W, H)."""
+    c, s = np.cos(axis), np.sin(axis)
+    return np.stack([v[..., 0] * c + v[..., 1] * s, -v[..., 0] * s + v[..., 1] * c], axis=-1)
+
+
 def known_parts(predicted: _Prediction, win: _Windows, full: _Noise, max_turn_rate: float,
                 period: float) -> dict[str, np.ndarray]:
     """Each part of the known noise ``full`` alone, its share (W, H, 2: along and across the predicted axis)
     drawn as the fit draws it."""
     axis, pred = predicted.axis, predicted.traj - predicted.still
-    along = np.stack([np.cos(axis), np.sin(axis)], axis=-1)
-    across = np.stack([-np.sin(axis), np.cos(axis)], axis=-1)
     alone = {"heading": replace(full, diffusion=0.0, slip_um_s=0.0, end_um=0.0),
              "slip": replace(full, diffusion=0.0, heading=0.0, end_um=0.0),
              "end": replace(full, diffusion=0.0, heading=0.0, slip_um_s=0.0),
@@ -87,7 +91,7 @@ def known_parts(predicted: _Prediction, win: _Windows, full: _Noise, max_turn_ra
             # the model's own heading draws (where the fit makes them) belong to the heading's part alone
             share = predicted.heading_draw(i) if name == "heading" else None
             draw = _window_noise(rng, win, pred, axis, period, noise, capped, share, predicted.curvature)
-            acc += np.stack([np.sum(draw * along, -1), np.sum(draw * across, -1)], axis=-1) ** 2 / COPIES
+            acc += along_across(draw, axis) ** 2 / COPIES
         parts[name] = acc
     return parts
 
@@ -129,12 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     predicted = _predicted(theta, drives, win, opt)
     full = _known_noise(opt, at.tau_heading_s, diffusion=at.noise_um_sqrt_s)
     parts = known_parts(predicted, win, full, float(theta[1]), period)
-    axis = predicted.axis
-    e = win.obs - predicted.traj
-    measured = np.stack([e[..., 0] * np.cos(axis) + e[..., 1] * np.sin(axis),
-                         -e[..., 0] * np.sin(axis) + e[..., 1] * np.cos(axis)], axis=-1) ** 2
-    flip = _predicted_turns(axis)[1]
-    flipped = flip.any(axis=1)
+    measured = along_across(win.obs - predicted.traj, predicted.axis) ** 2
+    flipped = _predicted_turns(predicted.axis)[1].any(axis=1)
     print(f"{label}: {len(win.t0)} windows of {args.horizon:g} s ({flipped.sum()} with a predicted flip), "
           f"{'seen' if opt.rendered else 'reference point'}, at {args.at or 'the base'}'s parameters; "
           f"mean squared error (um^2): measured / known = {' + '.join(PARTS)}")
