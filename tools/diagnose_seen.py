@@ -121,10 +121,10 @@ def main(argv: list[str] | None = None) -> int:
         nodes = load_raw(base)["nodes"]
         opt = fit_options(base_simulator(nodes)[1], nodes, {"horizon_s": args.horizon})
         at = base_simulator(load_raw(args.at)["nodes"] if args.at else nodes)[1]
-    opt = replace(opt, base=swarm_model(at), substep_s=grid_substep(_period(det), opt.substep_s))
-    theta = model_theta(opt.base)
     period = _period(det)
-    win = _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon, args.horizon, 0.5)
+    opt = replace(opt, base=swarm_model(at), substep_s=grid_substep(period, opt.substep_s))
+    theta = model_theta(opt.base)
+    win = _windows(cmd, det, opt, float(det.t_s[0]), float(det.t_s[-1]) - args.horizon, args.horizon, opt.stride_s)
     # a variant's windows go at the plant's own speed, its whole mobility factor over each (the fit reads a path)
     scale = None if mobility is None else window_mobility(det.t_s, mobility, win.t0, args.horizon)
     win = replace(win, doubtful=None, scale=scale)
