@@ -67,10 +67,11 @@ HEADING_NOISE_SHARE and NOISY_TURN_SHARE).
 (hand-made) and N fresh variants of it (tools/paper_rig_variant.py, seeds 600 + K..; every plant value within
 +-30 %), each run as profiles/rig/identify.toml runs it (tests/support/rendered.py: the simulator's physics
 and camera, the blob detector and the excite controller in one process, message for message the run `swarmbus
-up` records) and fitted on its own profile, so the structure taken as known is the plant's. The tolerances are
-tests/support/plants.SEEN_TOLERANCES: the detection jitter is the frames' own, not checked; the slip and the end
-exchange are; the speed scale against the one the recording saw, and the mobility as the twin's time std. About
-45 s per plant.
+up` records) and fitted on its own profile as `swarmbus fit` fits it (the diffusion corrected by the bias its
+twin's replay shows, plugins/simulator/seen_bias.py), so the structure taken as known is the plant's. The
+tolerances are tests/support/plants.SEEN_TOLERANCES: the detection jitter is the frames' own, not checked; the
+slip and the end exchange are; the speed scale against the one the recording saw, and the mobility as the twin's
+time std. About 45 s per plant on an idle machine.
 ``--floors``: the model-error floors of identify.MODEL_ERROR_FLOOR measured again on the development plants
 alone (1000-1019 at 150 s, 2000-2003 and 7000-7007 at 5 minutes): per length and parameter the printed
 errors' median |z| and share beyond 2, and the smallest floor that brings the median to 0.67, beside the
@@ -111,7 +112,7 @@ from support.plants import (  # noqa: E402
     write_mcap,
 )
 from support.rendered import identify_rendered  # noqa: E402
-from swarmbus_plugins.simulator.fitter import fit_options, fit_simulator  # noqa: E402
+from swarmbus_plugins.simulator.fitter import fit_on_base, fit_simulator  # noqa: E402
 from swarmbus_plugins.simulator.identify import (  # noqa: E402
     MODEL_ERROR_FLOOR,
     FitOptions,
@@ -376,15 +377,16 @@ def seen_profile(folder: Path, seed: int | None, sets: dict[str, float] | None =
 
 def fitted_seen(folder: Path) -> Callable[[int | None], Fitted]:
     """Recovery's cases on a rendered rig (tests/support/rendered.identify_rendered: the identification profile's
-    simulator, camera, blob detector and excitation in one process), each fitted on its own profile as the base,
-    so the structure taken as known is the plant's. The speed scale is checked against the one the recording
+    simulator, camera, blob detector and excitation in one process), each fitted on its own profile as the base
+    as `swarmbus fit` fits it (fitter.fit_on_base: the diffusion corrected by its twin's bias), so the structure
+    taken as known is the plant's. The speed scale is checked against the one the recording
     saw (SeenPlant.day), and the mobility as the twin takes it: its time std (twin.twin_mobility), of which the
     map and the ceiling make the rest of the fitted spread."""
     def one_fit(seed: int | None) -> Fitted:
         profile = seen_profile(folder, seed)
         plant, rec, params = identify_rendered(profile, seed)
         c0 = time.process_time()
-        r = fit(rec.commands, rec.detections, fit_options(params, load_profile(profile).data["nodes"], {}))
+        r = fit_on_base(rec.commands, rec.detections, load_profile(profile).data["nodes"], {})[0]
         cpu = time.process_time() - c0
         model = plant.model
         as_twin = replace(r, values={**r.values, "mobility_std": twin_mobility(r.values["mobility_std"], model,

@@ -16,12 +16,21 @@ import math
 from typing import Any
 
 import numpy as np
-from swarmbus_plugins.detectors.blob import BlobDetector, vision_config
+from swarmbus_plugins.detectors.blob import BlobDetector, BlobParams, vision_config
 from swarmbus_plugins.detectors.truth import TruthParams
-from swarmbus_plugins.simulator.identify import Commands, Detections, FitOptions, FitResult, fit, frame_grid
-from swarmbus_plugins.simulator.node import Simulator, render_options, swarm_model
+from swarmbus_plugins.simulator.identify import (
+    NAMES,
+    Commands,
+    Detections,
+    FitOptions,
+    FitResult,
+    fit,
+    frame_grid,
+)
+from swarmbus_plugins.simulator.node import Simulator, SimulatorParams, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
+from swarmbus_plugins.simulator.seen_bias import corrected, replay_rendered
 from swarmbus_plugins.simulator.twin import seen_spread_law, simulator_params, twin_mobility_stderr
 
 from swarmbus.contract.errors import SwarmbusError
@@ -130,13 +139,50 @@ def _faults_note(faults: dict[str, float], det: str | None, sim: str) -> str:
     return f"the recording's detector {' and '.join(said)}: {where}"
 
 
+def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
+                options: dict[str, Any]) -> tuple[FitResult, FitOptions]:
+    """The fit of a recording on a base (and the options it took): where a blob detector sees the ribbon, its
+    diffusion corrected for its bias (:func:`_seen_bias_corrected`)."""
+    sim_params = base_simulator(base_nodes)[1]
+    opt = fit_options(sim_params, base_nodes, options)
+    result = fit(cmd, det, opt)
+    blob = _node_of(base_nodes, ("blob",))
+    if opt.rendered and blob is not None:
+        params = build_params(BlobDetector, base_nodes[blob].get("params", {}), where=f"nodes.{blob}.params")
+        result = _seen_bias_corrected(result, cmd, det, opt, sim_params, params)
+    return result, opt
+
+
+def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt: FitOptions,
+                         sim_params: SimulatorParams, blob: BlobParams) -> FitResult:
+    """``result`` with a seen ribbon's diffusion corrected by the bias the same read shows on its twin replayed
+    under the recording's commands (:mod:`.seen_bias`), and a note that says so (or why not)."""
+    twin = dataclasses.replace(sim_params, **simulator_params(result, opt.base, sim_params.substep_s),
+                               camera_drop_share=result.detector.get("dropped_share", 0.0))
+    held = (tuple(result.values[name] for name in NAMES), result.values["command_latency_s"])
+    try:
+        rerun = fit(*replay_rendered(cmd, det, twin, blob), dataclasses.replace(opt, base=swarm_model(twin),
+                                                                                held=held))
+    except SwarmbusError as e:
+        return dataclasses.replace(result, notes=[*result.notes, f"the seen ribbon's diffusion is as read, not "
+                                                                  f"corrected for its bias: {e}"])
+    values, errors = corrected(result.values, result.stderr, rerun.values, rerun.stderr)
+    said = ", ".join(f"{name} {result.values[name]:.3g} -> {values[name]:.3g} (its twin read "
+                     f"{rerun.values[name]:.3g} for {result.values[name]:.3g})" for name in values)
+    note = (f"a seen ribbon's diffusion, read beside what the fit's model leaves out of its errors, is corrected by "
+            f"the bias the same read showed on its twin replayed under this recording's commands: {said} "
+            f"(docs/twin.md, section 5)")
+    return dataclasses.replace(result, values={**result.values, **values}, stderr={**result.stderr, **errors},
+                               notes=[*result.notes, note])
+
+
 def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray], base_nodes: dict[str, Any],
                   options: dict[str, Any]) -> FittedPlant:
     """Identify the simulator's plant; see :func:`swarmbus.contract.hookspecs.register_fitters`."""
     sim, sim_params = base_simulator(base_nodes)
-    opt = fit_options(sim_params, base_nodes, options)
-    result = fit(*recorded_inputs(commands, swarm), opt)
+    result, opt = fit_on_base(*recorded_inputs(commands, swarm), base_nodes, options)
     det = _node_of(base_nodes, ("truth",))
+    blob = _node_of(base_nodes, ("blob",))
     params = simulator_params(result, opt.base, sim_params.substep_s)
     nodes: dict[str, dict[str, Any]] = {sim: params}
     notes = list(result.notes)
@@ -158,7 +204,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
         read = math.isfinite(result.stderr["detection_jitter_um"])  # else unread: the base's
         if detector := ({"noise_um": round(jitter, 4)} if read else {}) | faults:
             nodes[det] = detector
-    elif _node_of(base_nodes, ("blob",)) is not None:
+    elif blob is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
                      f"not set: the base's blob detector gets its jitter from the rendered frames")
     if opt.rendered and "dropped_share" in faults:

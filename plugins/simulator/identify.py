@@ -277,6 +277,11 @@ class FitOptions:
     #: The field-on time from which the recovery's tolerances hold (s): they are stated for the identification
     #: profile's 300 s; a shorter recording is fitted with a note saying so.
     full_driven_s: float = 240.0
+    #: A known plant: the fitted parameters (NAMES' order) and the delay from stamp to action (s). The fit then
+    #: reads only the noise beside them (the values of NOISE and the base's noise it measures, without standard
+    #: errors or the prediction check): how the fitter reads a twin's own recording for the seen-noise bias
+    #: (:mod:`.seen_bias`). None: everything is fitted.
+    held: tuple[tuple[float, ...], float] | None = None
 
 
 @dataclass
@@ -1317,7 +1322,7 @@ def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windo
         if draws is None:
             error = math.inf
         elif columns[j] == end:
-            error = _root_error(float(found[j]), float(np.std(draws[:, j], ddof=1)))
+            error = root_error(float(found[j]), float(np.std(draws[:, j], ddof=1)))
         else:
             error = float(np.std(np.sqrt(np.maximum(draws[:, j], 0.0)), ddof=1))
         out[name] = (float(found[j]), error)
@@ -1365,7 +1370,7 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     draws = _unbounded_squares(growth, mobility_var)
     if draws is None:
         return math.inf
-    noise = _root_error(diffusion, float(np.std(draws, ddof=1)))
+    noise = root_error(diffusion, float(np.std(draws, ddof=1)))
     if growth.known_doubt <= 0 or not np.any(growth.known > 0):
         return noise
     # a seen ribbon's known share is a guess: half the diffusion's swing over the share's doubt
@@ -1373,7 +1378,7 @@ def _diffusion_error(growth: _Growth, mobility_var: float | np.ndarray, diffusio
     return math.hypot(noise, 0.5 * abs(low - high))
 
 
-def _root_error(root: float, se_square: float) -> float:
+def root_error(root: float, se_square: float) -> float:
     """The standard error of a ``root`` read as the square root of a square with the error ``se_square``: half
     the square's one-sigma interval mapped through the square root (se / 2 root well above the interval,
     sqrt(se) / 2 at 0, where bounded replicates gave 0)."""
@@ -1716,7 +1721,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
     the estimate redone). The jitter is held at its lag-1 value (:func:`_jitter`): free, it took a share of the
     growth (plant 2002 at 0.2 rad/sqrt(s): 0.16). sigma^2 is regressed as the diffusion's growth is
     (:func:`_growth_fit`), without the windows whose flips the model decides near their threshold; its error is
-    a block bootstrap over the windows of the square unbounded (:func:`_root_error`: plant 6304's 0.02 read 0
+    a block bootstrap over the windows of the square unbounded (:func:`root_error`: plant 6304's 0.02 read 0
     +- 0.002 from bounded replicates)."""
     if win.axis is None or not math.isfinite(axis_jitter):
         return None
@@ -1750,7 +1755,7 @@ def _heading_noise(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Wind
         found = math.sqrt(square(x))
         sigma = max(found, 1e-3)
     draws = _block_draws(_blocks(win, use), lambda rows: square(x, rows, free=0))
-    return found, math.inf if draws is None else _root_error(found, float(np.std(draws, ddof=1)))
+    return found, math.inf if draws is None else root_error(found, float(np.std(draws, ddof=1)))
 
 
 def _span_s(win: _Windows, opt: FitOptions) -> float:
@@ -2042,13 +2047,18 @@ def fit(cmd: Commands, det: Detections, opt: FitOptions = FitOptions()) -> FitRe
         return _fit(cmd, det, opt)
 
 
-def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
+def in_time_order(cmd: Commands, det: Detections) -> tuple[Commands, Detections]:
+    """The commands and detections sorted by their stamps, every detection without a position marked lost (marked
+    so or not)."""
     order = np.argsort(cmd.t_s, kind="stable")
     cmd = Commands(*(np.asarray(a)[order] for a in (cmd.t_s, cmd.alpha_rad, cmd.gamma_rad, cmd.enabled)))
     order = np.argsort(det.t_s, kind="stable")
     det = Detections(*(np.asarray(a)[order] for a in (det.t_s, det.x_um, det.y_um, det.heading_rad, det.lost)))
-    # a detection without a position is lost, marked so or not
-    det = replace(det, lost=det.lost.astype(bool) | ~np.isfinite(det.x_um) | ~np.isfinite(det.y_um))
+    return cmd, replace(det, lost=det.lost.astype(bool) | ~np.isfinite(det.x_um) | ~np.isfinite(det.y_um))
+
+
+def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
+    cmd, det = in_time_order(cmd, det)
     check_inputs(cmd, det, opt)
     seen = np.flatnonzero(~det.lost)
     flagged, off_um = glitches(det.t_s[seen], det.x_um[seen], det.y_um[seen])
@@ -2062,6 +2072,15 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     if len(win.t0) < 20:
         raise SwarmbusError(f"the recording has only {len(win.t0)} stretches of {opt.horizon_s:g} s with the swarm "
                             f"detected throughout; at least 20 are needed; {RECORD_INSTEAD}.")
+    if opt.held is not None:  # a known plant: only its noise is read
+        theta, latency = np.array(opt.held[0], float), opt.held[1] + 0.5 * opt.substep_s
+        win = _with_doubtful(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
+        n = _read_noise(theta, latency, None, cmd, det, win, opt, t_start, t_split)
+        values = {"noise_um_sqrt_s": n.diff, "detection_jitter_um": n.jitter, "mobility_std": n.mob,
+                  **{name: value for name, (value, _) in n.measured.items()}}
+        stderr = {"noise_um_sqrt_s": n.se_diff, "detection_jitter_um": n.se_jitter, "mobility_std": n.se_mob,
+                  **{name: error for name, (_, error) in n.measured.items()}}
+        return FitResult(values, stderr, {}, len(win.t0), [], faults, mobility_track(win, _period(det)))
     # short windows first: robust to a poor start, they fix the latency coarsely
     latency = 0.15
     drives = _drives(cmd, win, latency, opt.substep_s)
@@ -2096,6 +2115,90 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # continuous in it, and the trust region slides along the valley where it trades against the lags (a
     # profile's separate refits stop short of their minima and so jump between neighbouring points)
     theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
+    n = _read_noise(theta, latency, jac, cmd, det, win, opt, t_start, t_split)
+    theta, latency, jac, drives, fitted, predicted = n.theta, n.latency, n.jac, n.drives, n.fitted, n.predicted
+    diff, se_diff, mob, se_mob, jitter, se_jitter, measured, opt = (n.diff, n.se_diff, n.mob, n.se_mob, n.jitter,
+                                                                      n.se_jitter, n.measured, n.opt)
+    period, mid = _period(det), win.t0 + 0.5 * opt.horizon_s
+    resid = _residuals(theta, drives, fitted, opt)
+    # the robust loss's weights, as least_squares applied them, for the sandwich
+    z = (resid / opt.f_scale_um) ** 2
+    wts = (1.0 + z) ** -0.25
+    se = _sandwich(jac, resid * wts, fitted, opt.burn_in_s + opt.horizon_s)
+    values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
+    stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
+    notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
+             "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
+    # the model moves each substep with the heading and speed at its end, so it acts half a substep early: its
+    # latency is the delay from stamp to action plus half its substep (the 0.01-s plant matched best 0.005 s
+    # late by the 0.02-s model on plants 2001, 5012); reported is the delay itself (simulator_params maps it onto
+    # the twin's substeps)
+    values["command_latency_s"] = max(0.0, latency - 0.5 * opt.substep_s)
+    ks = sorted(tried)
+    grid = np.array(ks, float) * opt.substep_s
+    # the profile's curvature, or where a few windows carry its preference the windows' bootstrap spread
+    losses = np.array([_window_losses(trajectory(tried[k][0], _drives(cmd, win, k * opt.substep_s, opt.substep_s),
+                                                 win, opt), win, opt) for k in ks])
+    spread = latency_block_spread(grid, losses, _blocks(win, np.ones(len(win.t0), bool)))
+    stderr["command_latency_s"] = max(
+        _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps), spread or 0.0)
+    slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
+    for name, slope in zip(NAMES, slopes, strict=True):
+        stderr[name] = math.hypot(stderr[name], slope * stderr["command_latency_s"])
+    values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
+    stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
+    values["mobility_std"] = mob
+    stderr["mobility_std"] = se_mob
+    for name, (value, error) in measured.items():
+        values[name], stderr[name] = value, error
+    notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
+    notes += glitch_notes(len(glitch), len(seen))
+    unread = [name for name in NOISE if not math.isfinite(stderr[name])]
+    notes += [NOISE_UNREAD.format(names=", ".join(unread))] if unread else []
+    # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
+    # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
+    # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
+    driven = drives[2][:, win.burn:].any(axis=1)
+    var_log_v, var_exponent = speed_curve_mobility_share(
+        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s,
+        _moved_squares(predicted, replace(win, doubtful=None))[driven])
+    stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
+    stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
+    speed = np.hypot(*(predicted.traj - predicted.still)[:, -1].T) / opt.horizon_s
+    stderr["motion_bias_rad"] = math.hypot(stderr["motion_bias_rad"], math.sqrt(slip_bias_share(
+        mid[driven], speed[driven], opt.base.slip_max_um_s, opt.base.slip_tau_s)))
+    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
+        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
+    prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
+    return FitResult(values, stderr, prediction, len(win.t0), notes, faults, mobility_track(win, period))
+
+
+class _NoiseReads(NamedTuple):
+    """What :func:`_read_noise` read, with the plant it ends at (the mobility's path refits it)."""
+
+    theta: np.ndarray
+    latency: float
+    jac: np.ndarray | None
+    drives: tuple[np.ndarray, ...]
+    fitted: _Windows
+    predicted: _Prediction
+    diff: float
+    se_diff: float
+    mob: float
+    se_mob: float
+    jitter: float
+    se_jitter: float
+    measured: dict[str, tuple[float, float]]
+    #: The options with the measured noise taken into the base.
+    opt: FitOptions
+
+
+def _read_noise(theta: np.ndarray, latency: float, jac: np.ndarray | None, cmd: Commands, det: Detections,
+                win: _Windows, opt: FitOptions, t_start: float, t_split: float) -> _NoiseReads:
+    """The noise beside the fitted plant ``theta`` at ``latency`` (the fit's, half a substep after the delay):
+    the detection jitter, the base's noise the recording measures (heading noise, slip, end exchange), the
+    diffusion and the mobility; where the mobility drifts, the plant is refitted along its path (unless
+    ``opt.held``: a known plant stays as it is)."""
     drives = _drives(cmd, win, latency, opt.substep_s)
     jitter, se_jitter, axis_jitter = _jitter(theta, cmd, det, opt, latency, t_start, t_split)
     period = _period(det)
@@ -2155,7 +2258,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
 
     predicted, diff, se_diff, mob, se_mob = noise(theta, drives, first)
     fitted = win
-    for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 else 0):
+    for _ in range(MOBILITY_PATH_ROUNDS if mob > 0 and opt.held is None else 0):
         # the mobility drifts within the recording, and a fit with one speed scale reads its drift as the speed
         # curve wherever the pitches visited happen to follow it: fit again with the mobility's path taken as
         # known (the smoother stays near 1 for a small mobility)
@@ -2186,54 +2289,5 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     if not opt.base.mobility_structured:
         long_run = math.sqrt(span_variance_share(_span_s(win, opt), opt.horizon_s, opt.base.mobility_tau_s))
         mob, se_mob = mob / long_run, se_mob / long_run
-    resid = _residuals(theta, drives, fitted, opt)
-    # the robust loss's weights, as least_squares applied them, for the sandwich
-    z = (resid / opt.f_scale_um) ** 2
-    wts = (1.0 + z) ** -0.25
-    se = _sandwich(jac, resid * wts, fitted, opt.burn_in_s + opt.horizon_s)
-    values = dict(zip(NAMES, (float(v) for v in theta), strict=True))
-    stderr = dict(zip(NAMES, (float(v) for v in se[:-1]), strict=True))
-    notes = ["each standard error holds the noise's share and, in quadrature, a floor for the fit's own model "
-             "error (identify.MODEL_ERROR_FLOOR; docs/twin.md, section 5)"]
-    # the model moves each substep with the heading and speed at its end, so it acts half a substep early: its
-    # latency is the delay from stamp to action plus half its substep (the 0.01-s plant matched best 0.005 s
-    # late by the 0.02-s model on plants 2001, 5012); reported is the delay itself (simulator_params maps it onto
-    # the twin's substeps)
-    values["command_latency_s"] = max(0.0, latency - 0.5 * opt.substep_s)
-    ks = sorted(tried)
-    grid = np.array(ks, float) * opt.substep_s
-    # the profile's curvature, or where a few windows carry its preference the windows' bootstrap spread
-    losses = np.array([_window_losses(trajectory(tried[k][0], _drives(cmd, win, k * opt.substep_s, opt.substep_s),
-                                                 win, opt), win, opt) for k in ks])
-    spread = latency_block_spread(grid, losses, _blocks(win, np.ones(len(win.t0), bool)))
-    stderr["command_latency_s"] = max(
-        _latency_stderr(grid, np.array([tried[k][1] for k in ks]), len(resid), win.steps), spread or 0.0)
-    slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
-    for name, slope in zip(NAMES, slopes, strict=True):
-        stderr[name] = math.hypot(stderr[name], slope * stderr["command_latency_s"])
-    values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
-    stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
-    values["mobility_std"] = mob
-    stderr["mobility_std"] = se_mob
-    for name, (value, error) in measured.items():
-        values[name], stderr[name] = value, error
-    notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
-    notes += glitch_notes(len(glitch), len(seen))
-    unread = [name for name in NOISE if not math.isfinite(stderr[name])]
-    notes += [NOISE_UNREAD.format(names=", ".join(unread))] if unread else []
-    # the speed curve takes the mobility's drift over the recording along where it follows the pitches visited
-    # (and v_max its mean, the recording's day), which no sandwich sees; the twin's speed curve is the long-run one
-    # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
-    driven = drives[2][:, win.burn:].any(axis=1)
-    var_log_v, var_exponent = speed_curve_mobility_share(
-        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s,
-        _moved_squares(predicted, plain)[driven])
-    stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
-    stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
-    speed = np.hypot(*(predicted.traj - predicted.still)[:, -1].T) / opt.horizon_s
-    stderr["motion_bias_rad"] = math.hypot(stderr["motion_bias_rad"], math.sqrt(slip_bias_share(
-        mid[driven], speed[driven], opt.base.slip_max_um_s, opt.base.slip_tau_s)))
-    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
-        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
-    prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
-    return FitResult(values, stderr, prediction, len(win.t0), notes, faults, mobility_track(win, period))
+    return _NoiseReads(theta, latency, jac, drives, fitted, predicted, diff, se_diff, mob, se_mob, jitter, se_jitter,
+                       measured, opt)

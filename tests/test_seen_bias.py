@@ -1,0 +1,75 @@
+"""A seen ribbon's diffusion is corrected by the bias it shows on the twin's replay (docs/twin.md, section 5):
+the replay is the recording's run when the twin is its plant, and the correction takes the bias out in the
+variance."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from support.rendered import identify_rendered
+from swarmbus_plugins.detectors.blob import BlobDetector
+from swarmbus_plugins.simulator.identify import Detections
+from swarmbus_plugins.simulator.seen_bias import corrected, replay_arena, replay_rendered
+
+from swarmbus.config.profile import load_raw
+from swarmbus.contract.params import build_params
+
+IDENTIFY = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "identify.toml"
+
+
+def test_the_correction_takes_the_twins_excess_out_of_the_variance():
+    # a diffusion read 4 where the twin of 4 reads 5: its excess, 9 um^2/s, is taken out of 16, leaving sqrt(7)
+    values, errors = corrected({"noise_um_sqrt_s": 4.0, "slip_max_um_s": 6.0}, {"noise_um_sqrt_s": 0.5,
+                                                                                "slip_max_um_s": 1.0},
+                               {"noise_um_sqrt_s": 5.0, "slip_max_um_s": 4.0}, {"noise_um_sqrt_s": 0.5,
+                                                                                "slip_max_um_s": 1.0})
+    assert values == {"noise_um_sqrt_s": pytest.approx(math.sqrt(7.0))}  # the slip is not corrected
+    # the error holds the read's and the twin's: more than either alone
+    assert errors["noise_um_sqrt_s"] > 0.5
+    # a twin that reads low raises the read
+    assert corrected({"noise_um_sqrt_s": 2.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 1.0},
+                     {"noise_um_sqrt_s": 0.3})[0]["noise_um_sqrt_s"] == pytest.approx(math.sqrt(7.0))
+    # an excess beyond the read leaves nothing (0, not an imaginary diffusion), with an error above 0
+    values, errors = corrected({"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 2.0},
+                               {"noise_um_sqrt_s": 0.3})
+    assert values["noise_um_sqrt_s"] == 0.0 and errors["noise_um_sqrt_s"] > 0.3
+    # a read the twin could not make (an infinite error) is left as it was
+    assert corrected({"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 2.0},
+                     {"noise_um_sqrt_s": math.inf}) == ({}, {})
+
+
+def test_the_replay_arena_holds_the_track_and_keeps_the_flows_period():
+    det = Detections(np.array([0.0, 0.1, 0.2]), np.array([400.0, 2600.0, np.nan]), np.array([300.0, 2700.0, 0.0]),
+                     np.zeros(3), np.array([False, False, True]))
+    world, (dx, dy) = replay_arena(det, 1800.0, 1500.0)  # a margin of 1500 um
+    assert (dx, dy) == (1800.0, 1800.0)  # 1100 and 1200 um needed, a whole period taken
+    assert world.size_um == (2600.0 + 1800.0 + 1500.0, 2700.0 + 1800.0 + 1500.0)
+
+
+@pytest.mark.timeout(300)
+def test_a_twin_that_is_the_plant_replays_the_recording(tmp_path):
+    # Without any noise, the plant replayed under its own recorded commands from its first detected pose runs
+    # the recording's course: the commands act when they acted, seen by the same camera and detector.
+    quiet = {"heading_noise_rad_sqrt_s": 0.0, "noise_um_sqrt_s": 0.0, "slip_max_um_s": 0.0, "end_exchange_um": 0.0,
+             "mobility_std": 0.0, "mobility_patch_std": 0.0, "length_std": 0.0}
+    profile = tmp_path / "quiet.toml"
+    profile.write_text(f'extends = "{IDENTIFY}"\n\n[nodes.sim.params]\n'
+                       + "".join(f"{k} = {v}\n" for k, v in quiet.items()))
+    _, rec, sim = identify_rendered(profile, duration_s=60.0)
+    blob = build_params(BlobDetector, load_raw(profile)["nodes"]["detector"].get("params", {}), where="detector")
+    cmd, replayed = replay_rendered(rec.commands, rec.detections, sim, blob)
+    np.testing.assert_array_equal(cmd.alpha_rad, rec.commands.alpha_rad)  # as recorded, in time order
+    d = rec.detections
+    assert len(replayed.t_s) == len(d.t_s)
+    np.testing.assert_allclose(replayed.t_s, d.t_s, atol=1e-6)
+    dx, dy = replayed.x_um - d.x_um, replayed.y_um - d.y_um
+    travelled = np.hypot(np.diff(d.x_um), np.diff(d.y_um)).sum()
+    assert travelled > 600.0 and not replayed.lost.any()
+    # the start is the detected centre, 2-3 um off the reference point it stands for; from there the replay
+    # keeps to the recording within the detector's own offsets (p95 3.1 um; with the commands acting a frame
+    # late, 5.8)
+    apart = np.hypot(dx - dx[0], dy - dy[0])
+    assert np.percentile(apart, 95) < 4.5 and apart.max() < 6.0, (np.percentile(apart, 95), apart.max())
