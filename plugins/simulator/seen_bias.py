@@ -136,13 +136,15 @@ def corrected(read: dict[str, float], stderr: dict[str, float], twin_read: dict[
               twin_stderr: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
     """The reads of CORRECTED less the bias their twin showed (its plant is the reads: the bias is the twin's read
     less the read), in the variance: v^2 = 2 read^2 - twin_read^2, at least 0. The error adds the twin's read's
-    in quadrature (the bias is measured on one recording of the twin). Names either read lacks stay as read."""
+    to the read's in quadrature, in the variance: the bias is measured on one recording of the twin, whose own
+    value is known, and it moves with the read as the twin does (a bias constant in the variance leaves the
+    corrected value moving one for one with the read). Names either read lacks stay as read."""
     values, errors = {}, {}
     for name in CORRECTED:
         if name not in read or name not in twin_read or not math.isfinite(twin_stderr.get(name, math.inf)):
             continue
         square = 2.0 * read[name] ** 2 - twin_read[name] ** 2
         value = math.sqrt(max(square, 0.0))
-        se_square = math.hypot(4.0 * read[name] * stderr[name], 2.0 * twin_read[name] * twin_stderr[name])
+        se_square = math.hypot(2.0 * read[name] * stderr[name], 2.0 * twin_read[name] * twin_stderr[name])
         values[name], errors[name] = value, root_error(value, se_square)
     return values, errors
