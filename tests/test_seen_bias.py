@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from support.rendered import identify_rendered
 from swarmbus_plugins.detectors.blob import BlobDetector
+from swarmbus_plugins.simulator import fitter, identify
 from swarmbus_plugins.simulator.identify import Detections
 from swarmbus_plugins.simulator.seen_bias import corrected, replay_arena, replay_rendered
 
@@ -21,24 +22,27 @@ IDENTIFY = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "identify.
 
 
 def test_the_correction_takes_the_twins_excess_out_of_the_variance():
-    # a diffusion read 4 where the twin of 4 reads 5: its excess, 9 um^2/s, is taken out of 16, leaving sqrt(7)
-    values, errors = corrected({"noise_um_sqrt_s": 4.0, "slip_max_um_s": 6.0}, {"noise_um_sqrt_s": 0.5,
-                                                                                "slip_max_um_s": 1.0},
-                               {"noise_um_sqrt_s": 5.0, "slip_max_um_s": 4.0}, {"noise_um_sqrt_s": 0.5,
-                                                                                "slip_max_um_s": 1.0})
-    assert values == {"noise_um_sqrt_s": pytest.approx(math.sqrt(7.0))}  # the slip is not corrected
-    # the error holds the read's and the twin's: more than either alone
-    assert errors["noise_um_sqrt_s"] > 0.5
-    # a twin that reads low raises the read
-    assert corrected({"noise_um_sqrt_s": 2.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 1.0},
-                     {"noise_um_sqrt_s": 0.3})[0]["noise_um_sqrt_s"] == pytest.approx(math.sqrt(7.0))
+    # a diffusion read 4 where its twins of 4 read 5 and sqrt(23): the excess, 9 and 7 um^2/s, 8 on average, is
+    # taken out of 16, leaving sqrt(8)
+    q = {"noise_um_sqrt_s": 4.0, "slip_max_um_s": 6.0}
+    se = {"noise_um_sqrt_s": 0.5, "slip_max_um_s": 1.0}
+    twins = [{"noise_um_sqrt_s": 5.0, "slip_max_um_s": 4.0}, {"noise_um_sqrt_s": math.sqrt(23.0)}]
+    values, errors = corrected(q, se, twins, [se, se])
+    assert values == {"noise_um_sqrt_s": pytest.approx(math.sqrt(8.0))}  # the slip is not corrected
+    # the error holds the read's and the twins': more than the read's, less than with one twin
+    one_twin = corrected(q, se, twins[:1], [se])[1]["noise_um_sqrt_s"]
+    assert 0.5 < errors["noise_um_sqrt_s"] < one_twin
+    # twins that read low raise the read
+    assert corrected({"noise_um_sqrt_s": 2.0}, se, [{"noise_um_sqrt_s": 1.0}], [se])[0]["noise_um_sqrt_s"] == (
+        pytest.approx(math.sqrt(7.0)))
     # an excess beyond the read leaves nothing (0, not an imaginary diffusion), with an error above 0
-    values, errors = corrected({"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 2.0},
-                               {"noise_um_sqrt_s": 0.3})
+    one, err = {"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}
+    values, errors = corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [err])
     assert values["noise_um_sqrt_s"] == 0.0 and errors["noise_um_sqrt_s"] > 0.3
-    # a read the twin could not make (an infinite error) is left as it was
-    assert corrected({"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}, {"noise_um_sqrt_s": 2.0},
-                     {"noise_um_sqrt_s": math.inf}) == ({}, {})
+    # a twin that could not read it (an infinite error) does not count; with none, the read stays as it was
+    assert corrected(one, err, [{"noise_um_sqrt_s": 2.0}, {"noise_um_sqrt_s": 9.0}],
+                     [err, {"noise_um_sqrt_s": math.inf}]) == corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [err])
+    assert corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [{"noise_um_sqrt_s": math.inf}]) == ({}, {})
 
 
 def test_the_replay_arena_holds_the_track_and_keeps_the_flows_period():
@@ -73,3 +77,27 @@ def test_a_twin_that_is_the_plant_replays_the_recording(tmp_path):
     # late, 5.8)
     apart = np.hypot(dx - dx[0], dy - dy[0])
     assert np.percentile(apart, 95) < 4.5 and apart.max() < 6.0, (np.percentile(apart, 95), apart.max())
+
+
+@pytest.mark.timeout(600)  # one rendered identification run and its fit with the replay: some 45 s
+def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
+    # The rendered paper rig's 5-minute identification run (its diffusion 1 um/sqrt(s)), fitted as `swarmbus fit`
+    # fits it: the diffusion as read lies 1.7 um/sqrt(s) above the truth, and the correction by the bias its
+    # twins show brings it nearer, within its error; the note says by how much.
+    plant, rec, _ = identify_rendered(IDENTIFY)
+    seen: list = []
+
+    def spy(cmd, det, opt):
+        r = identify.fit(cmd, det, opt)
+        seen.append(r)
+        return r
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fitter, "fit", spy)
+        result, _ = fitter.fit_on_base(rec.commands, rec.detections, load_raw(IDENTIFY)["nodes"], {})
+    truth = plant.model.noise_um_sqrt_s
+    read, corrected_value = seen[0].values["noise_um_sqrt_s"], result.values["noise_um_sqrt_s"]
+    assert read > truth + 1.0, read
+    assert abs(corrected_value - truth) < abs(read - truth), (read, corrected_value)
+    assert abs(corrected_value - truth) < 2.0 * result.stderr["noise_um_sqrt_s"]
+    assert any("noise_um_sqrt_s 2.73 -> " in n and "(its twins of 2.73 read" in n for n in result.notes), result.notes

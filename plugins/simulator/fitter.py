@@ -6,7 +6,8 @@ heading noise, shape, the mobility map and ceiling), runs the fit and names what
 node's plant parameters (:mod:`.twin`) and, when the base detects with the ``truth`` detector, its noise as the
 identified jitter. Any other detector sees the ribbon (the ``blob`` detector on rendered frames, a camera on a
 rig): the fit then models the seen centre's bend (as much of it as the blob detector finds on the base's
-frames), reads its end exchange, and the jitter, which comes from the picture, is only reported.
+frames), reads its end exchange, and the jitter, which comes from the picture, is only reported; with the blob
+detector, the diffusion is corrected by the bias the same read shows on the twin's replay (:mod:`.seen_bias`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from swarmbus_plugins.simulator.identify import (
 from swarmbus_plugins.simulator.node import Simulator, SimulatorParams, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
-from swarmbus_plugins.simulator.seen_bias import corrected, replay_rendered
+from swarmbus_plugins.simulator.seen_bias import REPLAY_SEEDS, corrected, replay_rendered
 from swarmbus_plugins.simulator.twin import seen_spread_law, simulator_params, twin_mobility_stderr
 
 from swarmbus.contract.errors import SwarmbusError
@@ -156,22 +157,28 @@ def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
 def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt: FitOptions,
                          sim_params: SimulatorParams, blob: BlobParams) -> FitResult:
     """``result`` with a seen ribbon's diffusion corrected by the bias the same read shows on its twin replayed
-    under the recording's commands (:mod:`.seen_bias`), and a note that says so (or why not)."""
+    under the recording's commands (:mod:`.seen_bias`, once per REPLAY_SEEDS), and a note that says so (or why
+    not)."""
     twin = dataclasses.replace(sim_params, **simulator_params(result, opt.base, sim_params.substep_s),
                                camera_drop_share=result.detector.get("dropped_share", 0.0))
-    held = (tuple(result.values[name] for name in NAMES), result.values["command_latency_s"])
+    held = dataclasses.replace(opt, base=swarm_model(twin),
+                               held=(tuple(result.values[name] for name in NAMES), result.values["command_latency_s"]))
     try:
-        rerun = fit(*replay_rendered(cmd, det, twin, blob), dataclasses.replace(opt, base=swarm_model(twin),
-                                                                                held=held))
+        reruns = [fit(*replay_rendered(cmd, det, twin, blob, seed), held) for seed in REPLAY_SEEDS]
     except SwarmbusError as e:
         return dataclasses.replace(result, notes=[*result.notes, f"the seen ribbon's diffusion is as read, not "
                                                                   f"corrected for its bias: {e}"])
-    values, errors = corrected(result.values, result.stderr, rerun.values, rerun.stderr)
-    said = ", ".join(f"{name} {result.values[name]:.3g} -> {values[name]:.3g} (its twin read "
-                     f"{rerun.values[name]:.3g} for {result.values[name]:.3g})" for name in values)
+    values, errors = corrected(result.values, result.stderr, [r.values for r in reruns], [r.stderr for r in reruns])
+    if not values:
+        return dataclasses.replace(result, notes=[*result.notes, "the seen ribbon's diffusion is as read, not "
+                                                                  "corrected for its bias: its twin's recordings "
+                                                                  "could not tell it"])
+    q = result.values["noise_um_sqrt_s"]
+    twins = ", ".join(f"{r.values['noise_um_sqrt_s']:.3g}" for r in reruns)
     note = (f"a seen ribbon's diffusion, read beside what the fit's model leaves out of its errors, is corrected by "
-            f"the bias the same read showed on its twin replayed under this recording's commands: {said} "
-            f"(docs/twin.md, section 5)")
+            f"the bias the same read shows on its twin replayed under this recording's commands: noise_um_sqrt_s "
+            f"{q:.3g} -> {values['noise_um_sqrt_s']:.3g} (its twins of {q:.3g} read {twins}; docs/twin.md, "
+            f"section 5)")
     return dataclasses.replace(result, values={**result.values, **values}, stderr={**result.stderr, **errors},
                                notes=[*result.notes, note])
 

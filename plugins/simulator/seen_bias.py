@@ -8,8 +8,8 @@ of its own in the growth regressions, so the diffusion takes it: on 32 rendered 
 away; it is measured. The twin (the base's simulator with the fitted plant) is replayed under the recording's
 own commands through the base's camera and blob detector (:func:`replay_rendered`), its noise read at its known
 plant (``FitOptions.held``), and the diffusion corrected by what the same read does on the twin
-(:func:`corrected`): the classical bootstrap bias correction, 2 x read - the twin's read, taken in the variance,
-where the excess adds.
+(:func:`corrected`): the classical bootstrap bias correction, 2 x read - the twins' read, taken in the variance,
+where the excess adds, over ``REPLAY_SEEDS`` replays of their own draws.
 """
 
 from __future__ import annotations
@@ -40,10 +40,14 @@ from swarmbus.contract.testing import LocalNode
 #: show that bias (corrected as the diffusion is, 20 variants read it 1.55 um/s low instead of 1.29), nor the end
 #: exchange a bias beyond its noise.
 CORRECTED = ("noise_um_sqrt_s",)
-#: The replay's seed (fixed: a fit is deterministic) and the open arena's margin around the recorded track (um):
-#: the twin's path drifts from the recording's under the same commands (on a rendered paper-rig variant, 86 um
-#: at the median and 220 at most over 300 s), and the replay must keep it in view.
-REPLAY_SEED = 1
+#: The replays' seeds (fixed: a fit is deterministic), each a recording of the twin with its own draws: one
+#: twin's bias is as noisy as a read (on paper-rig variants it ranged from -1 to 18 um^2/s), and a second
+#: halves its variance. A second twin at the first's correction, with the same draws, read the same bias within
+#: 1-3 um^2/s on nine variants: the bias hardly grows with the twin's diffusion.
+REPLAY_SEEDS = (1, 2)
+#: The open arena's margin around the recorded track (um): the twin's path drifts from the recording's under the
+#: same commands (on a rendered paper-rig variant, 86 um at the median and 220 at most over 300 s), and the
+#: replay must keep it in view.
 REPLAY_MARGIN_UM = 1000.0
 #: How far beyond the ribbon's length and width the replay's frames are coded as the node codes them (um): the
 #: detector's window around the swarm and its measuring reach lie within.
@@ -63,7 +67,7 @@ def replay_arena(det: Detections, period_um: float, margin_um: float = REPLAY_MA
 
 
 def replay_rendered(cmd: Commands, det: Detections, sim: SimulatorParams, blob: BlobParams,
-                    seed: int = REPLAY_SEED) -> tuple[Commands, Detections]:
+                    seed: int = REPLAY_SEEDS[0]) -> tuple[Commands, Detections]:
     """The recording's commands replayed open loop on the simulator ``sim`` (the twin) from the recording's
     first detected pose, seen by its camera at the recording's frame times and detected by the blob detector
     ``blob``, as the simulator node and the detector do it (commands act at their stamp plus the simulator's
@@ -132,19 +136,21 @@ def _drive(cmd: Commands, i: int) -> Drive:
     return Drive(float(cmd.alpha_rad[i]), float(cmd.gamma_rad[i]), True) if cmd.enabled[i] else FIELD_OFF
 
 
-def corrected(read: dict[str, float], stderr: dict[str, float], twin_read: dict[str, float],
-              twin_stderr: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
-    """The reads of CORRECTED less the bias their twin showed (its plant is the reads: the bias is the twin's read
-    less the read), in the variance: v^2 = 2 read^2 - twin_read^2, at least 0. The error adds the twin's read's
-    to the read's in quadrature, in the variance: the bias is measured on one recording of the twin, whose own
-    value is known, and it moves with the read as the twin does (a bias constant in the variance leaves the
-    corrected value moving one for one with the read). Names either read lacks stay as read."""
+def corrected(read: dict[str, float], stderr: dict[str, float], twin_reads: list[dict[str, float]],
+              twin_stderrs: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:
+    """The reads of CORRECTED less the bias their twins showed (each twin's plant is the reads, so its bias is its
+    read less the read; the bias is their mean), in the variance: v^2 = read^2 - mean(twin_read^2 - read^2), at
+    least 0. The error adds the twins' mean's to the read's in quadrature, in the variance: each twin's value is
+    known, and their recordings are independent. Names a read lacks, or a twin could not read, stay as read."""
     values, errors = {}, {}
     for name in CORRECTED:
-        if name not in read or name not in twin_read or not math.isfinite(twin_stderr.get(name, math.inf)):
+        twins = [(r[name], e[name]) for r, e in zip(twin_reads, twin_stderrs, strict=True)
+                 if name in r and math.isfinite(e.get(name, math.inf))]
+        if name not in read or not twins:
             continue
-        square = 2.0 * read[name] ** 2 - twin_read[name] ** 2
-        value = math.sqrt(max(square, 0.0))
-        se_square = math.hypot(2.0 * read[name] * stderr[name], 2.0 * twin_read[name] * twin_stderr[name])
-        values[name], errors[name] = value, root_error(value, se_square)
+        bias = float(np.mean([q ** 2 for q, _ in twins])) - read[name] ** 2
+        value = math.sqrt(max(read[name] ** 2 - bias, 0.0))
+        se_bias = math.sqrt(sum((2.0 * q * e) ** 2 for q, e in twins)) / len(twins)
+        values[name] = value
+        errors[name] = root_error(value, math.hypot(2.0 * read[name] * stderr[name], se_bias))
     return values, errors
