@@ -71,7 +71,7 @@ up` records) and fitted on its own profile as `swarmbus fit` fits it (the diffus
 twin's replay shows, plugins/simulator/seen_bias.py), so the structure taken as known is the plant's. The
 tolerances are tests/support/plants.SEEN_TOLERANCES: the detection jitter is the frames' own, not checked; the
 slip and the end exchange are; the speed scale against the one the recording saw, and the mobility as the twin's
-time std. About 45 s per plant on an idle machine.
+time std. About a minute per plant on an idle machine.
 ``--floors``: the model-error floors of identify.MODEL_ERROR_FLOOR measured again on the development plants
 alone (1000-1019 at 150 s, 2000-2003 and 7000-7007 at 5 minutes): per length and parameter the printed
 errors' median |z| and share beyond 2, and the smallest floor that brings the median to 0.67, beside the

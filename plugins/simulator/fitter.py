@@ -189,7 +189,6 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
     sim, sim_params = base_simulator(base_nodes)
     result, opt = fit_on_base(*recorded_inputs(commands, swarm), base_nodes, options)
     det = _node_of(base_nodes, ("truth",))
-    blob = _node_of(base_nodes, ("blob",))
     params = simulator_params(result, opt.base, sim_params.substep_s)
     nodes: dict[str, dict[str, Any]] = {sim: params}
     notes = list(result.notes)
@@ -211,7 +210,7 @@ def fit_simulator(commands: dict[str, np.ndarray], swarm: dict[str, np.ndarray],
         read = math.isfinite(result.stderr["detection_jitter_um"])  # else unread: the base's
         if detector := ({"noise_um": round(jitter, 4)} if read else {}) | faults:
             nodes[det] = detector
-    elif blob is not None:
+    elif _node_of(base_nodes, ("blob",)) is not None:
         notes.append(f"the detection jitter ({result.values['detection_jitter_um']:.2f} um per axis) is reported, "
                      f"not set: the base's blob detector gets its jitter from the rendered frames")
     if opt.rendered and "dropped_share" in faults:

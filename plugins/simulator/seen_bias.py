@@ -8,8 +8,8 @@ of its own in the growth regressions, so the diffusion takes it: on 32 rendered 
 away; it is measured. The twin (the base's simulator with the fitted plant) is replayed under the recording's
 own commands through the base's camera and blob detector (:func:`replay_rendered`), its noise read at its known
 plant (``FitOptions.held``), and the diffusion corrected by what the same read does on the twin
-(:func:`corrected`): the classical bootstrap bias correction, 2 x read - the twins' read, taken in the variance,
-where the excess adds, over ``REPLAY_SEEDS`` replays of their own draws.
+(:func:`corrected`): the classical bootstrap bias correction, 2 x read - the twins' read, taken in the variance
+(where the excess adds) and averaged over ``REPLAY_SEEDS`` replays, each with draws of its own.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from swarmbus.contract.streams import stream_rng
 from swarmbus.contract.testing import LocalNode
 
 #: The reads corrected: a seen ribbon's diffusion. The slip's bound reads 13 % low beside it, but its twin did not
-#: show that bias (corrected as the diffusion is, 20 variants read it 1.55 um/s low instead of 1.29), nor the end
+#: show that bias (corrected as the diffusion is, 32 variants read it 1.59 um/s low instead of 1.28), nor the end
 #: exchange a bias beyond its noise.
 CORRECTED = ("noise_um_sqrt_s",)
 #: The replays' seeds (fixed: a fit is deterministic), each a recording of the twin with its own draws: one
