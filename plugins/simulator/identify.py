@@ -2076,11 +2076,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         theta, latency = np.array(opt.held[0], float), opt.held[1] + 0.5 * opt.substep_s
         win = _with_doubtful(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
         n = _read_noise(theta, latency, None, cmd, det, win, opt, t_start, t_split)
-        values = {"noise_um_sqrt_s": n.diff, "detection_jitter_um": n.jitter, "mobility_std": n.mob,
-                  **{name: value for name, (value, _) in n.measured.items()}}
-        stderr = {"noise_um_sqrt_s": n.se_diff, "detection_jitter_um": n.se_jitter, "mobility_std": n.se_mob,
-                  **{name: error for name, (_, error) in n.measured.items()}}
-        return FitResult(values, stderr, {}, len(win.t0), [], faults, mobility_track(win, _period(det)))
+        return FitResult(*n.read(), {}, len(win.t0), [], faults, mobility_track(win, _period(det)))
     # short windows first: robust to a poor start, they fix the latency coarsely
     latency = 0.15
     drives = _drives(cmd, win, latency, opt.substep_s)
@@ -2116,9 +2112,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # profile's separate refits stop short of their minima and so jump between neighbouring points)
     theta, latency, jac = _solve_with_latency(tried[best_k][0], best_k * opt.substep_s, cmd, win, opt, 100)
     n = _read_noise(theta, latency, jac, cmd, det, win, opt, t_start, t_split)
-    theta, latency, jac, drives, fitted, predicted = n.theta, n.latency, n.jac, n.drives, n.fitted, n.predicted
-    diff, se_diff, mob, se_mob, jitter, se_jitter, measured, opt = (n.diff, n.se_diff, n.mob, n.se_mob, n.jitter,
-                                                                      n.se_jitter, n.measured, n.opt)
+    theta, latency, jac, drives, fitted, predicted, opt = n.theta, n.latency, n.jac, n.drives, n.fitted, n.predicted, n.opt
     period, mid = _period(det), win.t0 + 0.5 * opt.horizon_s
     resid = _residuals(theta, drives, fitted, opt)
     # the robust loss's weights, as least_squares applied them, for the sandwich
@@ -2145,12 +2139,9 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     slopes = latency_trade(grid, np.array([tried[k][0] for k in ks]), ks.index(best_k))
     for name, slope in zip(NAMES, slopes, strict=True):
         stderr[name] = math.hypot(stderr[name], slope * stderr["command_latency_s"])
-    values["noise_um_sqrt_s"], values["detection_jitter_um"] = diff, jitter
-    stderr["noise_um_sqrt_s"], stderr["detection_jitter_um"] = se_diff, se_jitter
-    values["mobility_std"] = mob
-    stderr["mobility_std"] = se_mob
-    for name, (value, error) in measured.items():
-        values[name], stderr[name] = value, error
+    noise, noise_errors = n.read()
+    values.update(noise)
+    stderr.update(noise_errors)
     notes += bound_notes(values) + noisy_turn_notes(values) + short_recording_notes(driven_s(cmd, det), opt)
     notes += glitch_notes(len(glitch), len(seen))
     unread = [name for name in NOISE if not math.isfinite(stderr[name])]
@@ -2160,7 +2151,7 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     # (the mobility's variance with its std's own error: a std read as 0 is not known to be 0)
     driven = drives[2][:, win.burn:].any(axis=1)
     var_log_v, var_exponent = speed_curve_mobility_share(
-        mid[driven], _pitch_regressors(drives, win, opt)[driven], mob ** 2 + se_mob ** 2, opt.base.mobility_tau_s,
+        mid[driven], _pitch_regressors(drives, win, opt)[driven], n.mob ** 2 + n.se_mob ** 2, opt.base.mobility_tau_s,
         _moved_squares(predicted, replace(win, doubtful=None))[driven])
     stderr["v_max_um_s"] = math.hypot(stderr["v_max_um_s"], values["v_max_um_s"] * math.sqrt(var_log_v))
     stderr["speed_exponent"] = math.hypot(stderr["speed_exponent"], math.sqrt(var_exponent))
@@ -2191,6 +2182,15 @@ class _NoiseReads(NamedTuple):
     measured: dict[str, tuple[float, float]]
     #: The options with the measured noise taken into the base.
     opt: FitOptions
+
+    def read(self) -> tuple[dict[str, float], dict[str, float]]:
+        """The noise's values and standard errors by name: the diffusion, the jitter, the mobility std and the base's
+        noise measured."""
+        values = {"noise_um_sqrt_s": self.diff, "detection_jitter_um": self.jitter, "mobility_std": self.mob}
+        errors = {"noise_um_sqrt_s": self.se_diff, "detection_jitter_um": self.se_jitter, "mobility_std": self.se_mob}
+        for name, (value, error) in self.measured.items():
+            values[name], errors[name] = value, error
+        return values, errors
 
 
 def _read_noise(theta: np.ndarray, latency: float, jac: np.ndarray | None, cmd: Commands, det: Detections,
