@@ -83,7 +83,8 @@ def test_a_twin_that_is_the_plant_replays_the_recording(tmp_path):
 def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
     # The rendered paper rig's 5-minute identification run (its diffusion 1 um/sqrt(s)), fitted as `swarmbus fit`
     # fits it: the diffusion as read lies 1.7 um/sqrt(s) above the truth, and the correction by the bias its
-    # twins show brings it nearer, within its error; the note says by how much.
+    # twins show brings it nearer, within its error; beside it the slip, read 13 % low beside the read
+    # diffusion on rendered variants, is read again, within its error of the truth; the note says by how much.
     plant, rec, _ = identify_rendered(IDENTIFY)
     seen: list = []
 
@@ -101,3 +102,11 @@ def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
     assert abs(corrected_value - truth) < abs(read - truth), (read, corrected_value)
     assert abs(corrected_value - truth) < 2.0 * result.stderr["noise_um_sqrt_s"]
     assert any("noise_um_sqrt_s 2.73 -> " in n and "(its twins of 2.73 read" in n for n in result.notes), result.notes
+    first = seen[0].values["slip_max_um_s"]
+    again = result.values["slip_max_um_s"]
+    assert again > first, (first, again)
+    assert abs(again - plant.model.slip_max_um_s) < 2.0 * result.stderr["slip_max_um_s"], again
+    assert abs(result.values["end_exchange_um"] - plant.model.end_exchange_um) < 2.0 * result.stderr["end_exchange_um"]
+    assert seen[-1].values["slip_max_um_s"] == again  # the last fit is the read beside the corrected diffusion
+    assert any(f"beside that diffusion the slip and the end exchange are read again (slip_max_um_s {first:.3g} -> "
+               f"{again:.3g}" in n for n in result.notes), result.notes

@@ -27,11 +27,12 @@ from swarmbus_plugins.simulator.identify import (
     FitResult,
     fit,
     frame_grid,
+    model_error_floor,
 )
 from swarmbus_plugins.simulator.node import Simulator, SimulatorParams, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
 from swarmbus_plugins.simulator.seen_bend import seen_bend_gain
-from swarmbus_plugins.simulator.seen_bias import REPLAY_SEEDS, corrected, replay_rendered
+from swarmbus_plugins.simulator.seen_bias import REPLAY_SEEDS, REREAD, corrected, replay_rendered
 from swarmbus_plugins.simulator.twin import seen_spread_law, simulator_params, twin_mobility_stderr
 
 from swarmbus.contract.errors import SwarmbusError
@@ -157,12 +158,12 @@ def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
 def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt: FitOptions,
                          sim_params: SimulatorParams, blob: BlobParams) -> FitResult:
     """``result`` with a seen ribbon's diffusion corrected by the bias the same read shows on its twin replayed
-    under the recording's commands (:mod:`.seen_bias`, once per REPLAY_SEEDS), and a note that says so (or why
-    not)."""
+    under the recording's commands (:mod:`.seen_bias`, once per REPLAY_SEEDS), the slip, the end exchange and the
+    diffusion then read again beside it (``seen_bias.REREAD``), and a note that says so (or why not)."""
     twin = dataclasses.replace(sim_params, **simulator_params(result, opt.base, sim_params.substep_s),
                                camera_drop_share=result.detector.get("dropped_share", 0.0))
-    held = dataclasses.replace(opt, base=swarm_model(twin),
-                               held=(tuple(result.values[name] for name in NAMES), result.values["command_latency_s"]))
+    plant = (tuple(result.values[name] for name in NAMES), result.values["command_latency_s"])
+    held = dataclasses.replace(opt, base=swarm_model(twin), held=plant)
     try:
         reruns = [fit(*replay_rendered(cmd, det, twin, blob, seed), held) for seed in REPLAY_SEEDS]
     except SwarmbusError as e:
@@ -177,8 +178,14 @@ def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt:
     twins = ", ".join(f"{r.values['noise_um_sqrt_s']:.3g}" for r in reruns)
     note = (f"a seen ribbon's diffusion, read beside what the fit's model leaves out of its errors, is corrected by "
             f"the bias the same read shows on its twin replayed under this recording's commands: noise_um_sqrt_s "
-            f"{q:.3g} -> {values['noise_um_sqrt_s']:.3g} (its twins of {q:.3g} read {twins}; docs/twin.md, "
-            f"section 5)")
+            f"{q:.3g} -> {values['noise_um_sqrt_s']:.3g} (its twins of {q:.3g} read {twins})")
+    again = fit(cmd, det, dataclasses.replace(opt, held=plant, seen_diffusion_um_sqrt_s=values["noise_um_sqrt_s"]))
+    values = {name: again.values[name] for name in REREAD if name in again.values}
+    errors = {name: math.hypot(again.stderr[name], model_error_floor(name, again.values)) for name in values}
+    moved = ", ".join(f"{name} {result.values[name]:.3g} -> {values[name]:.3g}" for name in REREAD[:-1]
+                      if name in values)
+    note += (f"; beside that diffusion the slip and the end exchange are read again ({moved}), and beside them "
+             f"the diffusion: {values['noise_um_sqrt_s']:.3g} (docs/twin.md, section 5)")
     return dataclasses.replace(result, values={**result.values, **values}, stderr={**result.stderr, **errors},
                                notes=[*result.notes, note])
 

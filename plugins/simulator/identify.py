@@ -282,6 +282,11 @@ class FitOptions:
     #: errors or the prediction check): how the fitter reads a twin's own recording for the seen-noise bias
     #: (:mod:`.seen_bias`). None: everything is fitted.
     held: tuple[tuple[float, ...], float] | None = None
+    #: A seen ribbon's diffusion taken as known where its slip and end exchange are read (um/sqrt(s); None: read
+    #: beside them). Read beside them, the diffusion takes what the fit's model leaves out of the errors and the
+    #: slip's share with it (on 12 rendered paper-rig variants the slip read 16 % low); the fitter reads them
+    #: again beside the diffusion its twins' bias corrected (:mod:`.seen_bias`).
+    seen_diffusion_um_sqrt_s: float | None = None
 
 
 @dataclass
@@ -1267,7 +1272,8 @@ def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windo
     reference amplitude, as the known noise is, and scaling as its square) gets a free coefficient, and the
     heading noise stays known. The isotropic diffusion, pinned along the axis where the slip is not and across
     it where the end exchange is not, is what tells them from it; the end exchange's share also saturates
-    within its correlation time, where the diffusion's keeps growing. Taken as the base's guess, a ribbon's
+    within its correlation time, where the diffusion's keeps growing (known where ``opt.seen_diffusion_um_sqrt_s``
+    gives it: free, it takes the slip's share with what the model leaves out). Taken as the base's guess, a ribbon's
     exchange of 16 um for a guessed 8 read the slip 0 for 10 um/s (docs/twin.md, section 5). The error is a
     block bootstrap over the windows."""
     b = opt.base
@@ -1304,11 +1310,15 @@ def _slip_and_end(theta: np.ndarray, drives: tuple[np.ndarray, ...], win: _Windo
             shares[j] += split(draw) ** 2 / (KNOWN_NOISE_COPIES * amplitude ** 2)
     turned = simulate(theta, drives, replace(win, h0=win.h0 + 0.01), opt)
     k = np.broadcast_to(np.arange(1, win.steps + 1)[None, :, None], (*use.shape, 2))
-    cols = (np.full(k.shape, 2.0), k * period, split(pred) ** 2, split((turned - traj) / 0.01) ** 2, *shares)
+    growth = k * period
+    if opt.seen_diffusion_um_sqrt_s is not None:
+        known += opt.seen_diffusion_um_sqrt_s ** 2 * growth
+    cols = (np.full(k.shape, 2.0), *([growth] if opt.seen_diffusion_um_sqrt_s is None else []), split(pred) ** 2,
+            split((turned - traj) / 0.01) ** 2, *shares)
     rows = np.broadcast_to(use[..., None], k.shape)
     x = np.stack([c[rows] for c in cols], axis=1)
     y, offset, weight_offset = split(r)[rows] ** 2, known[0][rows], known[1][rows]
-    columns = 4 + np.arange(len(free))
+    columns = len(cols) - len(free) + np.arange(len(free))
     # the end exchange's error from its square left unbounded in the replicates (bounded, a read of 0 had none)
     end = int(columns[-1]) if opt.rendered else None
 

@@ -9,7 +9,9 @@ away; it is measured. The twin (the base's simulator with the fitted plant) is r
 own commands through the base's camera and blob detector (:func:`replay_rendered`), its noise read at its known
 plant (``FitOptions.held``), and the diffusion corrected by what the same read does on the twin
 (:func:`corrected`): the classical bootstrap bias correction, 2 x read - the twins' read, taken in the variance
-(where the excess adds) and averaged over ``REPLAY_SEEDS`` replays, each with draws of its own.
+(where the excess adds) and averaged over ``REPLAY_SEEDS`` replays, each with draws of its own. Beside the
+corrected diffusion the fitter then reads the slip and the end exchange again, and the diffusion beside them
+(``REREAD``).
 """
 
 from __future__ import annotations
@@ -38,8 +40,12 @@ from swarmbus.contract.testing import LocalNode
 
 #: The reads corrected: a seen ribbon's diffusion. The slip's bound reads 13 % low beside it, but its twin did not
 #: show that bias (corrected as the diffusion is, 32 variants read it 1.59 um/s low instead of 1.28), nor the end
-#: exchange a bias beyond its noise.
+#: exchange a bias beyond its noise: they are read again beside the corrected diffusion instead (REREAD).
 CORRECTED = ("noise_um_sqrt_s",)
+#: What is read again beside the corrected diffusion (``FitOptions.seen_diffusion_um_sqrt_s``), the diffusion last:
+#: read beside the diffusion, the slip took its share (on 12 rendered paper-rig variants it read 16 % low, and 3 %
+#: high beside the corrected diffusion; the end exchange 3 % low and 6 % high), and the diffusion the slip's.
+REREAD = ("slip_max_um_s", "end_exchange_um", "noise_um_sqrt_s")
 #: The replays' seeds (fixed: a fit is deterministic), each a recording of the twin with its own draws: one
 #: twin's bias is as noisy as a read (on paper-rig variants it ranged from -1 to 18 um^2/s), and a second
 #: halves its variance. A second twin at the first's correction, with the same draws, read the same bias within
