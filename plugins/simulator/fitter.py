@@ -53,15 +53,21 @@ def base_simulator(base_nodes: dict[str, Any]) -> tuple[str, Simulator]:
     return sim, build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params")
 
 
+def _blob_params(base_nodes: dict[str, Any]) -> BlobParams | None:
+    """The base's blob detector's parameters, defaults included (None: the base has no blob detector)."""
+    blob = _node_of(base_nodes, ("blob",))
+    return None if blob is None else build_params(BlobDetector, base_nodes[blob].get("params", {}),
+                                                  where=f"nodes.{blob}.params")
+
+
 def fit_options(sim_params: Simulator, base_nodes: dict[str, Any], options: dict[str, Any]) -> FitOptions:
     """The fit's options for a base: its simulator's model (``sim_params``) gives the structure the fit takes as
     known; a truth detector reports the reference point itself, any other sees the ribbon, bent and exchanging
     ends, and a blob detector sees as much of the bend as it finds on the simulator's frames."""
     rendered = _node_of(base_nodes, ("truth",)) is None
-    blob = _node_of(base_nodes, ("blob",))
+    params = _blob_params(base_nodes)
     gain = 1.0
-    if rendered and blob is not None:
-        params = build_params(BlobDetector, base_nodes[blob].get("params", {}), where=f"nodes.{blob}.params")
+    if rendered and params is not None:
         gain = seen_bend_gain(render_options(sim_params), vision_config(params, sim_params.um_per_px),
                               sim_params.swarm_length_um)
     return FitOptions(base=swarm_model(sim_params), rendered=rendered, seen_bend_gain=gain,
@@ -148,10 +154,9 @@ def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
     sim_params = base_simulator(base_nodes)[1]
     opt = fit_options(sim_params, base_nodes, options)
     result = fit(cmd, det, opt)
-    blob = _node_of(base_nodes, ("blob",))
+    blob = _blob_params(base_nodes)
     if opt.rendered and blob is not None:
-        params = build_params(BlobDetector, base_nodes[blob].get("params", {}), where=f"nodes.{blob}.params")
-        result = _seen_bias_corrected(result, cmd, det, opt, sim_params, params)
+        result = _seen_bias_corrected(result, cmd, det, opt, sim_params, blob)
     return result, opt
 
 

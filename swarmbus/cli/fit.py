@@ -20,7 +20,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmbus.config.profile import load_profile, load_raw
+from swarmbus.config.profile import load_profile
 from swarmbus.config.registry import registry
 from swarmbus.contract.errors import SwarmbusError
 from swarmbus.contract.hookspecs import FittedPlant
@@ -114,8 +114,7 @@ def fit(run: Path = typer.Argument(..., help="The recording (MCAP) to identify t
         raise SwarmbusError(f"--holdout must be within 0.05 and 0.5 (a fraction of the recording), not {holdout}.")
     if not 0.2 <= horizon <= 10.0:
         raise SwarmbusError(f"--horizon must be within 0.2 and 10 s, not {horizon}.")
-    load_profile(base)  # every key of the base checked, with its own clear errors
-    nodes = load_raw(base.resolve()).get("nodes", {})
+    nodes = load_profile(base).data.get("nodes", {})  # every key of the base checked, with its own clear errors
     actuator = _actuator_plugin(base, nodes)
     found = fitters()
     if actuator not in found:
