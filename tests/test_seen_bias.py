@@ -84,7 +84,8 @@ def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
     # The rendered paper rig's 5-minute identification run (its diffusion 1 um/sqrt(s)), fitted as `swarmbus fit`
     # fits it: the diffusion as read lies 1.7 um/sqrt(s) above the truth, and the correction by the bias its
     # twins show brings it nearer, within its error; beside it the slip, read 13 % low beside the read
-    # diffusion on rendered variants, is read again, within its error of the truth; the note says by how much.
+    # diffusion on rendered variants, is read again, within its error of the truth; the note says by how much,
+    # and the fit tells its progress stage by stage.
     plant, rec, _ = identify_rendered(IDENTIFY)
     seen: list = []
 
@@ -95,7 +96,12 @@ def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(fitter, "fit", spy)
-        result, _ = fitter.fit_on_base(rec.commands, rec.detections, load_raw(IDENTIFY)["nodes"], {})
+        stages: list[str] = []
+        result, _ = fitter.fit_on_base(rec.commands, rec.detections, load_raw(IDENTIFY)["nodes"],
+                                       {"progress": stages.append})
+    # each stage of the most-of-a-minute fit is told as it starts, one per fit made
+    assert stages[0] == "identifying the plant" and "(2 of 2)" in stages[2] and "again" in stages[3], stages
+    assert len(stages) == len(seen) == 4
     truth = plant.model.noise_um_sqrt_s
     read, corrected_value = seen[0].values["noise_um_sqrt_s"], result.values["noise_um_sqrt_s"]
     assert read > truth + 1.0, read

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -150,18 +151,21 @@ def _faults_note(faults: dict[str, float], det: str | None, sim: str) -> str:
 def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
                 options: dict[str, Any]) -> tuple[FitResult, FitOptions]:
     """The fit of a recording on a base (and the options it took): where a blob detector sees the ribbon, its
-    diffusion corrected for its bias (:func:`_seen_bias_corrected`)."""
+    diffusion corrected for its bias (:func:`_seen_bias_corrected`). ``options["progress"]``, where given, is told
+    each stage as it starts."""
+    progress: Callable[[str], None] = options.get("progress") or (lambda stage: None)
     sim_params = base_simulator(base_nodes)[1]
     opt = fit_options(sim_params, base_nodes, options)
+    progress("identifying the plant")
     result = fit(cmd, det, opt)
     blob = _blob_params(base_nodes)
     if opt.rendered and blob is not None:
-        result = _seen_bias_corrected(result, cmd, det, opt, sim_params, blob)
+        result = _seen_bias_corrected(result, cmd, det, opt, sim_params, blob, progress)
     return result, opt
 
 
 def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt: FitOptions,
-                         sim_params: SimulatorParams, blob: BlobParams) -> FitResult:
+                         sim_params: SimulatorParams, blob: BlobParams, progress: Callable[[str], None]) -> FitResult:
     """``result`` with a seen ribbon's diffusion corrected by the bias the same read shows on its twin replayed
     under the recording's commands (:mod:`.seen_bias`, once per REPLAY_SEEDS), the slip, the end exchange and the
     diffusion then read again beside it (``seen_bias.REREAD``), and a note that says so (or why not)."""
@@ -170,7 +174,10 @@ def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt:
     plant = (tuple(result.values[name] for name in NAMES), result.values["command_latency_s"])
     held = dataclasses.replace(opt, base=swarm_model(twin), held=plant)
     try:
-        reruns = [fit(*replay_rendered(cmd, det, twin, blob, seed), held) for seed in REPLAY_SEEDS]
+        reruns = []
+        for i, seed in enumerate(REPLAY_SEEDS):
+            progress(f"replaying the twin ({i + 1} of {len(REPLAY_SEEDS)}) for the diffusion's bias")
+            reruns.append(fit(*replay_rendered(cmd, det, twin, blob, seed), held))
     except SwarmbusError as e:
         return dataclasses.replace(result, notes=[*result.notes, f"the seen ribbon's diffusion is as read, not "
                                                                   f"corrected for its bias: {e}"])
@@ -184,6 +191,7 @@ def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt:
     note = (f"a seen ribbon's diffusion, read beside what the fit's model leaves out of its errors, is corrected by "
             f"the bias the same read shows on its twin replayed under this recording's commands: noise_um_sqrt_s "
             f"{q:.3g} -> {values['noise_um_sqrt_s']:.3g} (its twins of {q:.3g} read {twins})")
+    progress("reading the slip and the end exchange again")
     again = fit(cmd, det, dataclasses.replace(opt, held=plant, seen_diffusion_um_sqrt_s=values["noise_um_sqrt_s"]))
     values = {name: again.values[name] for name in REREAD if name in again.values}
     errors = {name: math.hypot(again.stderr[name], model_error_floor(name, again.values)) for name in values}

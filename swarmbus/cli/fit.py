@@ -123,9 +123,13 @@ def fit(run: Path = typer.Argument(..., help="The recording (MCAP) to identify t
                             f"one of those actuators (the twin runs on it).")
     commands, swarm = recorded_arrays(run)
     t0 = time.perf_counter()
-    with console.status(f"fitting the {actuator} plant to {len(swarm['t_s'])} detections and "
-                        f"{len(commands['t_s'])} commands"):
-        fitted = found[actuator](commands, swarm, nodes, {"holdout": holdout, "horizon_s": horizon})
+    what = f"fitting the {actuator} plant to {len(swarm['t_s'])} detections and {len(commands['t_s'])} commands"
+    with Console(stderr=True).status(what) as status:  # progress on stderr, as every command's
+        def progress(stage: str) -> None:
+            status.update(f"fit at {time.perf_counter() - t0:.0f} s: {stage}")
+
+        fitted = found[actuator](commands, swarm, nodes, {"holdout": holdout, "horizon_s": horizon,
+                                                          "progress": progress})
     elapsed = time.perf_counter() - t0
     table = Table(title=f"{run.name}: identified plant ({elapsed:.1f} s)", header_style="bold")
     table.add_column("parameter")

@@ -91,7 +91,9 @@ def register_fitters(register: Callable[[str, Callable[..., FittedPlant]], None]
       (stamps in seconds; nothing else of the recording, so a coil rig's recording without truth works);
     - ``base_nodes``: the base profile's merged ``[nodes]`` table (the fitter reads the known structure, such
       as gamma_m, from it and names the nodes to set);
-    - ``options``: ``holdout`` (fraction held out at the end) and ``horizon_s`` (prediction horizon).
+    - ``options``: ``holdout`` (fraction held out at the end) and ``horizon_s`` (prediction horizon), and
+      ``progress``, a callable the fitter may tell each stage of a long fit as it starts (a short phrase, shown
+      while it runs).
 
     A recording the fitter cannot use (too little excitation) raises :class:`swarmbus.contract.errors.
     SwarmbusError` with a sentence saying what is missing and what to record instead.
