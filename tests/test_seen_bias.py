@@ -27,22 +27,17 @@ def test_the_correction_takes_the_twins_excess_out_of_the_variance():
     q = {"noise_um_sqrt_s": 4.0, "slip_max_um_s": 6.0}
     se = {"noise_um_sqrt_s": 0.5, "slip_max_um_s": 1.0}
     twins = [{"noise_um_sqrt_s": 5.0, "slip_max_um_s": 4.0}, {"noise_um_sqrt_s": math.sqrt(23.0)}]
-    values, errors = corrected(q, se, twins, [se, se])
-    assert values == {"noise_um_sqrt_s": pytest.approx(math.sqrt(8.0))}  # the slip is not corrected
-    # the error holds the read's and the twins': more than the read's, less than with one twin
-    one_twin = corrected(q, se, twins[:1], [se])[1]["noise_um_sqrt_s"]
-    assert 0.5 < errors["noise_um_sqrt_s"] < one_twin
+    assert corrected(q, twins, [se, se]) == {"noise_um_sqrt_s": pytest.approx(math.sqrt(8.0))}  # not the slip
     # twins that read low raise the read
-    assert corrected({"noise_um_sqrt_s": 2.0}, se, [{"noise_um_sqrt_s": 1.0}], [se])[0]["noise_um_sqrt_s"] == (
+    assert corrected({"noise_um_sqrt_s": 2.0}, [{"noise_um_sqrt_s": 1.0}], [se])["noise_um_sqrt_s"] == (
         pytest.approx(math.sqrt(7.0)))
-    # an excess beyond the read leaves nothing (0, not an imaginary diffusion), with an error above 0
+    # an excess beyond the read leaves nothing (0, not an imaginary diffusion)
     one, err = {"noise_um_sqrt_s": 1.0}, {"noise_um_sqrt_s": 0.3}
-    values, errors = corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [err])
-    assert values["noise_um_sqrt_s"] == 0.0 and errors["noise_um_sqrt_s"] > 0.3
+    assert corrected(one, [{"noise_um_sqrt_s": 2.0}], [err]) == {"noise_um_sqrt_s": 0.0}
     # a twin that could not read it (an infinite error) does not count; with none, the read stays as it was
-    assert corrected(one, err, [{"noise_um_sqrt_s": 2.0}, {"noise_um_sqrt_s": 9.0}],
-                     [err, {"noise_um_sqrt_s": math.inf}]) == corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [err])
-    assert corrected(one, err, [{"noise_um_sqrt_s": 2.0}], [{"noise_um_sqrt_s": math.inf}]) == ({}, {})
+    assert corrected(one, [{"noise_um_sqrt_s": 2.0}, {"noise_um_sqrt_s": 9.0}],
+                     [err, {"noise_um_sqrt_s": math.inf}]) == corrected(one, [{"noise_um_sqrt_s": 2.0}], [err])
+    assert corrected(one, [{"noise_um_sqrt_s": 2.0}], [{"noise_um_sqrt_s": math.inf}]) == {}
 
 
 def test_the_replay_arena_holds_the_track_and_keeps_the_flows_period():

@@ -181,18 +181,18 @@ def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt:
     except SwarmbusError as e:
         return dataclasses.replace(result, notes=[*result.notes, f"the seen ribbon's diffusion is as read, not "
                                                                   f"corrected for its bias: {e}"])
-    values, errors = corrected(result.values, result.stderr, [r.values for r in reruns], [r.stderr for r in reruns])
-    if not values:
+    diffusion = corrected(result.values, [r.values for r in reruns], [r.stderr for r in reruns])
+    if not diffusion:
         return dataclasses.replace(result, notes=[*result.notes, "the seen ribbon's diffusion is as read, not "
                                                                   "corrected for its bias: its twin's recordings "
                                                                   "could not tell it"])
-    q = result.values["noise_um_sqrt_s"]
+    q, q_corrected = result.values["noise_um_sqrt_s"], diffusion["noise_um_sqrt_s"]
     twins = ", ".join(f"{r.values['noise_um_sqrt_s']:.3g}" for r in reruns)
     note = (f"a seen ribbon's diffusion, read beside what the fit's model leaves out of its errors, is corrected by "
             f"the bias the same read shows on its twin replayed under this recording's commands: noise_um_sqrt_s "
-            f"{q:.3g} -> {values['noise_um_sqrt_s']:.3g} (its twins of {q:.3g} read {twins})")
+            f"{q:.3g} -> {q_corrected:.3g} (its twins of {q:.3g} read {twins})")
     progress("reading the slip and the end exchange again")
-    again = fit(cmd, det, dataclasses.replace(opt, held=plant, seen_diffusion_um_sqrt_s=values["noise_um_sqrt_s"]))
+    again = fit(cmd, det, dataclasses.replace(opt, held=plant, seen_diffusion_um_sqrt_s=q_corrected))
     values = {name: again.values[name] for name in REREAD if name in again.values}
     errors = {name: math.hypot(again.stderr[name], model_error_floor(name, again.values)) for name in values}
     moved = ", ".join(f"{name} {result.values[name]:.3g} -> {values[name]:.3g}" for name in REREAD[:-1]

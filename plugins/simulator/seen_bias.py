@@ -21,7 +21,7 @@ from dataclasses import replace
 
 import numpy as np
 from swarmbus_plugins.detectors.blob import BlobDetector, BlobParams
-from swarmbus_plugins.simulator.identify import Commands, Detections, frame_grid, in_time_order, root_error
+from swarmbus_plugins.simulator.identify import Commands, Detections, frame_grid, in_time_order
 from swarmbus_plugins.simulator.node import (
     FRAME_DROPS,
     SimulatorParams,
@@ -142,21 +142,17 @@ def _drive(cmd: Commands, i: int) -> Drive:
     return Drive(float(cmd.alpha_rad[i]), float(cmd.gamma_rad[i]), True) if cmd.enabled[i] else FIELD_OFF
 
 
-def corrected(read: dict[str, float], stderr: dict[str, float], twin_reads: list[dict[str, float]],
-              twin_stderrs: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:
+def corrected(read: dict[str, float], twin_reads: list[dict[str, float]],
+              twin_stderrs: list[dict[str, float]]) -> dict[str, float]:
     """The reads of CORRECTED less the bias their twins showed (each twin's plant is the reads, so its bias is its
     read less the read; the bias is their mean), in the variance: v^2 = read^2 - mean(twin_read^2 - read^2), at
-    least 0. The error adds the twins' mean's to the read's in quadrature, in the variance: each twin's value is
-    known, and their recordings are independent. Names a read lacks, or a twin could not read, stay as read."""
-    values, errors = {}, {}
+    least 0. Names a read lacks, or no twin could read (an infinite error), stay as read. Their errors are those
+    of the reads made again beside them (REREAD)."""
+    values = {}
     for name in CORRECTED:
-        twins = [(r[name], e[name]) for r, e in zip(twin_reads, twin_stderrs, strict=True)
+        twins = [r[name] for r, e in zip(twin_reads, twin_stderrs, strict=True)
                  if name in r and math.isfinite(e.get(name, math.inf))]
-        if name not in read or not twins:
-            continue
-        bias = float(np.mean([q ** 2 for q, _ in twins])) - read[name] ** 2
-        value = math.sqrt(max(read[name] ** 2 - bias, 0.0))
-        se_bias = math.sqrt(sum((2.0 * q * e) ** 2 for q, e in twins)) / len(twins)
-        values[name] = value
-        errors[name] = root_error(value, math.hypot(2.0 * read[name] * stderr[name], se_bias))
-    return values, errors
+        if name in read and twins:
+            bias = float(np.mean(np.square(twins))) - read[name] ** 2
+            values[name] = math.sqrt(max(read[name] ** 2 - bias, 0.0))
+    return values
