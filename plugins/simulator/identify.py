@@ -138,7 +138,8 @@ SENSE_Z = 2.0
 #: and the exponent's to theirs once the mobility's share on them weighed the windows as the fit does, and moved
 #: most of the heading lag's into HEADING_NOISE_SHARE; the twenty-sixth lowered the jitter's from 0.035 to its
 #: 5-minute need, 0.029, once it was read from intervals of 1 to 3 frames; the twenty-seventh set the end
-#: exchange's from 7 rendered paper rigs, which it read 5-15 % low). A real swarm's misfit is at least
+#: exchange's from 7 rendered paper rigs, which it read 5-15 % low; read again beside the corrected diffusion
+#: since the thirty-first, it reads 5 % high on average). A real swarm's misfit is at least
 #: this. The diffusion's and the mobility std's errors have none: theirs (bootstraps of the errors' growth and
 #: of the factors' spread) already cover their truth, and their tolerances are counted in them.
 MODEL_ERROR_FLOOR: dict[str, tuple[float, bool]] = {
