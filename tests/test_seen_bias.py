@@ -10,13 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.rendered import identify_rendered
-from swarmbus_plugins.detectors.blob import BlobDetector
 from swarmbus_plugins.simulator import fitter, identify
 from swarmbus_plugins.simulator.identify import Detections
 from swarmbus_plugins.simulator.seen_bias import corrected, replay_arena, replay_rendered
 
 from swarmbus.config.profile import load_raw
-from swarmbus.contract.params import build_params
 
 IDENTIFY = Path(__file__).resolve().parents[1] / "profiles" / "rig" / "identify.toml"
 
@@ -58,7 +56,7 @@ def test_a_twin_that_is_the_plant_replays_the_recording(tmp_path):
     profile.write_text(f'extends = "{IDENTIFY}"\n\n[nodes.sim.params]\n'
                        + "".join(f"{k} = {v}\n" for k, v in quiet.items()))
     _, rec, sim = identify_rendered(profile, duration_s=60.0)
-    blob = build_params(BlobDetector, load_raw(profile)["nodes"]["detector"].get("params", {}), where="detector")
+    blob = fitter.blob_params(load_raw(profile)["nodes"])
     cmd, replayed = replay_rendered(rec.commands, rec.detections, sim, blob)
     np.testing.assert_array_equal(cmd.alpha_rad, rec.commands.alpha_rad)  # as recorded, in time order
     d = rec.detections
@@ -74,7 +72,7 @@ def test_a_twin_that_is_the_plant_replays_the_recording(tmp_path):
     assert np.percentile(apart, 95) < 4.5 and apart.max() < 6.0, (np.percentile(apart, 95), apart.max())
 
 
-@pytest.mark.timeout(600)  # one rendered identification run and its fit with the replay: some 45 s
+@pytest.mark.timeout(600)  # one rendered identification run, its fit, two replays and the re-read: some 70 s
 def test_the_fit_on_a_rendered_rig_corrects_its_diffusion_toward_the_truth():
     # The rendered paper rig's 5-minute identification run (its diffusion 1 um/sqrt(s)), fitted as `swarmbus fit`
     # fits it: the diffusion as read lies 1.7 um/sqrt(s) above the truth, and the correction by the bias its

@@ -384,7 +384,7 @@ def fitted_seen(folder: Path) -> Callable[[int | None], Fitted]:
     map and the ceiling make the rest of the fitted spread."""
     def one_fit(seed: int | None) -> Fitted:
         profile = seen_profile(folder, seed)
-        plant, rec, params = identify_rendered(profile, seed)
+        plant, rec, _ = identify_rendered(profile, seed)
         c0 = time.process_time()
         r = fit_on_base(rec.commands, rec.detections, load_profile(profile).data["nodes"], {})[0]
         cpu = time.process_time() - c0

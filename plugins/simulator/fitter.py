@@ -28,7 +28,6 @@ from swarmbus_plugins.simulator.identify import (
     FitResult,
     fit,
     frame_grid,
-    model_error_floor,
 )
 from swarmbus_plugins.simulator.node import Simulator, SimulatorParams, render_options, swarm_model
 from swarmbus_plugins.simulator.physics import SwarmModel
@@ -54,7 +53,7 @@ def base_simulator(base_nodes: dict[str, Any]) -> tuple[str, Simulator]:
     return sim, build_params(Simulator, base_nodes[sim].get("params", {}), where=f"nodes.{sim}.params")
 
 
-def _blob_params(base_nodes: dict[str, Any]) -> BlobParams | None:
+def blob_params(base_nodes: dict[str, Any]) -> BlobParams | None:
     """The base's blob detector's parameters, defaults included (None: the base has no blob detector)."""
     blob = _node_of(base_nodes, ("blob",))
     return None if blob is None else build_params(BlobDetector, base_nodes[blob].get("params", {}),
@@ -66,7 +65,7 @@ def fit_options(sim_params: Simulator, base_nodes: dict[str, Any], options: dict
     known; a truth detector reports the reference point itself, any other sees the ribbon, bent and exchanging
     ends, and a blob detector sees as much of the bend as it finds on the simulator's frames."""
     rendered = _node_of(base_nodes, ("truth",)) is None
-    params = _blob_params(base_nodes)
+    params = blob_params(base_nodes)
     gain = 1.0
     if rendered and params is not None:
         gain = seen_bend_gain(render_options(sim_params), vision_config(params, sim_params.um_per_px),
@@ -158,7 +157,7 @@ def fit_on_base(cmd: Commands, det: Detections, base_nodes: dict[str, Any],
     opt = fit_options(sim_params, base_nodes, options)
     progress("identifying the plant")
     result = fit(cmd, det, opt)
-    blob = _blob_params(base_nodes)
+    blob = blob_params(base_nodes)
     if opt.rendered and blob is not None:
         result = _seen_bias_corrected(result, cmd, det, opt, sim_params, blob, progress)
     return result, opt
@@ -194,7 +193,7 @@ def _seen_bias_corrected(result: FitResult, cmd: Commands, det: Detections, opt:
     progress("reading the slip and the end exchange again")
     again = fit(cmd, det, dataclasses.replace(opt, held=plant, seen_diffusion_um_sqrt_s=q_corrected))
     values = {name: again.values[name] for name in REREAD if name in again.values}
-    errors = {name: math.hypot(again.stderr[name], model_error_floor(name, again.values)) for name in values}
+    errors = {name: again.stderr[name] for name in values}
     moved = ", ".join(f"{name} {result.values[name]:.3g} -> {values[name]:.3g}" for name in REREAD[:-1]
                       if name in values)
     note += (f"; beside that diffusion the slip and the end exchange are read again ({moved}), and beside them "

@@ -184,6 +184,13 @@ def noisy_turn_ratio(values: dict[str, float]) -> float:
     return values.get("heading_noise_rad_sqrt_s", 0.0) / max(cap, 1e-3) if cap < UNLIMITED_TURN_RATE else 0.0
 
 
+def with_floors(values: dict[str, float], stderr: dict[str, float]) -> dict[str, float]:
+    """``stderr`` with each floored name's :func:`model_error_floor` added in quadrature."""
+    floored = (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys()
+    return {name: math.hypot(e, model_error_floor(name, values)) if name in floored else e
+            for name, e in stderr.items()}
+
+
 def model_error_floor(name: str, values: dict[str, float]) -> float:
     """The floor of ``name``'s standard error at the fitted ``values`` (its own, the heading noise's and the
     turn cap's; an unlimited cap adds no noisy-turn share)."""
@@ -279,8 +286,8 @@ class FitOptions:
     #: profile's 300 s; a shorter recording is fitted with a note saying so.
     full_driven_s: float = 240.0
     #: A known plant: the fitted parameters (NAMES' order) and the delay from stamp to action (s). The fit then
-    #: reads only the noise beside them (the values of NOISE and the base's noise it measures, without standard
-    #: errors or the prediction check): how the fitter reads a twin's own recording for the seen-noise bias
+    #: reads only the noise beside them (the values of NOISE and the base's noise it measures with their errors,
+    #: the model floors counted; no errors of the plant, no prediction check): how the fitter reads a twin's own recording for the seen-noise bias
     #: (:mod:`.seen_bias`). None: everything is fitted.
     held: tuple[tuple[float, ...], float] | None = None
     #: A seen ribbon's diffusion taken as known where its slip and end exchange are read (um/sqrt(s); None: read
@@ -2087,7 +2094,9 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
         theta, latency = np.array(opt.held[0], float), opt.held[1] + 0.5 * opt.substep_s
         win = _with_doubtful(theta, _drives(cmd, win, latency, opt.substep_s), win, opt)
         n = _read_noise(theta, latency, None, cmd, det, win, opt, t_start, t_split)
-        return FitResult(*n.read(), {}, len(win.t0), [], faults, mobility_track(win, _period(det)))
+        values, stderr = n.read()
+        return FitResult(values, with_floors(values, stderr), {}, len(win.t0), [], faults,
+                         mobility_track(win, _period(det)))
     # short windows first: robust to a poor start, they fix the latency coarsely
     latency = 0.15
     drives = _drives(cmd, win, latency, opt.substep_s)
@@ -2169,10 +2178,8 @@ def _fit(cmd: Commands, det: Detections, opt: FitOptions) -> FitResult:
     speed = np.hypot(*(predicted.traj - predicted.still)[:, -1].T) / opt.horizon_s
     stderr["motion_bias_rad"] = math.hypot(stderr["motion_bias_rad"], math.sqrt(slip_bias_share(
         mid[driven], speed[driven], opt.base.slip_max_um_s, opt.base.slip_tau_s)))
-    for name in (MODEL_ERROR_FLOOR.keys() | HEADING_NOISE_SHARE.keys() | NOISY_TURN_SHARE.keys()) & stderr.keys():
-        stderr[name] = math.hypot(stderr[name], model_error_floor(name, values))
     prediction = _prediction(theta, cmd, det, opt, latency, t_split, t_end)
-    return FitResult(values, stderr, prediction, len(win.t0), notes, faults, mobility_track(win, period))
+    return FitResult(values, with_floors(values, stderr), prediction, len(win.t0), notes, faults, mobility_track(win, period))
 
 
 class _NoiseReads(NamedTuple):
